@@ -1,0 +1,72 @@
+"""The aicd configuration: one YAML file, validated at start-up into typed objects.
+
+Sections: ``driver`` (name + that driver's own ``params``), ``engine``, ``controller``,
+``daemon``. Unknown keys are errors everywhere. Each section's model lives with the
+code it configures; this module only assembles them and validates the driver's
+``params`` with the model the named driver declares.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from aicd.configfile import ConfigError, SourceMap, load_yaml, load_yaml_file, validate
+from aicd.control.config import ControllerConfig
+from aicd.daemon.config import DaemonConfig
+from aicd.engine.config import EngineConfig
+from drivers.base import DriverParams
+
+
+class DriverSection(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1, description="registered driver name (entry point)")
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class AicdConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    driver: DriverSection
+    engine: EngineConfig = Field(default_factory=EngineConfig)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    daemon: DaemonConfig = Field(default_factory=DaemonConfig)
+
+
+class LoadedConfig(BaseModel):
+    """A validated config plus the driver's validated params and where it came from."""
+
+    model_config = ConfigDict(frozen=True, arbitrary_types_allowed=True)
+    source: str
+    config: AicdConfig
+    driver_params: DriverParams
+    raw: dict[str, Any]
+
+
+def _finish(data: Any, smap: SourceMap) -> LoadedConfig:
+    from drivers.registry import DriverLoadError, load
+
+    if not isinstance(data, dict):
+        raise ConfigError([f"{smap.where(())}: (top level): expected a mapping of sections"])
+    cfg = validate(AicdConfig, data, smap)
+    try:
+        driver_cls = load(cfg.driver.name)
+    except DriverLoadError as exc:
+        raise ConfigError([f"{smap.where(('driver', 'name'))}: driver.name: {exc}"]) from None
+    params = validate(
+        driver_cls.params_model, dict(cfg.driver.params), smap, prefix=("driver", "params")
+    )
+    return LoadedConfig(source=smap.path, config=cfg, driver_params=params, raw=data)
+
+
+def load_config(path: str | Path) -> LoadedConfig:
+    """Load and validate ``path``; raise :class:`ConfigError` naming file, line and key."""
+    return _finish(*load_yaml_file(path))
+
+
+def load_config_text(text: str, name: str = "<string>") -> LoadedConfig:
+    return _finish(*load_yaml(text, name))
+
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "sim.yaml"

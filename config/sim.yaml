@@ -1,0 +1,27 @@
+# The simulated default: the ECP 220 plant (chapter-5 brake) in real time, AIC.
+# Works out of the box: `aicd run --config config/sim.yaml`, `aicd demo`.
+driver:
+  name: sim
+  params:
+    preset: ecp220
+    seed: 1
+    clock: realtime
+
+engine:
+  sample_rate_hz: 10000
+  settle_samples: 200
+  settle_timeout_s: 2.0
+  max_pulse_us: 2000000
+  watchdog_ms: 100
+  realtime:
+    sched_fifo_priority: 80
+    cpu: 1
+    lock_memory: true
+
+controller:
+  method: aic
+  n_max: 50
+
+daemon:
+  socket_path: /run/aicd/aicd.sock
+  state_dir: /var/lib/aicd

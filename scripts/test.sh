@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Set up, then run every check CI runs: lint, format, types, the test suite.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/setup.sh
+.venv/bin/ruff check aicd drivers tests
+.venv/bin/ruff format --check aicd drivers tests
+.venv/bin/mypy
+.venv/bin/python -m pytest "$@"
