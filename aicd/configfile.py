@@ -57,16 +57,20 @@ def _construct(node: yaml.Node, keypath: KeyPath, smap: SourceMap, loader: yaml.
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
-            key = loader.construct_object(key_node, deep=True)  # type: ignore[no-untyped-call]
+            key = loader.construct_object(key_node, deep=True)
             if not isinstance(key, str | int):
                 raise ConfigError(
-                    [f"{smap.path}:{key_node.start_mark.line + 1}: {dotted(keypath)}: "
-                     f"key {key!r} is not a string"]
+                    [
+                        f"{smap.path}:{key_node.start_mark.line + 1}: {dotted(keypath)}: "
+                        f"key {key!r} is not a string"
+                    ]
                 )
             if key in out:
                 raise ConfigError(
-                    [f"{smap.path}:{key_node.start_mark.line + 1}: {dotted((*keypath, key))}: "
-                     "duplicate key (expected each key once)"]
+                    [
+                        f"{smap.path}:{key_node.start_mark.line + 1}: {dotted((*keypath, key))}: "
+                        "duplicate key (expected each key once)"
+                    ]
                 )
             child = (*keypath, key)
             smap.lines[child] = key_node.start_mark.line + 1
@@ -79,7 +83,7 @@ def _construct(node: yaml.Node, keypath: KeyPath, smap: SourceMap, loader: yaml.
             smap.lines[child] = item.start_mark.line + 1
             items.append(_construct(item, child, smap, loader))
         return items
-    return loader.construct_object(node, deep=True)  # type: ignore[no-untyped-call]
+    return loader.construct_object(node, deep=True)
 
 
 def load_yaml(text: str, path: str) -> tuple[Any, SourceMap]:
@@ -99,7 +103,7 @@ def load_yaml(text: str, path: str) -> tuple[Any, SourceMap]:
     except yaml.YAMLError as exc:
         raise ConfigError([f"{path}: YAML error: {exc}"]) from exc
     finally:
-        loader.dispose()  # type: ignore[no-untyped-call]
+        loader.dispose()
 
 
 def load_yaml_file(path: str | Path) -> tuple[Any, SourceMap]:
@@ -126,9 +130,7 @@ def _describe(err: dict[str, Any]) -> str:
     return f"{msg} (got {got!r})"
 
 
-def validate(
-    model: type[M], data: Any, smap: SourceMap, prefix: KeyPath = ()
-) -> M:
+def validate(model: type[M], data: Any, smap: SourceMap, prefix: KeyPath = ()) -> M:
     """Validate ``data`` against ``model``; raise one ConfigError naming file, line and key."""
     try:
         return model.model_validate(data)
@@ -147,10 +149,9 @@ def _strip_union_tags(loc: tuple[str | int, ...], data: Any) -> tuple[str | int,
     out: list[str | int] = []
     node = data
     for part in loc:
-        if isinstance(node, dict) and part in node:
-            out.append(part)
-            node = node[part]
-        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+        is_key = isinstance(node, dict) and part in node
+        is_index = isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node)
+        if is_key or is_index:
             out.append(part)
             node = node[part]
         elif isinstance(node, dict | list):

@@ -33,6 +33,7 @@ Nothing writes to a driver that is not ACTIVE: ``write_effort`` raises
 from __future__ import annotations
 
 import abc
+import contextlib
 import enum
 import math
 from collections.abc import Mapping
@@ -154,10 +155,8 @@ class Driver(abc.ABC):
         try:
             self._zero_output()
         except Exception as exc:  # a safe stop must not throw; record it
-            try:
+            with contextlib.suppress(Exception):
                 self.last_error = f"{getattr(self, 'name', 'driver')}: safe_stop failed: {exc}"
-            except Exception:
-                pass
 
     # -- I/O -----------------------------------------------------------------------
     def read(self) -> Reading:
@@ -196,16 +195,16 @@ class Driver(abc.ABC):
         return {"driver": self.name, "state": self.state.value, "last_error": self.last_error}
 
     # -- hooks for subclasses ------------------------------------------------------------
-    def _on_configure(self) -> None:
+    def _on_configure(self) -> None:  # noqa: B027 (optional hook)
         """Open the device read-only."""
 
-    def _on_activate(self) -> None:
+    def _on_activate(self) -> None:  # noqa: B027 (optional hook)
         """Enable outputs (at zero)."""
 
-    def _on_deactivate(self) -> None:
+    def _on_deactivate(self) -> None:  # noqa: B027 (optional hook)
         """Disable outputs (already zeroed by safe_stop)."""
 
-    def _on_close(self) -> None:
+    def _on_close(self) -> None:  # noqa: B027 (optional hook)
         """Release the device."""
 
     @abc.abstractmethod
