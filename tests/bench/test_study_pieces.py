@@ -76,7 +76,7 @@ def test_plan_is_a_seeded_permutation_and_job_seeds_do_not_depend_on_order() -> 
 def _fake_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord]:
     rng = np.random.default_rng(spec.seed)
     out = []
-    for i in range(spec.settles):
+    for _ in range(spec.settles):
         step = int(rng.integers(-4000, 4000))
         out.append(rec(step, abs(step) / 10000, method=spec.method, tol=spec.tol))
         progress(1)
