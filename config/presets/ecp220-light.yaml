@@ -1,0 +1,56 @@
+# ECP Model 220, chapter-5 brake setting. SI units; load-side values in the load frame.
+name: ecp220-light
+description: ECP 220 with the chapter-4 (lighter) brake (initial guess; written by aicbench fit)
+motor:
+  kt_nm_per_a: 0.061
+  ke_v_s_per_rad: 0.061
+  r_ohm: 1.896
+  l_h: 0.00266
+  jm_kgm2: 4.0e-5
+amplifier:
+  gain_v_per_v: -5.08
+  vsat_v: 10.0
+converters:
+  dac_bits: 12
+  dac_range_v: 5.0
+  adc_bits: 12
+  adc_range_v: 5.0
+  r_sense_ohm: 0.245
+encoders:
+  load_counts_per_rev: 16000
+  motor_counts_per_rev: 4000
+  counter_bits: 24
+belt:
+  rm_m: 0.01
+  rw_m: 0.04
+  kb_n_per_m: 40000.0
+  cb_n_s_per_m: 6.0
+  pretension_std: 0.05
+  pretension_friction_gain: 0.5
+jw_kgm2: 8.0e-4
+motor_friction:
+  tc_nm: 0.010
+  ts_nm: 0.015
+  ws_rad_per_s: 0.5
+  sigma0_nm_per_rad: 100.0
+  sigma1_nm_s_per_rad: 0.06
+  sigma2_nm_s_per_rad: 2.0e-5
+  negative_scale: 1.0
+load_friction:
+  tc_nm: 0.06
+  ts_nm: 0.10
+  ws_rad_per_s: 0.05
+  sigma0_nm_per_rad: 3000.0
+  sigma1_nm_s_per_rad: 1.5
+  sigma2_nm_s_per_rad: 0.002
+  negative_scale: 0.85
+  a1: 0.31
+  phi1_rad: 1.59
+  a2: -0.17
+  phi2_rad: 0.0
+  texture_std: 0.02
+  texture_bins: 64
+  noise_std: 0.02
+  noise_tau_s: 0.005
+integrator:
+  max_step_s: 1.0e-5

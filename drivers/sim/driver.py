@@ -1,0 +1,174 @@
+"""``sim``: the simulated ECP 220 plant behind the driver interface.
+
+On every ``read()``/``write_effort()`` the plant is first advanced from its last time to
+``clock.now_ns()`` with the effort that was in force over that interval (exact at the
+instant: the integrator shortens its substep to hit it). Then:
+
+* ``read()``: samples the load and motor 24-bit counters and unwraps them
+  (delta = (raw - last) mod 2^24, taken in [-2^23, 2^23)), and converts the ADC code to
+  amperes: i = (code - 2048) * (10 V / 4096) / 0.245 ohm.
+* ``write_effort(e)``: from now on the DAC holds round(e * 807) codes (see
+  :mod:`drivers.sim.plant`; +1 = +10 V at the motor).
+
+The clock is the engine's: monotonic in real time (``clock: realtime``) or virtual
+(``clock: virtual``); the driver only reads it. Outputs are zero unless ACTIVE.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from drivers.base import Driver, DriverError, DriverParams, Reading, TimeSource
+from drivers.sim.plant import (
+    P_ADC_HALF,
+    P_ADC_LSB,
+    P_COUNTER_MOD,
+    P_RSENSE,
+    Ecp220Plant,
+    plant_advance,
+    plant_read,
+)
+from drivers.sim.presets import load_preset
+
+
+class SimParams(DriverParams):
+    """``driver.params`` for ``sim``."""
+
+    preset: str = "ecp220"
+    seed: int = 0
+    clock: Literal["realtime", "virtual"] = "virtual"
+    initial_load_counts: int = 0
+
+
+class SimDriver(Driver):
+    name: ClassVar[str] = "sim"
+    params_model: ClassVar[type[DriverParams]] = SimParams
+    has_motor_encoder: ClassVar[bool] = True
+    has_current_sense: ClassVar[bool] = True
+
+    def __init__(self, params: DriverParams | Mapping[str, Any], clock: TimeSource) -> None:
+        super().__init__(params, clock)
+        p = self.params
+        assert isinstance(p, SimParams)
+        self.sim_params: SimParams = p
+        self.preset = load_preset(p.preset)
+        self.plant = Ecp220Plant(self.preset, seed=p.seed, position_counts=p.initial_load_counts)
+        self._effort = 0.0
+        self._last_ns: int | None = None
+        self._out = np.zeros(3)
+        self._mod = int(self.plant.params[P_COUNTER_MOD])
+        self._half_mod = self._mod // 2
+        self._raw_load = 0
+        self._raw_motor = 0
+        self._load = 0
+        self._motor = 0
+        self._amps_per_code = float(self.plant.params[P_ADC_LSB] / self.plant.params[P_RSENSE])
+        self._adc_half = float(self.plant.params[P_ADC_HALF])
+        self._init_counters()
+
+    def _init_counters(self) -> None:
+        plant_read(self.plant.state, self.plant.params, self._out)
+        self._raw_load = int(self._out[0])
+        self._raw_motor = int(self._out[1])
+        # the counters hold absolute counts; read them back signed
+        self._load = (
+            self._raw_load - self._mod if self._raw_load >= self._half_mod else self._raw_load
+        )
+        self._motor = (
+            self._raw_motor - self._mod if self._raw_motor >= self._half_mod else self._raw_motor
+        )
+
+    # -- plant time ------------------------------------------------------------------
+    def _catch_up(self) -> None:
+        now = int(self.clock.now_ns())
+        last = self._last_ns
+        if last is None:
+            self._last_ns = now
+            return
+        if now < last:
+            raise DriverError(f"{self.name}: clock went backwards ({now} ns < {last} ns)")
+        if now > last:
+            plant_advance(self.plant.state, self.plant.params, (now - last) * 1e-9, self._effort)
+            self._last_ns = now
+
+    # -- hooks -------------------------------------------------------------------------
+    def _on_configure(self) -> None:
+        self._effort = 0.0
+        self._last_ns = None
+        self._catch_up()
+
+    def _on_activate(self) -> None:
+        self._catch_up()
+        self._effort = 0.0
+
+    def _zero_output(self) -> None:
+        # advance with the old effort up to now, then zero (never raises past safe_stop)
+        try:
+            if getattr(self, "_last_ns", None) is not None:
+                self._catch_up()
+        finally:
+            if hasattr(self, "_effort"):
+                self._effort = 0.0
+
+    def _read(self) -> Reading:
+        self._catch_up()
+        out = self._out
+        plant_read(self.plant.state, self.plant.params, out)
+        raw_l = int(out[0])
+        raw_m = int(out[1])
+        d = (raw_l - self._raw_load) % self._mod
+        if d >= self._half_mod:
+            d -= self._mod
+        self._load += d
+        self._raw_load = raw_l
+        d = (raw_m - self._raw_motor) % self._mod
+        if d >= self._half_mod:
+            d -= self._mod
+        self._motor += d
+        self._raw_motor = raw_m
+        current = (float(out[2]) - self._adc_half) * self._amps_per_code
+        return Reading(self._load, self._motor, current)
+
+    def _write(self, effort: float) -> None:
+        self._catch_up()
+        self._effort = float(effort)
+
+    # -- for the engine's compiled virtual-time loops ----------------------------------
+    def compiled_plant(
+        self,
+    ) -> tuple[
+        Callable[[np.ndarray, np.ndarray, float, float], None],
+        Callable[[np.ndarray, np.ndarray, np.ndarray], None],
+        np.ndarray,
+        np.ndarray,
+    ]:
+        """(plant_advance, plant_read, state, params): the live arrays, not copies.
+
+        A caller that advances ``state`` itself owns the plant's time from then on; the
+        driver's own catch-up uses the clock and must not be mixed with it in one run.
+        """
+        return plant_advance, plant_read, self.plant.state, self.plant.params
+
+    def status(self) -> dict[str, Any]:
+        st = super().status()
+        st.update(
+            {
+                "preset": self.preset.name,
+                "seed": self.plant.seed,
+                "clock": self.sim_params.clock,
+                "effort": self._effort,
+                "load_counts": self._load,
+                "motor_counts": self._motor,
+                "plant": self.plant.status(),
+            }
+        )
+        return st
+
+    @property
+    def effort(self) -> float:
+        """The effort in force (zero unless ACTIVE and written)."""
+        return self._effort if math.isfinite(self._effort) else 0.0

@@ -1,0 +1,448 @@
+"""The ECP Model 220 plant (Hakala 2005, chapter 3) as numba kernels on float64 arrays.
+
+Continuous model (SI; motor frame m, load/wheel frame w; n = rw/rm = 4)::
+
+    DAC      code offset c = round(effort * C_fs), clamped to [-2^(b-1), 2^(b-1)-1];
+             v_dac = -c * LSB_dac (LSB = 2*5 V / 2^12); the minus sign is the driver's:
+             the amplifier inverts, so +effort writes a negative DAC voltage.
+             C_fs = ceil(Vsat / (|Av| LSB_dac)) = 807 codes, so effort +1 -> 10.009 V
+             before the clamp, i.e. exactly +Vsat at the motor; effort steps are 12.4 mV.
+    amp      v = clamp(Av * v_dac, -Vsat, +Vsat)           Av = -5.08 V/V, Vsat = 10 V
+    motor    L di/dt = v - R i - Ke w_m                      (eq. 19)
+             tau_a = Kt i                                    (eq. 17)
+    belt     s = rw th_w - rm th_m,  T = T1 - T2 = 2 kb s + 2 cb ds/dt   (eq. 12-13)
+    motor    Jm dw_m/dt = tau_a - tau_mf + rm T              (eq. 10)
+    load     Jw dw_w/dt = -tau_wf - rw T                     (eq. 11)
+    friction tau_mf, tau_wf: LuGre (eq. 14-16, drivers.sim.lugre) with
+             g_w(v, th_w) = f(th_w) (1 + n(t)) s(v) [x negative_scale if v < 0]
+             f: position factor over one load revolution (two peaks + seeded texture),
+             tabulated in ``params`` and linearly interpolated;
+             n(t): seeded AR(1) friction noise, piecewise constant over noise_dt.
+    sensors  load count = floor(th_w * 16000 / 2pi), motor count = floor(th_m * 4000/2pi),
+             both as 24-bit counter values (count mod 2^24); ADC code =
+             clamp(round(i R_sense / LSB_adc) + 2048, 0, 4095).
+
+Integration: ``plant_advance(state, params, duration_s, effort)`` splits ``duration_s``
+into n = ceil(duration_s / max_step_s) equal substeps h <= max_step_s (so any duration,
+sub-sample or not, ends exactly on its boundary). Each substep, with the velocities at its
+start: (1) current exactly for frozen w_m: i' = i_ss + (i - i_ss) exp(-h R/L),
+i_ss = (v - Ke w_m)/R; (2) both bristle states exactly (lugre_update); (3) semi-implicit
+Euler for the two inertias: w' = w + h * torque / J, th' = th + h * w'.
+Dynamic braking after a pulse is just v = 0 across the winding (the amplifier holds 0 V).
+Kernels allocate nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from drivers.sim.lugre import lugre_update, stribeck
+from drivers.sim.presets import Preset, load_preset
+
+# -- state layout (float64) -------------------------------------------------------------
+S_THM = 0  # motor angle, rad
+S_WM = 1  # motor speed, rad/s
+S_THW = 2  # load angle, rad
+S_WW = 3  # load speed, rad/s
+S_I = 4  # motor current, A
+S_ZM = 5  # motor bristle deflection, rad
+S_ZW = 6  # load bristle deflection, rad
+S_T = 7  # plant time, s
+S_NOISE = 8  # friction noise n(t), relative
+S_NOISE_T = 9  # next noise update time, s
+S_RNG = 10  # Park-Miller LCG state (exact integer in float64)
+S_V = 11  # motor terminal voltage last applied, V
+N_STATE = 12
+
+# -- parameter layout (float64) ---------------------------------------------------------
+P_KT = 0
+P_KE = 1
+P_R = 2
+P_L = 3
+P_JM = 4
+P_JW = 5
+P_RM = 6
+P_RW = 7
+P_KB = 8
+P_CB = 9
+P_AV = 10
+P_VSAT = 11
+P_DAC_LSB = 12
+P_DAC_FS = 13  # DAC codes for effort 1
+P_DAC_HALF = 14  # 2^(bits-1)
+P_ADC_LSB = 15
+P_ADC_HALF = 16
+P_RSENSE = 17
+P_LOAD_CPR = 18
+P_MOTOR_CPR = 19
+P_COUNTER_MOD = 20
+P_M_TC = 21
+P_M_TS = 22
+P_M_WS = 23
+P_M_S0 = 24
+P_M_S1 = 25
+P_M_S2 = 26
+P_M_NEG = 27
+P_W_TC = 28
+P_W_TS = 29
+P_W_WS = 30
+P_W_S0 = 31
+P_W_S1 = 32
+P_W_S2 = 33
+P_W_NEG = 34
+P_NOISE_STD = 35
+P_NOISE_DT = 36
+P_NOISE_RHO = 37
+P_HMAX = 38
+P_TAB_N = 39
+P_TAB0 = 40  # first of TAB_N + 1 table entries (the last repeats the first)
+TAB_N = 1024
+N_PARAMS = P_TAB0 + TAB_N + 1
+
+TWO_PI = 2.0 * math.pi
+LCG_A = 16807.0
+LCG_M = 2147483647.0
+
+
+@njit(cache=True, inline="always")
+def _lcg_uniform(state: np.ndarray) -> float:
+    x = (LCG_A * state[S_RNG]) % LCG_M
+    state[S_RNG] = x
+    return float(x / LCG_M)
+
+
+@njit(cache=True, inline="always")
+def _position_factor(params: np.ndarray, th_w: float) -> float:
+    n = params[P_TAB_N]
+    u = th_w * (n / TWO_PI)
+    fl = math.floor(u)
+    frac = u - fl
+    k = int(fl - n * math.floor(fl / n))
+    a = params[P_TAB0 + k]
+    return float(a + frac * (params[P_TAB0 + k + 1] - a))
+
+
+@njit(cache=True)
+def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
+    """Motor terminal voltage for ``effort`` through the 12-bit DAC and the amplifier."""
+    half = params[P_DAC_HALF]
+    c = math.floor(effort * params[P_DAC_FS] + 0.5)
+    if c > half - 1.0:
+        c = half - 1.0
+    elif c < -half:
+        c = -half
+    v_dac = -c * params[P_DAC_LSB]
+    v = params[P_AV] * v_dac
+    vsat = params[P_VSAT]
+    if v > vsat:
+        v = vsat
+    elif v < -vsat:
+        v = -vsat
+    return float(v)
+
+
+@njit(cache=True)
+def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
+    """Advance ``state`` by ``duration_s`` s with constant ``effort`` (-1..1). No allocation."""
+    if not duration_s > 0.0:
+        return
+    v = effort_to_motor_volts(params, effort)
+    state[S_V] = v
+    hmax = params[P_HMAX]
+    nsteps = math.ceil(duration_s / hmax - 1e-9)
+    if nsteps < 1:
+        nsteps = 1
+    h = duration_s / nsteps
+
+    kt = params[P_KT]
+    ke = params[P_KE]
+    r = params[P_R]
+    e_i = math.exp(-h * r / params[P_L])
+    inv_jm = 1.0 / params[P_JM]
+    inv_jw = 1.0 / params[P_JW]
+    rm = params[P_RM]
+    rw = params[P_RW]
+    kb2 = 2.0 * params[P_KB]
+    cb2 = 2.0 * params[P_CB]
+    m_tc = params[P_M_TC]
+    m_ts = params[P_M_TS]
+    m_ws = params[P_M_WS]
+    m_s0 = params[P_M_S0]
+    m_s1 = params[P_M_S1]
+    m_s2 = params[P_M_S2]
+    m_neg = params[P_M_NEG]
+    w_tc = params[P_W_TC]
+    w_ts = params[P_W_TS]
+    w_ws = params[P_W_WS]
+    w_s0 = params[P_W_S0]
+    w_s1 = params[P_W_S1]
+    w_s2 = params[P_W_S2]
+    w_neg = params[P_W_NEG]
+    noise_std = params[P_NOISE_STD]
+    noise_dt = params[P_NOISE_DT]
+    rho = params[P_NOISE_RHO]
+    noise_gain = math.sqrt(max(0.0, 1.0 - rho * rho)) * noise_std * math.sqrt(12.0)
+
+    thm = state[S_THM]
+    wm = state[S_WM]
+    thw = state[S_THW]
+    ww = state[S_WW]
+    cur = state[S_I]
+    zm = state[S_ZM]
+    zw = state[S_ZW]
+    t = state[S_T]
+    noise = state[S_NOISE]
+    noise_t = state[S_NOISE_T]
+
+    for _ in range(nsteps):
+        if noise_std > 0.0 and t >= noise_t:
+            while t >= noise_t:
+                noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
+                noise_t += noise_dt
+        # (1) R-L winding, exact for frozen back-EMF
+        i_ss = (v - ke * wm) / r
+        cur = i_ss + (cur - i_ss) * e_i
+        tau_a = kt * cur
+        # belt differential tension
+        stretch = rw * thw - rm * thm
+        stretch_rate = rw * ww - rm * wm
+        tension = kb2 * stretch + cb2 * stretch_rate
+        # (2) friction, bristles exact
+        gm = stribeck(wm, m_tc, m_ts, m_ws)
+        if wm < 0.0:
+            gm *= m_neg
+        zm, fm = lugre_update(zm, wm, h, gm, m_s0, m_s1, m_s2)
+        gw = stribeck(ww, w_tc, w_ts, w_ws) * _position_factor(params, thw) * (1.0 + noise)
+        if ww < 0.0:
+            gw *= w_neg
+        zw, fw = lugre_update(zw, ww, h, gw, w_s0, w_s1, w_s2)
+        # (3) semi-implicit Euler
+        wm = wm + h * (tau_a - fm + rm * tension) * inv_jm
+        ww = ww + h * (-fw - rw * tension) * inv_jw
+        thm = thm + h * wm
+        thw = thw + h * ww
+        t += h
+
+    state[S_THM] = thm
+    state[S_WM] = wm
+    state[S_THW] = thw
+    state[S_WW] = ww
+    state[S_I] = cur
+    state[S_ZM] = zm
+    state[S_ZW] = zw
+    state[S_T] = t
+    state[S_NOISE] = noise
+    state[S_NOISE_T] = noise_t
+
+
+@njit(cache=True, inline="always")
+def _counter(theta: float, cpr: float, mod: float) -> float:
+    c = math.floor(theta * (cpr / TWO_PI))
+    return float(c - mod * math.floor(c / mod))
+
+
+@njit(cache=True)
+def plant_read(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+    """Sensors: out[0] load 24-bit counter, out[1] motor 24-bit counter, out[2] ADC code."""
+    mod = params[P_COUNTER_MOD]
+    out[0] = _counter(state[S_THW], params[P_LOAD_CPR], mod)
+    out[1] = _counter(state[S_THM], params[P_MOTOR_CPR], mod)
+    half = params[P_ADC_HALF]
+    code = math.floor(state[S_I] * params[P_RSENSE] / params[P_ADC_LSB] + 0.5) + half
+    if code < 0.0:
+        code = 0.0
+    elif code > 2.0 * half - 1.0:
+        code = 2.0 * half - 1.0
+    out[2] = code
+
+
+@njit(cache=True)
+def load_counts_exact(state: np.ndarray, params: np.ndarray) -> float:
+    """Unquantised load position in counts (for experiments; not a sensor)."""
+    return float(state[S_THW] * params[P_LOAD_CPR] / TWO_PI)
+
+
+@njit(cache=True)
+def motor_counts_exact(state: np.ndarray, params: np.ndarray) -> float:
+    """Unquantised motor position in motor-encoder counts (load-equivalent on the ECP 220)."""
+    return float(state[S_THM] * params[P_MOTOR_CPR] / TWO_PI)
+
+
+# -- Python face ---------------------------------------------------------------------------
+
+
+def _texture(rng: np.random.Generator, bins: int, std: float) -> np.ndarray:
+    """Smooth periodic random relative texture on TAB_N points, zero mean, std ``std``."""
+    if std <= 0.0:
+        return np.zeros(TAB_N)
+    n_harm = max(1, bins // 2)
+    k = np.arange(3, 3 + n_harm)
+    amp = rng.standard_normal(n_harm) / k
+    ph = rng.uniform(0.0, TWO_PI, n_harm)
+    th = np.arange(TAB_N) * (TWO_PI / TAB_N)
+    tex = (amp[:, None] * np.cos(k[:, None] * th[None, :] + ph[:, None])).sum(axis=0)
+    s = float(tex.std())
+    return np.asarray(tex * (std / s) if s > 0 else tex)
+
+
+def build_params(preset: Preset, seed: int) -> np.ndarray:
+    """The kernel parameter array for ``preset`` with the run-to-run draws of ``seed``."""
+    rng = np.random.default_rng(seed)
+    p = np.zeros(N_PARAMS)
+    mo, amp, cv, en, belt = (
+        preset.motor,
+        preset.amplifier,
+        preset.converters,
+        preset.encoders,
+        preset.belt,
+    )
+    p[P_KT] = mo.kt_nm_per_a
+    p[P_KE] = mo.ke_v_s_per_rad
+    p[P_R] = mo.r_ohm
+    p[P_L] = mo.l_h
+    p[P_JM] = mo.jm_kgm2
+    p[P_JW] = preset.jw_kgm2
+    p[P_RM] = belt.rm_m
+    p[P_RW] = belt.rw_m
+    p[P_KB] = belt.kb_n_per_m
+    p[P_CB] = belt.cb_n_s_per_m
+    p[P_AV] = amp.gain_v_per_v
+    p[P_VSAT] = amp.vsat_v
+    dac_lsb = 2.0 * cv.dac_range_v / 2**cv.dac_bits
+    p[P_DAC_LSB] = dac_lsb
+    p[P_DAC_FS] = math.ceil(amp.vsat_v / (abs(amp.gain_v_per_v) * dac_lsb) - 1e-9)
+    p[P_DAC_HALF] = 2 ** (cv.dac_bits - 1)
+    p[P_ADC_LSB] = 2.0 * cv.adc_range_v / 2**cv.adc_bits
+    p[P_ADC_HALF] = 2 ** (cv.adc_bits - 1)
+    p[P_RSENSE] = cv.r_sense_ohm
+    p[P_LOAD_CPR] = en.load_counts_per_rev
+    p[P_MOTOR_CPR] = en.motor_counts_per_rev
+    p[P_COUNTER_MOD] = 2**en.counter_bits
+    # belt pre-tension loads the motor bearings: motor friction scales with it (seeded)
+    tension_rel = belt.pretension_std * float(rng.standard_normal())
+    mscale = max(0.2, 1.0 + belt.pretension_friction_gain * tension_rel)
+    mf = preset.motor_friction
+    p[P_M_TC] = mf.tc_nm * mscale
+    p[P_M_TS] = mf.ts_nm * mscale
+    p[P_M_WS] = mf.ws_rad_per_s
+    p[P_M_S0] = mf.sigma0_nm_per_rad
+    p[P_M_S1] = mf.sigma1_nm_s_per_rad
+    p[P_M_S2] = mf.sigma2_nm_s_per_rad
+    p[P_M_NEG] = mf.negative_scale
+    lf = preset.load_friction
+    p[P_W_TC] = lf.tc_nm
+    p[P_W_TS] = lf.ts_nm
+    p[P_W_WS] = lf.ws_rad_per_s
+    p[P_W_S0] = lf.sigma0_nm_per_rad
+    p[P_W_S1] = lf.sigma1_nm_s_per_rad
+    p[P_W_S2] = lf.sigma2_nm_s_per_rad
+    p[P_W_NEG] = lf.negative_scale
+    p[P_NOISE_STD] = lf.noise_std
+    noise_dt = min(1e-3, lf.noise_tau_s / 4.0)
+    p[P_NOISE_DT] = noise_dt
+    p[P_NOISE_RHO] = math.exp(-noise_dt / lf.noise_tau_s)
+    p[P_HMAX] = preset.integrator.max_step_s
+    p[P_TAB_N] = TAB_N
+    th = np.arange(TAB_N) * (TWO_PI / TAB_N)
+    prof = 1.0 + lf.a1 * np.cos(th - lf.phi1_rad) + lf.a2 * np.cos(2.0 * th - lf.phi2_rad)
+    tab = prof * (1.0 + _texture(rng, lf.texture_bins, lf.texture_std))
+    p[P_TAB0 : P_TAB0 + TAB_N] = tab
+    p[P_TAB0 + TAB_N] = tab[0]
+    return p
+
+
+def _lcg_seed(seed: int) -> float:
+    rng = np.random.default_rng([seed, 0x5EED])
+    return float(rng.integers(1, int(LCG_M) - 1))
+
+
+class Ecp220Plant:
+    """The plant in Python: ``advance(duration_s, effort)``, ``read()``, ``state``, ``reset``.
+
+    Deterministic per ``seed``: the seed draws the belt pre-tension (motor friction), the
+    load friction texture and the friction-noise sequence.
+    """
+
+    def __init__(self, preset_params: Preset | str, seed: int = 0, position_counts: float = 0.0):
+        self.preset = (
+            load_preset(preset_params) if isinstance(preset_params, str) else preset_params
+        )
+        self.seed = int(seed)
+        self.params = build_params(self.preset, self.seed)
+        self.state = np.zeros(N_STATE)
+        self._out = np.zeros(3)
+        self.reset(position_counts)
+
+    def reset(self, position_counts: float = 0.0, seed: int | None = None) -> None:
+        """At rest at load position ``position_counts`` (the middle of that count), t = 0.
+
+        The belt is unstretched and the bristles relaxed. A new ``seed`` redraws the
+        run-to-run variation; without one the same noise sequence restarts.
+        """
+        if not math.isfinite(position_counts):
+            raise ValueError(f"reset: position_counts must be finite (got {position_counts!r})")
+        if seed is not None:
+            self.seed = int(seed)
+            self.params = build_params(self.preset, self.seed)
+        s = self.state
+        s[:] = 0.0
+        n = self.preset.belt.rw_m / self.preset.belt.rm_m
+        thw = (position_counts + 0.5) * TWO_PI / self.params[P_LOAD_CPR]
+        s[S_THW] = thw
+        s[S_THM] = n * thw
+        s[S_RNG] = _lcg_seed(self.seed)
+
+    def advance(self, duration_s: float, effort: float) -> None:
+        if not (-1.0 <= effort <= 1.0):
+            raise ValueError(f"advance: effort {effort!r} outside [-1, 1]")
+        if not (duration_s >= 0.0 and math.isfinite(duration_s)):
+            raise ValueError(f"advance: duration_s must be finite and >= 0 (got {duration_s!r})")
+        plant_advance(self.state, self.params, float(duration_s), float(effort))
+
+    def read(self) -> tuple[int, int, int]:
+        """(load 24-bit counter, motor 24-bit counter, ADC code)."""
+        plant_read(self.state, self.params, self._out)
+        return int(self._out[0]), int(self._out[1]), int(self._out[2])
+
+    @property
+    def t_s(self) -> float:
+        return float(self.state[S_T])
+
+    def load_counts(self) -> float:
+        """Unquantised load position, counts."""
+        return float(self.state[S_THW] * self.params[P_LOAD_CPR] / TWO_PI)
+
+    def motor_counts(self) -> float:
+        """Unquantised motor position, motor-encoder counts (load-equivalent here)."""
+        return float(self.state[S_THM] * self.params[P_MOTOR_CPR] / TWO_PI)
+
+    def energy_j(self) -> float:
+        """Stored energy: kinetic + belt + bristles + winding (J)."""
+        s, p = self.state, self.params
+        stretch = p[P_RW] * s[S_THW] - p[P_RM] * s[S_THM]
+        return float(
+            0.5 * p[P_JM] * s[S_WM] ** 2
+            + 0.5 * p[P_JW] * s[S_WW] ** 2
+            + p[P_KB] * stretch**2
+            + 0.5 * p[P_M_S0] * s[S_ZM] ** 2
+            + 0.5 * p[P_W_S0] * s[S_ZW] ** 2
+            + 0.5 * p[P_L] * s[S_I] ** 2
+        )
+
+    def status(self) -> dict[str, float]:
+        s = self.state
+        return {
+            "t_s": float(s[S_T]),
+            "motor_rad": float(s[S_THM]),
+            "motor_rad_per_s": float(s[S_WM]),
+            "load_rad": float(s[S_THW]),
+            "load_rad_per_s": float(s[S_WW]),
+            "current_a": float(s[S_I]),
+            "motor_bristle_rad": float(s[S_ZM]),
+            "load_bristle_rad": float(s[S_ZW]),
+            "friction_noise": float(s[S_NOISE]),
+            "motor_volts": float(s[S_V]),
+        }

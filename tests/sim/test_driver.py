@@ -1,0 +1,151 @@
+"""SimDriver life cycle: nothing moves unless ACTIVE, safe_stop zeroes, counters unwrap."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from drivers.base import DriverError, DriverInactiveError, DriverState
+from drivers.registry import load
+from drivers.sim.driver import SimDriver
+from drivers.sim.plant import S_I, S_V
+
+
+class ManualClock:
+    def __init__(self) -> None:
+        self.t_ns = 0
+
+    def now_ns(self) -> int:
+        return self.t_ns
+
+
+def make(**params: object) -> tuple[SimDriver, ManualClock]:
+    clock = ManualClock()
+    cls = load("sim")
+    assert cls is SimDriver
+    drv = cls({"preset": "ecp220", "seed": 1, "clock": "virtual", **params}, clock)
+    assert isinstance(drv, SimDriver)
+    return drv, clock
+
+
+def test_capabilities() -> None:
+    assert SimDriver.has_motor_encoder and SimDriver.has_current_sense
+
+
+def test_bad_params_rejected() -> None:
+    with pytest.raises(ValueError, match="clock"):
+        make(clock="wall")
+    with pytest.raises(ValueError, match="extra"):
+        make(colour="red")
+    with pytest.raises(FileNotFoundError, match="nonexistent"):
+        make(preset="nonexistent")
+
+
+def test_nothing_moves_unless_active() -> None:
+    drv, clock = make()
+    with pytest.raises(DriverError):
+        drv.read()
+    drv.configure()
+    with pytest.raises(DriverInactiveError):
+        drv.write_effort(1.0)
+    clock.t_ns += 200_000_000
+    r = drv.read()
+    assert (r.load_counts, r.motor_counts) == (0, 0)
+    assert r.current_a == 0.0
+    drv.activate()
+    assert drv.effort == 0.0
+    clock.t_ns += 100_000_000
+    assert drv.read().load_counts == 0
+
+
+def test_pulse_moves_and_safe_stop_zeroes() -> None:
+    drv, clock = make()
+    drv.configure()
+    drv.activate()
+    drv.write_effort(1.0)
+    clock.t_ns += 5_000_000
+    r = drv.read()
+    assert r.current_a > 1.0
+    assert drv.plant.state[S_V] == 10.0
+    drv.safe_stop()
+    assert drv.effort == 0.0
+    clock.t_ns += 300_000_000
+    r = drv.read()
+    assert r.load_counts > 20
+    assert abs(r.current_a) < 0.01
+    assert drv.plant.state[S_V] == 0.0
+    # motor and load agree at rest to within the belt wind-up
+    assert abs(r.motor_counts - r.load_counts) < 20
+    drv.deactivate()
+    assert drv.state is DriverState.INACTIVE
+    with pytest.raises(DriverInactiveError):
+        drv.write_effort(0.5)
+    drv.close()
+    assert drv.state is DriverState.CLOSED
+
+
+def test_deactivate_zeroes_effort() -> None:
+    drv, clock = make()
+    drv.configure()
+    drv.activate()
+    drv.write_effort(-0.5)
+    clock.t_ns += 1_000_000
+    drv.deactivate()
+    assert drv.effort == 0.0
+    clock.t_ns += 100_000_000
+    drv.read()
+    assert abs(drv.plant.state[S_I]) < 1e-3
+
+
+def test_bad_effort_changes_nothing() -> None:
+    drv, _clock = make()
+    drv.configure()
+    drv.activate()
+    drv.write_effort(0.25)
+    for bad in (1.5, -2.0, math.nan):
+        with pytest.raises(ValueError):
+            drv.write_effort(bad)
+        assert drv.effort == 0.25
+    drv.close()
+
+
+def test_negative_positions_unwrap() -> None:
+    drv, clock = make(initial_load_counts=-5)
+    drv.configure()
+    assert drv.read().load_counts == -5
+    drv.activate()
+    drv.write_effort(-1.0)
+    clock.t_ns += 30_000_000
+    drv.write_effort(0.0)
+    clock.t_ns += 400_000_000
+    r = drv.read()
+    assert r.load_counts < -100
+    assert abs(r.motor_counts - r.load_counts) < 20
+
+
+def test_compiled_plant_shares_state() -> None:
+    drv, _clock = make()
+    adv, rd, state, params = drv.compiled_plant()
+    assert state is drv.plant.state
+    assert params is drv.plant.params
+    import numpy as np
+
+    out = np.zeros(3)
+    adv(state, params, 0.02, 1.0)
+    adv(state, params, 0.3, 0.0)
+    rd(state, params, out)
+    assert out[0] > 20
+
+
+def test_clock_backwards_faults_and_zeroes() -> None:
+    drv, clock = make()
+    clock.t_ns = 1_000_000
+    drv.configure()
+    drv.activate()
+    drv.write_effort(1.0)
+    clock.t_ns = 0
+    with pytest.raises(DriverError, match="backwards"):
+        drv.read()
+    assert drv.state is DriverState.FAULT
+    assert drv.effort == 0.0
