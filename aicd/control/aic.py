@@ -1,0 +1,136 @@
+"""The AIC impulse controller (chapter 4.6): an :class:`AICMap` plus its learning loop.
+
+Per positioning pulse (errors in counts, pulses in signed µs):
+
+1. ``next_pulse(e_i)``: ``p = map.lookup(e_i)`` (log-log by default; clamped to the
+   stability envelope when ``stability_b > 0``; ``0`` for ``e_i = 0``).
+2. The engine applies ``sgn(p)·Vsat`` for ``|p|`` µs and waits for the settle.
+3. ``observe(e_i, p_us, e_f)``: if ``lam > 0`` and ``e_i ≠ 0``,
+   ``map.update(e_i, e_f, lam, distribution, guard=update_guard)``: ``Υ = µ(e_i)·e_f``
+   spread by the distribution (enhanced split by default). ``p_us`` is recorded; the
+   update locates the points by ``e_i`` as the source does (eq. 55).
+
+``update_guard`` (default ``"limit"``) says what an update that would make the map
+non-monotone does: ``"limit"`` applies half of the largest step that keeps it
+monotone, ``"skip"`` drops it, ``"raise"`` raises :class:`MapUpdateError` out of
+``observe``. Limited and skipped updates are counted in ``status()``.
+
+Cold start: the map is built from open-loop training (``training_pulses()``, default
+``±100, ±1000, ±1e4, ±1e5, ±1e6`` µs) with :meth:`train`; until then
+``needs_training()`` is true and ``next_pulse`` raises ``RuntimeError``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from aicd.control.aicmap import GUARDS, AICMap
+from aicd.control.config import DEFAULT_D_GRID, DEFAULT_TRAINING_PULSES_US
+from aicd.control.distribution import check_distribution
+from aicd.control.interpolation import as_finite_vector, check_finite, check_mode
+from aicd.control.sensitivity import check_alpha
+
+
+class AICController:
+    """Adaptive Impulse Control (an :class:`~aicd.control.base.ImpulseController`)."""
+
+    name = "aic"
+
+    def __init__(
+        self,
+        aic_map: AICMap | None = None,
+        *,
+        lam: float = 0.1,
+        distribution: str = "enhanced",
+        interp: str = "loglog",
+        alpha: float = 1.0,
+        stability_b: float = 0.0,
+        update_guard: str = "limit",
+        d_grid: Sequence[float] = DEFAULT_D_GRID,
+        training_pulses_us: Sequence[float] = DEFAULT_TRAINING_PULSES_US,
+    ) -> None:
+        lv = check_finite("lam", lam)
+        if not (0.0 <= lv <= 1.0):
+            raise ValueError(f"lam must be in [0, 1], got {lam!r}")
+        if update_guard not in GUARDS:
+            raise ValueError(
+                f"update_guard must be one of {', '.join(GUARDS)}; got {update_guard!r}"
+            )
+        if aic_map is not None and not isinstance(aic_map, AICMap):
+            raise TypeError(f"aic_map must be an AICMap, got {type(aic_map).__name__}")
+        self.lam = lv
+        self.distribution = check_distribution(distribution)
+        self.interp = check_mode(interp)
+        self.alpha = check_alpha(alpha)
+        self.stability_b = check_finite("stability_b", stability_b)
+        if self.stability_b < 0.0:
+            raise ValueError(f"stability_b must be >= 0 (0 = off), got {stability_b!r}")
+        self.update_guard = update_guard
+        grid = as_finite_vector("d_grid", d_grid)
+        if (np.diff(grid) <= 0).any():
+            raise ValueError("d_grid must be strictly increasing")
+        self.d_grid = tuple(float(v) for v in grid)
+        pulses = as_finite_vector("training_pulses_us", training_pulses_us)
+        if (pulses == 0.0).any():
+            raise ValueError("training_pulses_us must be nonzero")
+        self._training = tuple(float(v) for v in pulses)
+        self.map = aic_map
+        self.last: dict[str, float] = {}
+        self.pulses = 0
+
+    def needs_training(self) -> bool:
+        return self.map is None
+
+    def training_pulses(self) -> list[float]:
+        """The open-loop pulses [µs] to apply, in order, for a cold start."""
+        return list(self._training)
+
+    def train(self, pulses: Sequence[float], displacements: Sequence[float]) -> AICMap:
+        """Build the map from training results (``AICMap.from_training`` on ``d_grid``)."""
+        self.map = AICMap.from_training(
+            pulses,
+            displacements,
+            self.d_grid,
+            self.interp,
+            alpha=self.alpha,
+            stability_b=self.stability_b,
+        )
+        return self.map
+
+    def _need_map(self) -> AICMap:
+        if self.map is None:
+            raise RuntimeError("AIC has no map: train it (training_pulses/train) or load one")
+        return self.map
+
+    def next_pulse(self, e_i: float) -> float:
+        p = self._need_map().lookup(e_i)
+        self.last = {"e_i": float(e_i), "p_us": p}
+        return p
+
+    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
+        m = self._need_map()
+        ei = check_finite("e_i", e_i)
+        pv = check_finite("p_us", p_us)
+        ef = check_finite("e_f", e_f)
+        if self.lam > 0.0 and ei != 0.0:
+            m.update(ei, ef, self.lam, self.distribution, guard=self.update_guard)
+        self.pulses += 1
+        self.last = {"e_i": ei, "p_us": pv, "e_f": ef}
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "lam": self.lam,
+            "distribution": self.distribution,
+            "interp": self.interp,
+            "alpha": self.alpha,
+            "stability_b": self.stability_b,
+            "update_guard": self.update_guard,
+            "training_pulses_us": list(self._training),
+            "pulses": self.pulses,
+            "last": dict(self.last),
+            "map": None if self.map is None else self.map.status(),
+        }

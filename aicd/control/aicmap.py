@@ -1,0 +1,378 @@
+"""The AIC control map: log-spaced displacements → learned pulses (chapter 4).
+
+Units: displacements and errors in counts, pulses in signed µs, ``µ`` in µs/count,
+``A`` in µs/sqrt(count), ``B`` in counts/µs².
+
+Table: ``d`` strictly increasing and finite, ``p`` the same length, finite and strictly
+increasing along ``d`` (a monotone map, so ``sgn(p_j) = sgn(d_j)``), ``p = 0`` at
+``d = 0``. The point (0, 0) always belongs to the table: when ``d`` has no 0 it is added
+as a *virtual* point (used by lookups, never shown in ``d``/``p`` nor persisted).
+It is pinned: no update moves it (no pulse, no motion).
+
+``lookup(e)``: ``p = interpolate(d, p, e, interp)`` (:mod:`aicd.control.interpolation`);
+``lookup(0) = 0``. Stability clamp (eq. 27, 116–117; ``B = 0`` = off): with ``B > 0``,
+``|p| ← min(|p|, 2·sqrt(|e|/B))`` and ``sgn(p) ← sgn(e)``.
+
+``update(e_i, e_f, lam, distribution)``, once per delivered pulse:
+
+1. ``A_k = (1-α)A_{k-1} + α·mean(|p_j|/sqrt|d_j|)`` and ``µ = µ(e_i)``
+   (:mod:`aicd.control.sensitivity`); ``Υ = µ·e_f`` (eq. 31).
+2. ``Δp`` from ``λΥ`` by the distribution (:mod:`aicd.control.distribution`).
+3. Guard: the new table must stay strictly monotone. If ``p + Δp`` would not, the
+   ``guard`` decides: ``"raise"`` (default; ``MapUpdateError``, nothing changes),
+   ``"skip"`` (nothing changes, counted), ``"limit"`` (apply ``s·Δp`` with ``s`` half
+   the scale at which two points would meet; counted, ``s`` reported).
+4. With ``B > 0`` every ``p_j`` is then clamped to the envelope at ``d_j`` (eq. 116;
+   the minimum of two increasing sequences, so the table stays monotone).
+
+A failed call (bad argument, or ``guard="raise"`` refusing) changes no state.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from aicd.control.config import DEFAULT_D_GRID
+from aicd.control.distribution import check_distribution, monotone_limit, update_vector
+from aicd.control.interpolation import (
+    as_finite_vector,
+    check_finite,
+    check_mode,
+    interpolate,
+    pchip_slopes,
+    validate_table,
+)
+from aicd.control.sensitivity import SqrtSensitivity, mu_of, sqrt_fit
+
+Array = npt.NDArray[np.float64]
+MAP_FORMAT = "aicd.aicmap"
+MAP_VERSION = 1
+GUARDS: tuple[str, ...] = ("raise", "skip", "limit")
+
+
+class MapUpdateError(ValueError):
+    """An update would make the map non-monotone (``guard="raise"``); nothing changed."""
+
+
+def stability_b(
+    tau_a_max_nm: float,
+    tau_f_min_nm: float,
+    inertia_kg_m2: float,
+    counts_per_rev: float = 16000.0,
+) -> float:
+    """Eq. 66/98: ``B = (τa,max/τf,min)·(τa,max − τf,min)/J``, returned in counts/µs².
+
+    ``B`` in rad/s² is converted with ``counts_per_rev/(2π)`` counts/rad and
+    ``1e-12`` s²/µs². Needs ``0 < τf,min < τa,max`` and ``J > 0``.
+    """
+    ta = check_finite("tau_a_max_nm", tau_a_max_nm)
+    tf = check_finite("tau_f_min_nm", tau_f_min_nm)
+    j = check_finite("inertia_kg_m2", inertia_kg_m2)
+    cpr = check_finite("counts_per_rev", counts_per_rev)
+    if not (0.0 < tf < ta):
+        raise ValueError(f"need 0 < tau_f_min_nm < tau_a_max_nm, got {tf!r} and {ta!r}")
+    if j <= 0.0 or cpr <= 0.0:
+        raise ValueError("inertia_kg_m2 and counts_per_rev must be > 0")
+    b_rad_s2 = (ta / tf) * (ta - tf) / j
+    return b_rad_s2 * cpr / (2.0 * math.pi) * 1e-12
+
+
+def envelope_us(e: float, b: float) -> float:
+    """Eq. 114: the largest stable pulse ``2·sqrt(|e|/B)`` [µs] for error ``e`` counts."""
+    return 2.0 * math.sqrt(abs(e) / b)
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """What one update did (plain values; the bracket is given by its displacements)."""
+
+    e_i: float
+    e_f: float
+    lam: float
+    distribution: str
+    a: float
+    mu_us_per_count: float
+    upsilon_us: float
+    p_gamma_us: float
+    d_left_counts: float
+    d_right_counts: float
+    xi: float
+    scale: float
+    outcome: str  # "applied" | "limited" | "skipped"
+    clamped: bool
+    delta_us: list[float] = field(default_factory=list)
+
+
+def _check_guard(guard: str) -> str:
+    if guard not in GUARDS:
+        raise ValueError(f"guard must be one of {', '.join(GUARDS)}; got {guard!r}")
+    return guard
+
+
+def _check_b(b: float) -> float:
+    v = check_finite("stability_b", b)
+    if v < 0.0:
+        raise ValueError(f"stability_b must be >= 0 counts/µs² (0 = off), got {b!r}")
+    return v
+
+
+class AICMap:
+    """Displacement→pulse map with lookup, sensitivity and update (module doc)."""
+
+    def __init__(
+        self,
+        d: Sequence[float] | Array,
+        p: Sequence[float] | Array,
+        interp: str = "loglog",
+        *,
+        alpha: float = 1.0,
+        stability_b: float = 0.0,
+        a: float | None = None,
+    ) -> None:
+        dv = as_finite_vector("d", d)
+        pv = as_finite_vector("p", p)
+        if dv.shape != pv.shape:
+            raise ValueError(f"d and p must have the same length, got {dv.size} and {pv.size}")
+        self._virtual_zero = not bool((dv == 0.0).any())
+        if self._virtual_zero:
+            k = int(np.searchsorted(dv, 0.0))
+            dv = np.insert(dv, k, 0.0)
+            pv = np.insert(pv, k, 0.0)
+        validate_table(dv, pv)
+        self.interp = check_mode(interp)
+        self.stability_b = _check_b(stability_b)
+        a0 = sqrt_fit(dv, pv) if a is None else check_finite("a", a)
+        self._sens = SqrtSensitivity(alpha, a0)
+        self._d = dv
+        self._p = pv
+        self._slopes = pchip_slopes(dv, pv)
+        self.counters = {"applied": 0, "limited": 0, "skipped": 0, "clamped": 0}
+        self.last_update: UpdateResult | None = None
+
+    # ----- views -------------------------------------------------------------------
+    def _visible(self, arr: Array) -> Array:
+        if self._virtual_zero:
+            return np.delete(arr, int(np.flatnonzero(self._d == 0.0)[0]))
+        return arr.copy()
+
+    @property
+    def d(self) -> Array:
+        """Displacements [counts] as given (copy; no virtual zero)."""
+        return self._visible(self._d)
+
+    @property
+    def p(self) -> Array:
+        """Pulses [µs] matching :attr:`d` (copy)."""
+        return self._visible(self._p)
+
+    @property
+    def alpha(self) -> float:
+        return self._sens.alpha
+
+    @property
+    def a(self) -> float:
+        """The sensitivity filter state ``A_k`` [µs/sqrt(count)]."""
+        return self._sens.a
+
+    # ----- lookup ------------------------------------------------------------------
+    def lookup_unclamped(self, e: float) -> float:
+        x = check_finite("e", e)
+        if x == 0.0:
+            return 0.0
+        return interpolate(self._d, self._p, x, self.interp, self._slopes)
+
+    def lookup(self, e: float) -> float:
+        """Pulse [µs] meant to move the axis by ``e`` counts (clamped if ``B > 0``)."""
+        p = self.lookup_unclamped(e)
+        if self.stability_b > 0.0 and e != 0.0:
+            p = math.copysign(min(abs(p), envelope_us(e, self.stability_b)), e)
+        return p
+
+    def sensitivity(self, e: float) -> float:
+        """µ(e) [µs/count] as the next update would use it (eq. 43–46)."""
+        x = check_finite("e", e)
+        return self._sens.mu(self._d, self._p, x)
+
+    # ----- update ------------------------------------------------------------------
+    def update(
+        self,
+        e_i: float,
+        e_f: float,
+        lam: float,
+        distribution: str = "enhanced",
+        *,
+        guard: str = "raise",
+    ) -> UpdateResult:
+        """Learn from one pulse: error before ``e_i`` and after ``e_f`` [counts]."""
+        ei = check_finite("e_i", e_i)
+        ef = check_finite("e_f", e_f)
+        lv = check_finite("lam", lam)
+        if not (0.0 <= lv <= 1.0):
+            raise ValueError(f"lam must be in [0, 1], got {lam!r}")
+        dist = check_distribution(distribution)
+        _check_guard(guard)
+        if ei == 0.0:
+            raise ValueError("e_i = 0: the pulse at d = 0 is pinned to 0, nothing to learn")
+        a_next = self._sens.peek(self._d, self._p)
+        mu = mu_of(a_next, ei)
+        upsilon = mu * ef
+        p_gamma = self.lookup_unclamped(ei)
+        delta, j, xi = update_vector(self._d, self._p, ei, lv * upsilon, p_gamma, dist, self.interp)
+        s_crit = monotone_limit(self._p, delta)
+        scale, outcome = 1.0, "applied"
+        if s_crit <= 1.0:
+            if guard == "raise":
+                raise MapUpdateError(
+                    f"update Δp = {np.round(self._visible(delta), 3).tolist()} µs at "
+                    f"e_i = {ei:g} would make the map non-monotone (points meet at "
+                    f"{s_crit:.3g} of the step); map unchanged"
+                )
+            scale, outcome = (0.0, "skipped") if guard == "skip" else (0.5 * s_crit, "limited")
+        new_p = self._p + scale * delta
+        clamped = False
+        if self.stability_b > 0.0:
+            env = 2.0 * np.sqrt(np.abs(self._d) / self.stability_b)
+            limited = np.sign(self._d) * np.minimum(np.abs(new_p), env)
+            clamped = bool(np.any(limited != new_p))
+            new_p = limited
+        # commit (nothing above changed state)
+        self._sens.advance(self._d, self._p)
+        self._p = new_p
+        self._slopes = pchip_slopes(self._d, self._p)
+        self.counters[outcome] += 1
+        self.counters["clamped"] += int(clamped)
+        result = UpdateResult(
+            e_i=ei,
+            e_f=ef,
+            lam=lv,
+            distribution=dist,
+            a=self.a,
+            mu_us_per_count=mu,
+            upsilon_us=upsilon,
+            p_gamma_us=p_gamma,
+            d_left_counts=float(self._d[j]),
+            d_right_counts=float(self._d[j + 1]),
+            xi=xi,
+            scale=scale,
+            outcome=outcome,
+            clamped=clamped,
+            delta_us=[float(v) for v in self._visible(scale * delta)],
+        )
+        self.last_update = result
+        return result
+
+    # ----- construction from training ----------------------------------------------
+    @classmethod
+    def from_training(
+        cls,
+        pulses: Sequence[float] | Array,
+        displacements: Sequence[float] | Array,
+        d_grid: Sequence[float] | Array = DEFAULT_D_GRID,
+        interp: str = "loglog",
+        **kwargs: Any,
+    ) -> AICMap:
+        """Initial map from open-loop training pulses (eq. 22–25).
+
+        The (displacement, pulse) pairs, plus the anchor (0, 0), are interpolated
+        **linearly** onto ``d_grid``; beyond the outermost pairs the end segments are
+        extrapolated linearly. Pairs that did not move (displacement 0) are dropped;
+        pulses of pairs with equal displacement are averaged. Refused: NaN/inf, a pair
+        that moved against its pulse's sign, training data that is not monotone
+        (a longer pulse moving less), and a grid side with no training pair on it.
+        """
+        pt = as_finite_vector("pulses", pulses)
+        dt = as_finite_vector("displacements", displacements)
+        if pt.shape != dt.shape:
+            raise ValueError(f"pulses and displacements must pair up, got {pt.size} and {dt.size}")
+        moved = dt != 0.0
+        wrong = np.flatnonzero(moved & (np.sign(pt) != np.sign(dt)))
+        if wrong.size:
+            i = int(wrong[0])
+            raise ValueError(
+                f"training pair {i}: pulse {pt[i]:g} µs moved {dt[i]:g} counts, "
+                "against the pulse's sign"
+            )
+        dd, inv = np.unique(dt[moved], return_inverse=True)
+        pp = np.bincount(inv, weights=pt[moved]) / np.bincount(inv)
+        k = int(np.searchsorted(dd, 0.0))
+        dd = np.insert(dd, k, 0.0)
+        pp = np.insert(pp, k, 0.0)
+        steps = np.diff(pp)
+        if (steps <= 0.0).any():
+            i = int(np.flatnonzero(steps <= 0.0)[0])
+            raise ValueError(
+                "training data is not monotone: displacement "
+                f"{dd[i]:g} came from pulse {pp[i]:g} µs but {dd[i + 1]:g} from {pp[i + 1]:g} µs"
+            )
+        grid = as_finite_vector("d_grid", d_grid)
+        if (grid < 0).any() and k == 0:
+            raise ValueError("d_grid has negative points but no training pair moved negative")
+        if (grid > 0).any() and k == dd.size - 1:
+            raise ValueError("d_grid has positive points but no training pair moved positive")
+        idx = np.clip(np.searchsorted(dd, grid, side="right") - 1, 0, dd.size - 2)
+        xi = (grid - dd[idx]) / (dd[idx + 1] - dd[idx])
+        p0 = pp[idx] + xi * (pp[idx + 1] - pp[idx])
+        return cls(grid, p0, interp, **kwargs)
+
+    # ----- persistence -------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, JSON/YAML-safe form (versioned) of everything the map knows."""
+        return {
+            "format": MAP_FORMAT,
+            "version": MAP_VERSION,
+            "d_counts": [float(v) for v in self.d],
+            "p_us": [float(v) for v in self.p],
+            "interp": self.interp,
+            "alpha": self.alpha,
+            "a": self.a,
+            "stability_b_counts_per_us2": self.stability_b,
+            "counters": dict(self.counters),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> AICMap:
+        if not isinstance(data, dict):
+            raise TypeError(f"a map dict is expected, got {type(data).__name__}")
+        keys = {
+            "format", "version", "d_counts", "p_us", "interp", "alpha", "a",
+            "stability_b_counts_per_us2", "counters",
+        }  # fmt: skip
+        unknown = sorted(set(data) - keys)
+        missing = sorted(keys - set(data) - {"counters"})
+        if unknown or missing:
+            raise ValueError(f"map dict: unknown keys {unknown}, missing keys {missing}")
+        if data["format"] != MAP_FORMAT or data["version"] != MAP_VERSION:
+            raise ValueError(
+                f"map dict: expected format {MAP_FORMAT!r} version {MAP_VERSION}, "
+                f"got {data['format']!r} version {data['version']!r}"
+            )
+        m = cls(
+            data["d_counts"],
+            data["p_us"],
+            data["interp"],
+            alpha=data["alpha"],
+            stability_b=data["stability_b_counts_per_us2"],
+            a=data["a"],
+        )
+        counters = data.get("counters", {})
+        if not isinstance(counters, dict) or set(counters) - set(m.counters):
+            raise ValueError(f"map dict: counters must have keys {sorted(m.counters)}")
+        for key, val in counters.items():
+            if isinstance(val, bool) or not isinstance(val, int) or val < 0:
+                raise ValueError(f"map dict: counters.{key} must be an int >= 0, got {val!r}")
+            m.counters[key] = val
+        return m
+
+    def status(self) -> dict[str, Any]:
+        st = self.to_dict()
+        st["last_update"] = None if self.last_update is None else asdict(self.last_update)
+        return st
+
+    def copy(self) -> AICMap:
+        return AICMap.from_dict(self.to_dict())

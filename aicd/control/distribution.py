@@ -1,0 +1,97 @@
+"""How the AIC update is spread over the map's points (chapter 4.5). Pure functions.
+
+Given the pro-forma update ``Υ = µ(e_i)·e_f`` [µs] and the learning rate ``λ ∈ [0, 1]``,
+each method returns the change ``Δp`` of every table point (table as in
+:mod:`aicd.control.interpolation`: the point ``d = 0`` is pinned, its share is dropped):
+
+``one-point``  (eq. 47–49) ``jγ = j + ξ_lin`` (index interpolated linearly over d),
+               ``Δp_round(jγ) = λΥ`` (round half up).
+``global``     (eq. 50–51) ``A_g = (p_γ + λΥ)/p_γ``, every ``p_j ← A_g·p_j``, with ``p_γ``
+               the lookup at ``e_i``. With λ = 1 this is eq. 50–51 exactly; the printed
+               eq. 51 (``p ← λ·A_g·p``) would shrink the whole map by λ at every update
+               for λ < 1, so λ throttles ``Υ`` here as it does in every other method.
+``simple``     (eq. 52–53) ``Δp_j = (1-ξ)λΥ``, ``Δp_{j+1} = ξλΥ``.
+``enhanced``   (eq. 61–62) ``Δp_j = (1-ξ)/(1-2ξ+2ξ²)·λΥ``,
+               ``Δp_{j+1} = ξ/(1-2ξ+2ξ²)·λΥ``.
+
+``j, ξ`` for ``simple`` and ``enhanced`` are the lookup's own bracket and fraction
+(:func:`aicd.control.interpolation.fraction`: the log fraction on log-log segments,
+the linear one otherwise).
+
+Pass-through (with λ = 1, is the lookup at ``e_i`` after the update ``p_γ + Υ``?):
+``enhanced`` satisfies ``(1-ξ)Δp_j + ξΔp_{j+1} = λΥ`` (eq. 54), which is exactly the
+pass-through condition of **linear** interpolation: it holds for every ξ with
+``interp="linear"``. It does **not** hold in general for ``loglog`` (the lookup is
+the weighted *geometric* mean ``|p_j|^(1-ξ)|p_{j+1}|^ξ``, so it misses by the AM–GM
+gap; exact only at ξ = 0), nor for ``pchip`` (the knot slopes change too) or
+``nearest`` (the nearest point only gets its share); all modes pass through at ξ = 0.
+On a segment that ends at the pinned zero, the zero's share is dropped, so the
+curve moves by ``ξ·Δp_{j+1}`` (or ``(1-ξ)·Δp_j``) only. ``global`` passes through for
+every interpolation mode (all four are homogeneous: scaling the table scales the
+lookup). tests/control/test_distribution.py checks each statement.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from aicd.control.interpolation import Interp, fraction
+
+Array = npt.NDArray[np.float64]
+Distribution = Literal["enhanced", "simple", "one-point", "global"]
+DISTRIBUTIONS: tuple[str, ...] = ("enhanced", "simple", "one-point", "global")
+
+
+def check_distribution(name: str) -> Distribution:
+    if name not in DISTRIBUTIONS:
+        raise ValueError(f"distribution must be one of {', '.join(DISTRIBUTIONS)}; got {name!r}")
+    return name  # type: ignore[return-value]
+
+
+def enhanced_weights(xi: float) -> tuple[float, float]:
+    """Eq. 61–62 weights ``((1-ξ)/D, ξ/D)`` with ``D = 1 - 2ξ + 2ξ²`` (> 0 for all ξ)."""
+    den = 1.0 - 2.0 * xi + 2.0 * xi * xi
+    return (1.0 - xi) / den, xi / den
+
+
+def update_vector(
+    d: Array,
+    p: Array,
+    e_i: float,
+    step_us: float,
+    p_gamma: float,
+    distribution: Distribution,
+    interp: Interp,
+) -> tuple[Array, int, float]:
+    """``(Δp, j, ξ)`` for a throttled update ``step_us = λΥ`` at error ``e_i``."""
+    delta = np.zeros_like(p)
+    j, xi = fraction(d, e_i, interp)
+    if distribution == "global":
+        if p_gamma == 0.0:
+            raise ValueError("global amplification needs a nonzero lookup p_γ at e_i")
+        delta[:] = (step_us / p_gamma) * p
+        return delta, j, xi
+    if distribution == "one-point":
+        jl, xil = fraction(d, e_i, "linear")
+        k = min(max(math.floor(jl + xil + 0.5), 0), d.size - 1)
+        delta[k] = step_us
+    else:
+        wl, wr = enhanced_weights(xi) if distribution == "enhanced" else (1.0 - xi, xi)
+        delta[j] = wl * step_us
+        delta[j + 1] = wr * step_us
+    delta[d == 0.0] = 0.0
+    return delta, j, xi
+
+
+def monotone_limit(p: Array, delta: Array) -> float:
+    """Largest ``s ≥ 0`` below which ``p + s·Δp`` stays strictly increasing (inf if none)."""
+    gap = np.diff(p)
+    closing = np.diff(delta)
+    shrinking = closing < 0.0
+    if not shrinking.any():
+        return math.inf
+    return float(np.min(gap[shrinking] / -closing[shrinking]))
