@@ -30,7 +30,12 @@ import numpy as np
 from aicd.control.aicmap import GUARDS, AICMap
 from aicd.control.config import DEFAULT_D_GRID, DEFAULT_TRAINING_PULSES_US
 from aicd.control.distribution import check_distribution
-from aicd.control.interpolation import as_finite_vector, check_finite, check_mode
+from aicd.control.interpolation import (
+    as_finite_vector,
+    check_choice,
+    check_finite,
+    check_mode,
+)
 from aicd.control.sensitivity import check_alpha
 
 
@@ -55,10 +60,7 @@ class AICController:
         lv = check_finite("lam", lam)
         if not (0.0 <= lv <= 1.0):
             raise ValueError(f"lam must be in [0, 1], got {lam!r}")
-        if update_guard not in GUARDS:
-            raise ValueError(
-                f"update_guard must be one of {', '.join(GUARDS)}; got {update_guard!r}"
-            )
+        check_choice("update_guard", update_guard, GUARDS)
         if aic_map is not None and not isinstance(aic_map, AICMap):
             raise TypeError(f"aic_map must be an AICMap, got {type(aic_map).__name__}")
         self.lam = lv

@@ -42,6 +42,7 @@ from aicd.control.config import DEFAULT_D_GRID
 from aicd.control.distribution import check_distribution, monotone_limit, update_vector
 from aicd.control.interpolation import (
     as_finite_vector,
+    check_choice,
     check_finite,
     check_mode,
     interpolate,
@@ -107,12 +108,6 @@ class UpdateResult:
     outcome: str  # "applied" | "limited" | "skipped"
     clamped: bool
     delta_us: list[float] = field(default_factory=list)
-
-
-def _check_guard(guard: str) -> str:
-    if guard not in GUARDS:
-        raise ValueError(f"guard must be one of {', '.join(GUARDS)}; got {guard!r}")
-    return guard
 
 
 def _check_b(b: float) -> float:
@@ -216,7 +211,7 @@ class AICMap:
         if not (0.0 <= lv <= 1.0):
             raise ValueError(f"lam must be in [0, 1], got {lam!r}")
         dist = check_distribution(distribution)
-        _check_guard(guard)
+        check_choice("guard", guard, GUARDS)
         if ei == 0.0:
             raise ValueError("e_i = 0: the pulse at d = 0 is pinned to 0, nothing to learn")
         a_next = self._sens.peek(self._d, self._p)

@@ -39,7 +39,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from aicd.control.interpolation import Interp, fraction
+from aicd.control.interpolation import Interp, check_choice, fraction
 
 Array = npt.NDArray[np.float64]
 Distribution = Literal["enhanced", "simple", "one-point", "global"]
@@ -47,9 +47,7 @@ DISTRIBUTIONS: tuple[str, ...] = ("enhanced", "simple", "one-point", "global")
 
 
 def check_distribution(name: str) -> Distribution:
-    if name not in DISTRIBUTIONS:
-        raise ValueError(f"distribution must be one of {', '.join(DISTRIBUTIONS)}; got {name!r}")
-    return name  # type: ignore[return-value]
+    return check_choice("distribution", name, DISTRIBUTIONS)  # type: ignore[return-value]
 
 
 def enhanced_weights(xi: float) -> tuple[float, float]:

@@ -42,10 +42,15 @@ Interp = Literal["loglog", "linear", "nearest", "pchip"]
 INTERP_MODES: tuple[str, ...] = ("loglog", "linear", "nearest", "pchip")
 
 
+def check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``choices``, else a ``ValueError`` listing them."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    return value
+
+
 def check_mode(interp: str) -> Interp:
-    if interp not in INTERP_MODES:
-        raise ValueError(f"interp must be one of {', '.join(INTERP_MODES)}; got {interp!r}")
-    return interp  # type: ignore[return-value]
+    return check_choice("interp", interp, INTERP_MODES)  # type: ignore[return-value]
 
 
 def as_finite_vector(name: str, values: object) -> Array:

@@ -123,10 +123,8 @@ class _YTBase:
         }
 
 
-class OutputSTR(_YTBase):
-    """Self-tuning regulator referred to output error (eq. 137–144)."""
-
-    name = "yt-output"
+class _STR(_YTBase):
+    """Scalar recursive least squares ``y = θ·x`` shared by the two STRs."""
 
     def __init__(
         self,
@@ -138,24 +136,27 @@ class OutputSTR(_YTBase):
     ) -> None:
         super().__init__(b0, kc)
         self.lambda1, self.lambda2, self.f_inv0 = _lambdas(lambda1, lambda2, f_inv0)
-        self._b = self.b0
+        self.theta = self._theta_of_b(self.b0)
         self.f_inv = self.f_inv0
         self.eps = 0.0
 
-    @property
-    def b(self) -> float:
-        return self._b
+    def _theta_of_b(self, b: float) -> float:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _pair(self, u: float, delta: float) -> tuple[float, float]:  # pragma: no cover
+        raise NotImplementedError
 
     def _learn(self, e_i: float, u: float, delta: float) -> None:
-        if u == 0.0:
+        x, y = self._pair(u, delta)
+        if x == 0.0:
             self.skipped += 1
             return
-        eps = delta - self._b * u
-        f_inv = self.lambda1 * self.f_inv + self.lambda2 * u * u
-        b_new = self._b + u * eps / f_inv
+        eps = y - self.theta * x
+        f_inv = self.lambda1 * self.f_inv + self.lambda2 * x * x
+        theta = self.theta + x * eps / f_inv
         self.eps, self.f_inv = eps, f_inv
-        if b_new > 0.0 and math.isfinite(b_new):
-            self._b = b_new
+        if theta > 0.0 and math.isfinite(theta):
+            self.theta = theta
         else:
             self.rejected += 1
 
@@ -165,49 +166,39 @@ class OutputSTR(_YTBase):
         return st
 
 
-class InputSTR(_YTBase):
+class OutputSTR(_STR):
+    """Self-tuning regulator referred to output error, estimating ``b`` (eq. 137–144)."""
+
+    name = "yt-output"
+
+    def _theta_of_b(self, b: float) -> float:
+        return b
+
+    def _pair(self, u: float, delta: float) -> tuple[float, float]:
+        return u, delta  # δ = b·u
+
+    @property
+    def b(self) -> float:
+        return self.theta
+
+
+class InputSTR(_STR):
     """Self-tuning regulator referred to input error, estimating ``a = 1/b`` (eq. 145–148)."""
 
     name = "yt-input"
 
-    def __init__(
-        self,
-        b0: float = 1e-7,
-        kc: float = 1.0,
-        lambda1: float = 0.95,
-        lambda2: float = 1.0,
-        f_inv0: float = 0.0,
-    ) -> None:
-        super().__init__(b0, kc)
-        self.lambda1, self.lambda2, self.f_inv0 = _lambdas(lambda1, lambda2, f_inv0)
-        self.a = 1.0 / self.b0
-        self.f_inv = self.f_inv0
-        self.eps = 0.0
+    def _theta_of_b(self, b: float) -> float:
+        return 1.0 / b
+
+    def _pair(self, u: float, delta: float) -> tuple[float, float]:
+        return delta, u  # u = a·δ
 
     @property
     def b(self) -> float:
-        return 1.0 / self.a
+        return 1.0 / self.theta
 
     def _u(self, e_i: float) -> float:
-        return self.kc * self.a * e_i
-
-    def _learn(self, e_i: float, u: float, delta: float) -> None:
-        if delta == 0.0:
-            self.skipped += 1
-            return
-        eps = u - self.a * delta
-        f_inv = self.lambda1 * self.f_inv + self.lambda2 * delta * delta
-        a_new = self.a + delta * eps / f_inv
-        self.eps, self.f_inv = eps, f_inv
-        if a_new > 0.0 and math.isfinite(a_new):
-            self.a = a_new
-        else:
-            self.rejected += 1
-
-    def status(self) -> dict[str, Any]:
-        st = super().status()
-        st.update(lambda1=self.lambda1, lambda2=self.lambda2, f_inv=self.f_inv, eps=self.eps)
-        return st
+        return self.kc * self.theta * e_i
 
 
 class MRAC(_YTBase):
