@@ -92,4 +92,5 @@ def monotone_limit(p: Array, delta: Array) -> float:
     shrinking = closing < 0.0
     if not shrinking.any():
         return math.inf
-    return float(np.min(gap[shrinking] / -closing[shrinking]))
+    with np.errstate(over="ignore"):  # a vanishing step: s = inf, as it should be
+        return float(np.min(gap[shrinking] / -closing[shrinking]))

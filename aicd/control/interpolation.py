@@ -177,6 +177,8 @@ def interpolate(d: Array, p: Array, x: float, interp: Interp, slopes: Array | No
     if interp == "pchip":
         m = pchip_slopes(d, p) if slopes is None else slopes
         return _pchip_eval(d, p, m, j, x)
+    if xi == 0.0 or xi == 1.0:  # at a knot: the stored value, exactly
+        return float(p[j] if xi == 0.0 else p[j + 1])
     if interp == "loglog" and _log_segment(d, j) and x != 0.0 and (x > 0) == (d[j] > 0):
         lp = (1.0 - xi) * math.log(abs(p[j])) + xi * math.log(abs(p[j + 1]))
         return math.copysign(math.exp(lp), d[j])
