@@ -1,0 +1,50 @@
+# The ISA hardware path without the hardware: the real ecp220-isa driver (PC7166 encoders +
+# CIO-DAS08/JR-AO DAC/ADC) on the `emulated` port-I/O backend. Register-level emulators of the
+# LS7166 board and the DAS08/JR-AO sit at the configured base addresses, coupled to the
+# simulated ECP 220 plant (DAC -> amplifier -> plant -> quadrature A/B -> LS7166 counters).
+#   aicd check --config config/ecp220-isa-emulated.yaml
+#   aicd probe --config config/ecp220-isa-emulated.yaml
+driver:
+  name: ecp220-isa
+  params:
+    portio:
+      backend: emulated
+      io_cycle_ns: 1000        # emulated ISA I/O cycle per port access
+    encoder:
+      base: 0x300
+      layout: hal_tiro         # UNCONFIRMED board map; the emulator follows it
+      load_channel: 0
+      motor_channel: 1
+      quadrature: 4
+      max_counts_per_sample: 4000
+      sample_period_us: 100
+    daq:
+      base: 0x310
+      dac_channel: 0
+      dac_justification: right # UNCONFIRMED; the emulator follows it
+      dac_update: individual
+      amp_gain_v_per_v: -5.08
+      amp_clamp_v: 10.0
+      adc_channel: 0
+      current_sense_ohms: 0.245
+    emulator:
+      plant:
+        plant: ecp220          # drivers.sim.plant.Ecp220Plant; `simple` = a small stand-in
+        preset: ecp220
+        seed: 1
+      adc_conversion_us: 10
+
+engine:
+  sample_rate_hz: 10000
+  settle_samples: 200
+  settle_timeout_s: 2.0
+  max_pulse_us: 2000000
+  watchdog_ms: 100
+
+controller:
+  method: aic
+  n_max: 50
+
+daemon:
+  socket_path: /run/aicd/aicd.sock
+  state_dir: /var/lib/aicd

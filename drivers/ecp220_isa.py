@@ -1,0 +1,109 @@
+"""The ECP 220 axis on ISA cards: encoders from a PC7166, effort and current from a DAS08/JR-AO.
+
+One port-I/O backend is shared by both cards (their ranges are claimed on it, so overlapping
+base addresses are refused). Per read: latch and read the load and motor channels
+(drivers/pc7166.py), then, if ``daq.read_current``, one current-sense conversion
+(drivers/das08.py). Per write: one DAC code (two port writes, plus a port-3 read in
+simultaneous-update mode). ``safe_stop`` writes the DAC zero code in any state once the DAQ
+card is open; configure writes it first of all, before the encoder card is touched.
+
+With ``portio.backend: emulated`` the driver builds the register emulators (LS7166 board and
+DAS08/JR-AO) at the configured bases, with the driver's own (UNCONFIRMED) board map, DAC
+justification and update mode, coupled to the ``emulator.plant`` axis: DAC -> amplifier
+(gain, clamp) -> effort -> plant -> load/motor positions -> quadrature A/B -> LS7166 counters,
+and plant current -> sense voltage -> ADC.
+
+Life cycle: configure = claim ranges, DAC to zero, encoder init + self-check (inputs may be
+read); activate = DAC to zero, writes allowed; deactivate = zero; close = zero, release.
+See the pc7166 and das08 modules for every UNCONFIRMED option and its default.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from drivers.base import DriverError, DriverParams, Reading
+from drivers.das08 import DAS08Card, DAS08CardParams, emulate_das08
+from drivers.emulators.isa import EmulatorParams, attach_pc7166
+from drivers.emulators.source import AxisSource, make_source
+from drivers.pc7166 import PC7166Card, PC7166CardParams
+from drivers.portio import EmulatedPortIO, PortIOCard, PortIODriver, PortIOParams
+
+NAN = float("nan")
+
+
+class ECP220ISAParams(DriverParams):
+    portio: PortIOParams = Field(default_factory=PortIOParams)
+    encoder: PC7166CardParams = Field(default_factory=PC7166CardParams)
+    daq: DAS08CardParams = Field(default_factory=DAS08CardParams)
+    emulator: EmulatorParams | None = Field(None, description="only with backend emulated")
+
+    @model_validator(mode="after")
+    def _check(self) -> ECP220ISAParams:
+        if self.emulator is not None and self.portio.backend != "emulated":
+            raise ValueError("emulator: only with portio.backend: emulated")
+        if self.encoder.motor_channel is None:
+            raise ValueError("encoder.motor_channel: the ECP 220 has a motor encoder; set 0..3")
+        e0, e1 = self.encoder.base, self.encoder.base + self.encoder.span - 1
+        d0, d1 = self.daq.base, self.daq.base + 7
+        if e0 <= d1 and d0 <= e1:
+            raise ValueError(f"encoder ports 0x{e0:x}-0x{e1:x} overlap daq ports 0x{d0:x}-0x{d1:x}")
+        return self
+
+
+class ECP220ISADriver(PortIODriver):
+    name = "ecp220-isa"
+    params_model = ECP220ISAParams
+    has_motor_encoder = True
+    has_current_sense = True
+
+    encoder: PC7166Card | None = None
+    daq: DAS08Card | None = None
+    source: AxisSource | None = None
+
+    def _map_emulators(self, io: EmulatedPortIO) -> None:
+        p: ECP220ISAParams = self.params  # type: ignore[assignment]
+        emu = p.emulator or EmulatorParams()
+        self.source = src = make_source(emu.plant)
+        enc = p.encoder
+        self.emulators["das08"] = emulate_das08(io, p.daq, src, emu)
+        self.emulators["pc7166"] = attach_pc7166(
+            io, enc.base, enc.offsets, src, enc.load_channel, enc.motor_channel
+        )
+
+    def _cards(self) -> list[PortIOCard]:
+        return [c for c in (self.encoder, self.daq) if c is not None]
+
+    def _on_configure(self) -> None:
+        p: ECP220ISAParams = self.params  # type: ignore[assignment]
+        io = self._open_io()
+        daq = DAS08Card(io, p.daq, owner="ecp220-isa das08")
+        daq.open()  # DAC at zero first
+        self.daq = daq
+        if p.daq.read_current:
+            daq.read_current_a()  # the ADC must answer
+        enc = PC7166Card(io, p.encoder, owner="ecp220-isa pc7166")
+        enc.open(self.clock.now_ns())
+        self.encoder = enc
+
+    def _on_activate(self) -> None:
+        assert self.daq is not None
+        self.daq.zero()
+
+    def _zero_output(self) -> None:
+        daq = getattr(self, "daq", None)
+        if daq is not None:
+            daq.zero()
+
+    def _read(self) -> Reading:
+        enc, daq = self.encoder, self.daq
+        if enc is None or daq is None:
+            raise DriverError("ecp220-isa: not open")
+        load, motor = enc.read(self.clock.now_ns())
+        cur = daq.read_current_a() if daq.p.read_current else NAN
+        return Reading(load, motor if motor is not None else 0, cur)
+
+    def _write(self, effort: float) -> None:
+        if self.daq is None:
+            raise DriverError("ecp220-isa: not open")
+        self.daq.write_effort(effort)

@@ -1,0 +1,153 @@
+"""das08 driver against the DAS08/JR-AO register emulator, under the emulated port-I/O."""
+
+from __future__ import annotations
+
+import pytest
+
+from drivers.base import DriverFault, DriverInactiveError, DriverState
+from drivers.das08 import DAS08Driver, DAS08Params, dac_bytes, emulate_das08
+from drivers.emulators.das08 import dac_code_from_bytes
+from drivers.emulators.isa import EmulatorParams
+from drivers.emulators.source import ScriptedSource
+from drivers.portio import EmulatedPortIO
+
+
+class CurrentSource(ScriptedSource):
+    def __init__(self, amps: float) -> None:
+        super().__init__(lambda t: (0.0, 0.0))
+        self.amps = amps
+
+    def sample(self, t_ns):
+        s = super().sample(t_ns)
+        return s._replace(current_a=self.amps)
+
+
+def rig(vclock, amps=0.0, emu=None, **params):
+    p = DAS08Params.model_validate({"portio": {"backend": "emulated"}, **params})
+    io = EmulatedPortIO(vclock)
+    src = CurrentSource(amps)
+    board = emulate_das08(io, p, src, emu or EmulatorParams())
+    return DAS08Driver(p, vclock, portio=io), board, src
+
+
+@pytest.mark.parametrize("just", ["right", "left"])
+def test_dac_byte_layouts_round_trip(just):
+    for code in (0, 1, 0x7FF, 0x800, 0xABC, 0xFFF):
+        assert dac_code_from_bytes(*dac_bytes(code, just), just) == code
+    assert dac_bytes(0xABC, "right") == (0xBC, 0x0A)
+    assert dac_bytes(0xABC, "left") == (0xC0, 0xAB)
+
+
+def test_effort_maps_through_the_inverting_amplifier_to_vsat(vclock):
+    drv, board, src = rig(vclock)
+    drv.configure()
+    assert board.dac_codes[0] == 2048
+    drv.activate()
+    drv.write_effort(1.0)
+    assert board.dac_volts(0) == pytest.approx(-10 / 5.08, abs=0.003)
+    assert src.effort == pytest.approx(1.0, abs=0.002)  # +10 V at the motor
+    drv.write_effort(-0.5)
+    assert src.effort == pytest.approx(-0.5, abs=0.002)
+
+
+@pytest.mark.parametrize("just", ["right", "left"])
+@pytest.mark.parametrize("update", ["individual", "simultaneous"])
+def test_emulator_follows_the_configured_justification_and_update(vclock, just, update):
+    drv, board, _src = rig(vclock, dac_justification=just, dac_update=update)
+    drv.configure()
+    drv.activate()
+    drv.write_effort(0.25)
+    assert board.dac_codes[0] == drv.card.code_for(0.25) != 2048
+
+
+def test_mismatched_justification_shows_up_as_a_wrong_output(vclock):
+    p = DAS08Params.model_validate({"portio": {"backend": "emulated"}})
+    io = EmulatedPortIO(vclock)
+    emulate_das08(
+        io, p.model_copy(update={"dac_justification": "left"}), CurrentSource(0), EmulatorParams()
+    )
+    drv = DAS08Driver(p, vclock, portio=io)
+    drv.configure()
+    board = io.devices()["das08"]
+    assert board.dac_codes[0] != 2048  # why the option exists: wrong alignment = wrong volts
+
+
+def test_current_sense_reads_through_the_adc(vclock):
+    drv, board, _src = rig(vclock, amps=2.0)
+    drv.configure()
+    r = drv.read()
+    assert r.current_a == pytest.approx(2.0, abs=10 / 4096 / 0.245)
+    assert drv.card.last_polls >= 5  # busy for the 10 us conversion at 1 us per poll
+    assert board.conversions == 2  # configure checks the ADC answers, then one read
+
+
+def test_stuck_adc_faults_with_the_dac_at_mid_scale(vclock):
+    drv, board, _src = rig(vclock, amps=1.0)
+    drv.configure()
+    drv.activate()
+    drv.write_effort(0.8)
+    assert board.dac_codes[0] != 2048
+    board.stuck = True
+    with pytest.raises(DriverFault, match="stuck ADC"):
+        drv.read()
+    assert drv.state is DriverState.FAULT
+    assert board.dac_codes[0] == 2048 and board.dac_volts(0) == 0.0
+    with pytest.raises(DriverInactiveError):
+        drv.write_effort(0.5)
+    drv.close()
+    assert board.dac_codes[0] == 2048
+
+
+def test_stuck_adc_at_configure_is_refused(vclock):
+    drv, board, _src = rig(vclock, emu=EmulatorParams(adc_stuck=True))
+    board.stuck = True
+    with pytest.raises(Exception, match="stuck ADC or no card"):
+        drv.configure()
+    assert board.dac_codes[0] == 2048
+
+
+def test_every_exit_path_zeroes_the_dac(vclock):
+    drv, board, _src = rig(vclock)
+    drv.configure()
+    drv.activate()
+    drv.write_effort(-1.0)
+    drv.deactivate()
+    assert board.dac_codes[0] == 2048
+    drv.activate()
+    drv.write_effort(1.0)
+    drv.safe_stop()
+    assert board.dac_codes[0] == 2048
+    drv.write_effort(1.0)
+    drv.close()
+    assert board.dac_codes[0] == 2048
+
+
+def test_power_on_code_is_replaced_by_zero_at_configure(vclock):
+    drv, board, _src = rig(vclock, emu=EmulatorParams(dac_power_on_code=0))
+    assert board.dac_codes[0] == 0  # -5 V at the DAC before the driver opens the card
+    drv.configure()
+    assert board.dac_codes[0] == 2048
+
+
+def test_safe_stop_on_a_half_built_driver_never_raises(vclock):
+    drv = DAS08Driver.__new__(DAS08Driver)
+    drv.safe_stop()
+    drv2, _board, _src = rig(vclock)
+    drv2.safe_stop()  # unconfigured: nothing open, nothing raised
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        ({"amp_gain_v_per_v": -1.0}, "beyond its"),
+        ({"amp_gain_v_per_v": 0.0}, "must not be 0"),
+        ({"dac_justification": "middle"}, "dac_justification"),
+        ({"adc_channel": 8}, "adc_channel"),
+        ({"dac_channel": 2}, "dac_channel"),
+        ({"current_sign": 0}, "current_sign"),
+        ({"unknown": 1}, "Extra inputs"),
+    ],
+)
+def test_bad_params_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        DAS08Params.model_validate(bad)

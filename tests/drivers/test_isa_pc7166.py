@@ -1,0 +1,154 @@
+"""pc7166 driver against the LS7166 board emulator, under the emulated port-I/O layer."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from drivers.base import DriverError, DriverFault, DriverState
+from drivers.emulators.isa import attach_pc7166
+from drivers.emulators.source import ScriptedSource
+from drivers.pc7166 import (
+    PC7166Driver,
+    PC7166Params,
+    layout_offsets,
+    sign_extend24,
+    wrap_delta24,
+)
+from drivers.portio import EmulatedPortIO
+
+
+def rig(vclock, pos, **params):
+    """A pc7166 driver on an emulated board whose load/motor channels follow ``pos``."""
+    p = PC7166Params.model_validate({"portio": {"backend": "emulated"}, **params})
+    io = EmulatedPortIO(vclock)
+    src = ScriptedSource(lambda t: (pos["load"], pos["motor"]))
+    board = attach_pc7166(io, p.base, p.offsets, src, p.load_channel, p.motor_channel)
+    return PC7166Driver(p, vclock, portio=io), io, board
+
+
+def test_sign_extension_and_wrap_delta():
+    assert sign_extend24(0x7FFFFF) == 2**23 - 1
+    assert sign_extend24(0x800000) == -(2**23)
+    assert sign_extend24(0xFFFFFF) == -1
+    assert wrap_delta24(-(2**23), 2**23 - 1) == 1
+    assert wrap_delta24(2**23 - 1, -(2**23)) == -1
+
+
+def test_layouts():
+    assert layout_offsets("hal_tiro") == [(0, 1), (2, 3), (4, 5), (6, 7)]
+    assert layout_offsets("hal_stg") == [(0, 2), (1, 3), (4, 6), (5, 7)]
+
+
+def test_init_sequence_is_the_consensus_one(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, io, _board = rig(vclock, pos)
+    log: list[tuple[str, int, int]] = []
+    io.trace = lambda op, port, v: log.append((op, port, v))
+    drv.configure()
+    ctrl0 = [v for op, port, v in log if op == "w" and port == 0x301][:5]
+    assert ctrl0 == [0x20, 0x04, 0x48, 0x80, 0xC3]
+    # self-check on the load channel: 0x01, PR bytes LSB first, 0x08, latch 0x03
+    data0 = [v for op, port, v in log if op == "w" and port == 0x300][:3]
+    assert data0 == [0x3C, 0xA5, 0x5A]
+
+
+def test_counts_follow_the_encoder_and_unwrap_across_24_bits(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, board = rig(vclock, pos, max_counts_per_sample=3000)
+    drv.configure()
+    assert drv.read()[:2] == (0, 0)
+    # drive the load through +2^23 (wrap of the 24-bit counter) in legal steps
+    for k in range(1, 1400):
+        pos["load"] = k * 2999.0 * 2 + 0.5
+        pos["motor"] = -k * 100.0 + 0.5
+        vclock.advance_us(200)
+        r = drv.read()
+    assert r.load_counts == 1399 * 5998 and r.load_counts > 2**23
+    assert r.motor_counts == -139900
+    assert board.chips[0].cntr == (1399 * 5998) % 2**24  # the chip really wrapped
+    assert math.isnan(r.current_a)
+
+
+def test_inverted_channel_and_hal_stg_layout(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, _board = rig(vclock, pos, layout="hal_stg", load_channel=2, load_invert=True)
+    drv.configure()
+    pos["load"] = 123.5
+    assert drv.read().load_counts == -123
+
+
+def test_impossible_jump_is_a_fault(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, _board = rig(vclock, pos, max_counts_per_sample=1000)
+    drv.configure()
+    vclock.advance_us(100)
+    pos["load"] = 50_000.0
+    with pytest.raises(DriverFault, match="jumped 50000 counts"):
+        drv.read()
+    assert drv.state is DriverState.FAULT
+
+
+def test_jump_limit_scales_with_the_time_since_the_last_read(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, _board = rig(vclock, pos, max_counts_per_sample=1000)
+    drv.configure()
+    vclock.advance_us(100 * 60)  # 60 samples without a read
+    pos["load"] = 50_000.0
+    assert drv.read().load_counts == 50_000
+
+
+def test_absent_card_is_refused_at_configure(vclock):
+    p = PC7166Params.model_validate({"portio": {"backend": "emulated"}, "base": 0x300})
+    io = EmulatedPortIO(vclock)  # nothing mapped: every port reads 0xFF
+    drv = PC7166Driver(p, vclock, portio=io)
+    with pytest.raises(DriverError, match="no LS7166 answers"):
+        drv.configure()
+    assert drv.state is DriverState.FAULT
+
+
+def test_wrong_board_map_is_refused(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    p = PC7166Params.model_validate({"portio": {"backend": "emulated"}, "layout": "hal_stg"})
+    io = EmulatedPortIO(vclock)
+    src = ScriptedSource(lambda t: (0.0, 0.0))
+    attach_pc7166(io, 0x300, layout_offsets("hal_tiro"), src, 0, 1)  # card is hal_tiro
+    with pytest.raises(DriverError, match="self-check"):
+        PC7166Driver(p, vclock, portio=io).configure()
+    assert pos
+
+
+def test_no_actuator(vclock):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, _board = rig(vclock, pos)
+    drv.configure()
+    drv.activate()
+    with pytest.raises(DriverError, match="no actuator"):
+        drv.write_effort(0.1)
+
+
+def test_driver_from_config_builds_its_own_emulator(vclock):
+    drv = PC7166Driver({"portio": {"backend": "emulated"}}, vclock)
+    drv.configure()
+    assert drv.read().load_counts == 0
+    assert "self-check ok" in "\n".join(drv.probe())
+    drv.close()
+    drv.close()
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        ({"layout": "explicit"}, "4 \\[data, control\\]"),
+        ({"ports": [[0, 1]] * 4}, "only for layout explicit"),
+        ({"motor_channel": 0}, "must differ"),
+        ({"quadrature": 3}, "quadrature"),
+        ({"max_counts_per_sample": 1 << 22}, "max_counts_per_sample"),
+        ({"emulator": {}}, "only with portio.backend: emulated"),
+        ({"lod_channel": 1}, "Extra inputs"),
+    ],
+)
+def test_bad_params_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        PC7166Params.model_validate(bad)
