@@ -61,7 +61,7 @@ class YTConfig(BaseModel):
     lambda1: float = Field(0.95, gt=0.0, le=1.0, description="forgetting λ1 (ours)")
     lambda2: float = Field(1.0, ge=0.0, lt=2.0, description="λ2")
     f_inv0: float = Field(0.0, ge=0.0, description="F⁻¹(0) [1/µs⁴ or count⁻²]; 0 = no prior")
-    mrac_f_gain: float = Field(5e5, gt=0.0, description="MRAC F [µs²/count³] (ours)")
+    mrac_f_gain: float = Field(2.5e5, gt=0.0, description="MRAC F [µs²/count³] (ours)")
     mrac_k_gain: float = Field(1.0, ge=0.0, description="MRAC K [1/count²] (ours)")
 
 

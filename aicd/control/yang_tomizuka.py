@@ -35,8 +35,10 @@ informative pulse sets ``b = δ/u`` outright). A step without information is ski
 and counted (``u = 0`` for the output STR, ``δ = 0`` for the input STR; the input STR
 therefore cannot learn while pulses are too short to move the axis). An update that
 would make the estimate ≤ 0 is rejected (estimate kept) and counted. λ1 = 0.95 is
-our default (the source gives only the ranges); F = 5e5, K = 1 likewise, chosen so
-that ``F/K = 5e5 < 2a/Kc`` for any ``b < 4e-6`` counts/µs².
+our default (the source gives only the ranges); F = 2.5e5, K = 1 likewise: for
+``K·e² ≫ 1`` an MRAC step maps the error of ``a`` by ``1 − F/(K·a_true)``, which lies
+in [0, 1) when ``F/K ≤ a_true`` (any ``b ≤ 4e-6``), so ``a`` approaches its value from
+the cold start without crossing zero (eq. 152 needs only ``F/K < 2a/Kc``).
 """
 
 from __future__ import annotations
@@ -210,7 +212,7 @@ class MRAC(_YTBase):
         self,
         b0: float = 1e-7,
         kc: float = 1.0,
-        f_gain: float = 5e5,
+        f_gain: float = 2.5e5,
         k_gain: float = 1.0,
     ) -> None:
         super().__init__(b0, kc)
@@ -235,11 +237,11 @@ class MRAC(_YTBase):
         eps = eps0 / (1.0 + self.k_gain * e_i * e_i)
         a_new = self.a + self.f_gain * e_i * eps
         self.eps0, self.eps = eps0, eps
-        self.margin_152 = (self.k_gain - self.f_gain * self.kc / (2.0 * self.a)) * e_i**2 + 1.0
         if a_new > 0.0 and math.isfinite(a_new):
             self.a = a_new
         else:
             self.rejected += 1
+        self.margin_152 = (self.k_gain - self.f_gain * self.kc / (2.0 * self.a)) * e_i**2 + 1.0
 
     def status(self) -> dict[str, Any]:
         st = super().status()

@@ -1,0 +1,70 @@
+"""Fixed law t_p = sqrt(|d|/b) and its output-STR initialisation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from aicd.control import FixedLaw, fixed_b_from_output_str
+
+
+def test_fixed_law_pulses() -> None:
+    law = FixedLaw(9.8e-7)
+    assert law.next_pulse(2000.0) == pytest.approx(math.sqrt(2000.0 / 9.8e-7))
+    assert law.next_pulse(-1.0) == pytest.approx(-math.sqrt(1.0 / 9.8e-7))
+    assert law.next_pulse(0.0) == 0.0
+    law.observe(2000.0, 45175.0, 3.0)
+    assert law.status() == {
+        "name": "fixed",
+        "b": 9.8e-7,
+        "steps": 1,
+        "last": {"e_i": 2000.0, "p_us": 45175.0, "e_f": 3.0},
+    }
+    assert law.b == 9.8e-7  # it never learns
+
+
+def test_init_from_observations() -> None:
+    rng = np.random.default_rng(3)
+    b = 9.8e-7
+    us = rng.uniform(1e6, 4e9, 1000) * rng.choice([-1, 1], 1000)
+    pairs = [(float(u), float(b * u + rng.normal(0, 2))) for u in us]
+    init = fixed_b_from_output_str(pairs)
+    assert len(init.history) == 1000
+    assert init.b == pytest.approx(float(np.mean(init.history[-100:])))
+    assert init.b == pytest.approx(b, rel=0.01)
+
+
+def test_init_from_a_callable_plant() -> None:
+    rng = np.random.default_rng(4)
+    calls: list[float] = []
+
+    def move(p_us: float) -> float:
+        calls.append(p_us)
+        return 1.2e-6 * p_us * abs(p_us)
+
+    errors = rng.uniform(-4000, 4000, 2000)
+    init = fixed_b_from_output_str(move, errors=errors, n_iter=300, n_last=50)
+    assert len(calls) == 300
+    assert init.b == pytest.approx(1.2e-6, rel=1e-6)
+
+
+def test_bad_input() -> None:
+    for b in (0.0, -1e-7, math.nan, math.inf):
+        with pytest.raises(ValueError, match="b must be"):
+            FixedLaw(b)
+    with pytest.raises(ValueError, match="need 1000 iterations"):
+        fixed_b_from_output_str([(1e6, 1.0)] * 10)
+    with pytest.raises(ValueError, match="n_last"):
+        fixed_b_from_output_str([(1e6, 1.0)] * 10, n_iter=10, n_last=11)
+    with pytest.raises(ValueError, match="needs errors"):
+        fixed_b_from_output_str(lambda p: 1.0)
+    with pytest.raises(ValueError, match="pair"):
+        fixed_b_from_output_str([(1e6, 1.0, 2.0)], n_iter=1, n_last=1)  # type: ignore[list-item]
+    with pytest.raises(ValueError, match="must be finite"):
+        fixed_b_from_output_str([(math.nan, 1.0)], n_iter=1, n_last=1)
+    law = FixedLaw(1e-6)
+    with pytest.raises(ValueError, match="e_i must be finite"):
+        law.observe(math.nan, 1.0, 1.0)
+    assert law.status()["steps"] == 0
