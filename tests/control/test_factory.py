@@ -29,11 +29,11 @@ def test_every_law_builds_and_follows_its_protocol(name: str) -> None:
 def test_refusals() -> None:
     with pytest.raises(ValueError, match="unknown controller 'bangbang'; expected one of aic"):
         make_controller("bangbang")
-    with pytest.raises(TypeError, match="pid: unknown parameter.*kp; expected some of"):
+    with pytest.raises(TypeError, match=r"pid: unknown parameter.*kp; expected some of"):
         make_controller("pid", kp=0.1)
-    with pytest.raises(TypeError, match="yt-output: unknown parameter.*f_gain"):
+    with pytest.raises(TypeError, match=r"yt-output: unknown parameter.*f_gain"):
         make_controller("yt-output", f_gain=1.0)
-    with pytest.raises(TypeError, match="fixed: .*missing.*'b'"):
+    with pytest.raises(TypeError, match=r"fixed: .*missing.*'b'"):
         make_controller("fixed")
     with pytest.raises(ValueError, match="lam must be in"):
         make_controller("aic", lam=2.0)
@@ -57,7 +57,7 @@ def test_config_defaults_and_ranges() -> None:
     assert cfg.aic.interp == "loglog" and cfg.aic.distribution == "enhanced"
     assert cfg.aic.lam == 0.1 and cfg.aic.stability_b == 0.0 and cfg.yt.b0 == 1e-7
     assert (cfg.pid.k_v_per_count, cfg.pid.ti_s, cfg.pid.td_s) == (0.024, 0.014, 0.0038)
-    with pytest.raises(ValueError, match="fixed.b is null"):
+    with pytest.raises(ValueError, match=r"fixed\.b is null"):
         controller_from_config(ControllerConfig(method="fixed"))
     bad = [
         {"aic": {"lam": 1.5}},
