@@ -1,4 +1,8 @@
-"""Engine configuration (the real-time core). Every limit uses 0 = off where it can be off."""
+"""Engine configuration (the real-time core). Every limit uses 0 = off where it can be off.
+
+Units are in the names: ``_hz``, ``_s``, ``_ms``, ``_us``, ``_counts``. See
+``docs/engine.md`` for what each limit does inside the sample loop.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,14 @@ class RealtimeConfig(BaseModel):
     lock_memory: bool = Field(True, description="mlockall(MCL_CURRENT|MCL_FUTURE)")
     spin_us: float = Field(60.0, ge=0, le=1000, description="spin this long before a deadline")
     dma_latency_zero: bool = Field(True, description="hold /dev/cpu_dma_latency at 0")
+    edge_guard_us: float = Field(
+        10.0,
+        ge=0,
+        le=50,
+        description="a pulse end this close after a sample is written before that "
+        "sample's read (real time only; virtual time uses 0)",
+    )
+    gc_freeze: bool = Field(True, description="gc.freeze() + gc.disable() while the loop runs")
 
 
 class EngineConfig(BaseModel):
@@ -26,9 +38,29 @@ class EngineConfig(BaseModel):
     watchdog_ms: float = Field(100.0, ge=0, le=10_000, description="supervisor heartbeat; 0 = off")
     runaway_counts: int = Field(50, ge=0, description="motion with no command; 0 = off")
     late_pulse_bound_us: float = Field(20.0, ge=0, description="pulse end later than this: 'late'")
+    max_jump_counts: int = Field(
+        4000, ge=0, description="load-count change in one sample that is impossible; 0 = off"
+    )
+    pid_max_s: float = Field(2.0, gt=0, le=600, description="PID runs this long per reference")
+    sample_ring_samples: int = Field(
+        1 << 17, ge=1024, le=1 << 24, description="sample ring capacity (power of two)"
+    )
+    command_ring_bytes: int = Field(1 << 20, ge=4096, le=1 << 28, description="power of two")
+    event_ring_bytes: int = Field(1 << 22, ge=4096, le=1 << 28, description="power of two")
+    map_publish_interval_s: float = Field(
+        0.1, ge=0, le=60, description="least time between map publications; 0 = every update"
+    )
 
     @model_validator(mode="after")
     def _limits_ordered(self) -> EngineConfig:
         if self.soft_limit_min_counts >= self.soft_limit_max_counts:
             raise ValueError("soft_limit_min_counts must be below soft_limit_max_counts")
+        for name in ("sample_ring_samples", "command_ring_bytes", "event_ring_bytes"):
+            v = getattr(self, name)
+            if v & (v - 1):
+                raise ValueError(f"{name} must be a power of two, got {v}")
+        if 1_000_000_000 % self.sample_rate_hz:
+            raise ValueError(
+                f"sample_rate_hz must divide 1e9 ns exactly (got {self.sample_rate_hz})"
+            )
         return self

@@ -1,0 +1,938 @@
+"""The engine: one driver, the sample schedule, the inner loop of figure 17, safety.
+
+Per-sample work is in :mod:`aicd.engine.kernels` (one implementation for both time
+bases). This module is the part that runs once per *event*, in Python:
+
+Inner loop of the source (chapter 4, figure 17), for each reference ``r``::
+
+    read y_i (the last sample);  e_i = r - y_i
+    if |e_i| <= tol: done (met)            if pulses >= n_max: done (not met, "n_max")
+    p = law.next_pulse(e_i)                 |p| capped at max_pulse_us (record "clamped")
+    apply v = sgn(p)·Vsat for |p| µs        (kernel: starts at the next sample, ends at
+                                             t_start + |p| between samples)
+    wait until settle_samples identical samples (or settle_timeout_s: "timeout")
+    y_f = last sample;  e_f = r - y_f;  emit the pulse record [r, y_i, e_i, p, δ, e_f, t_f]
+    law.observe(e_i, p, e_f)   unless the pulse end came late (> late_pulse_bound_us) or
+                               the settle timed out: the machine did not deliver that pulse
+    repeat
+
+PID (a law with ``kernel_state``) runs in the kernel at the sample rate for ``pid_max_s``
+per reference. Training (``map.train``) applies the law's ``training_pulses()`` open
+loop, one settle each, then ``law.train(pulses, displacements)``.
+
+Settling time of a reference: from the sample at which the reference was applied to the
+first sample of the final unbroken run inside the tolerance (kernel ``T_IN``).
+
+Time bases: real time (``MonotonicClock``; :meth:`Engine.run_realtime`, Python loop
+per sample) and virtual time (``VirtualClock``; :meth:`Engine.run_virtual`: the compiled
+loop when the driver offers ``compiled_plant()``, else the same Python loop on the
+virtual clock). Every exit path zeroes the output (``finally`` + SIGTERM handler).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from aicd.config import AicdConfig
+from aicd.engine import kernels as K
+from aicd.engine.channels import ByteRing, Channels
+from aicd.engine.clock import MonotonicClock, VirtualClock
+from aicd.engine.rt import gc_quiet
+from drivers.base import Driver, DriverError
+
+METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
+COUNT_LIMIT = 2**53
+
+
+class EventSink(Protocol):
+    def push(self, ev: dict[str, Any]) -> bool: ...
+
+
+class CommandSource(Protocol):
+    def pending(self) -> bool: ...
+
+    def pop_all(self) -> list[dict[str, Any]]: ...
+
+
+class JsonEventRing:
+    """Events as JSON records on a :class:`ByteRing` (full ring: dropped, counted)."""
+
+    def __init__(self, ring: ByteRing) -> None:
+        self.ring = ring
+
+    def push(self, ev: dict[str, Any]) -> bool:
+        return self.ring.push(json.dumps(ev, separators=(",", ":")).encode())
+
+
+class JsonCommandRing:
+    def __init__(self, ring: ByteRing) -> None:
+        self.ring = ring
+
+    def pending(self) -> bool:
+        return bool(self.ring.hdr[0] != self.ring.hdr[1])
+
+    def pop_all(self) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        for blob in self.ring.pop_all():
+            try:
+                doc = json.loads(blob)
+            except ValueError:
+                doc = {"cmd": "<unparsable>", "raw": blob[:80].decode(errors="replace")}
+            out.append(doc if isinstance(doc, dict) else {"cmd": "<not an object>"})
+        return out
+
+
+class ListChannel:
+    """In-process command source and event sink (virtual time: no JSON round trip)."""
+
+    def __init__(self, limit: int = 1_000_000) -> None:
+        self.q: deque[dict[str, Any]] = deque()
+        self.limit = limit
+        self.drops = 0
+
+    def push(self, ev: dict[str, Any]) -> bool:
+        if len(self.q) >= self.limit:
+            self.drops += 1
+            return False
+        self.q.append(ev)
+        return True
+
+    def pending(self) -> bool:
+        return bool(self.q)
+
+    def pop_all(self) -> list[dict[str, Any]]:
+        out = list(self.q)
+        self.q.clear()
+        return out
+
+
+@dataclass
+class _Job:
+    kind: str  # "move" (one or more references) or "train"
+    cmd_id: Any
+    refs: list[int]
+    tol: float = 0.0
+    method: str | None = None
+    index: int = -1
+    r: int = 0
+    pulses: int = 0
+    y_i: int = 0
+    e_i: float = 0.0
+    p_us: float = 0.0
+    clamped: bool = False
+    ticked: bool = False
+    train_p: list[float] = field(default_factory=list)
+    train_d: list[float] = field(default_factory=list)
+
+
+def default_factory(cfg: AicdConfig) -> Callable[[str], Any]:
+    def make(method: str) -> Any:
+        from aicd.control import factory
+
+        ccfg = cfg.controller.model_copy(update={"method": method})
+        return factory.controller_from_config(ccfg)
+
+    return make
+
+
+class Engine:
+    """One driver, one schedule, one law at a time. See the module docstring."""
+
+    def __init__(
+        self,
+        config: AicdConfig,
+        driver: Driver,
+        clock: MonotonicClock | VirtualClock,
+        channels: Channels,
+        *,
+        commands: CommandSource,
+        events: EventSink,
+        factory: Callable[[str], Any] | None = None,
+        laws: dict[str, Any] | None = None,
+        fast: bool = True,
+        watchdog: bool = True,
+        rt_report: dict[str, Any] | None = None,
+    ) -> None:
+        self.config = config
+        self.ecfg = config.engine
+        self.driver = driver
+        self.clock = clock
+        self.ch = channels
+        self.si = channels.si
+        self.sf = channels.sf
+        self.ring = channels.ring
+        self._cmds = commands
+        self._events = events
+        self._factory = factory or default_factory(config)
+        self._laws: dict[str, Any] = dict(laws or {})
+        self.method: str = config.controller.method
+        self.n_max = int(config.controller.n_max)
+        self.period_ns = 1_000_000_000 // self.ecfg.sample_rate_hz
+        self.virtual = bool(getattr(clock, "virtual", False))
+        self.watchdog = watchdog
+        self.rt_report = dict(rt_report or {})
+        self._guard_ns = 0 if self.virtual else int(self.ecfg.realtime.edge_guard_us * 1000)
+        self._queue: deque[_Job] = deque()
+        self._job: _Job | None = None
+        self._stop_loop = False
+        self._signal: int | None = None
+        self.exit_reason = ""
+        self._map_published_ns = -(1 << 62)
+        self._map_dirty = False
+        self._dummy = np.zeros(16, dtype=np.float64)
+        self._pid_s = self._dummy
+        self._pid_p = self._dummy
+        self._rbuf = np.zeros(3, dtype=np.float64)
+        self._vrun: Callable[..., int] | None = None
+        self._plant: tuple[Any, Any, Any, Any] | None = None
+        self._amps: tuple[float, float] | None = None
+        self.fast = False
+        if fast and self.virtual and hasattr(driver, "compiled_plant"):
+            adv, rd, pstate, pparams = driver.compiled_plant()
+            self._plant = (adv, rd, pstate, pparams)
+            self._amps = _current_scale(driver)
+            self._vrun = K.make_virtual_runner(adv, rd, self._amps)
+            self.fast = True
+        self.started = False
+
+    # ---- life cycle ------------------------------------------------------------------
+    def start(self) -> None:
+        """Configure and activate the driver, take a first reading, enter IDLE."""
+        si, sf = self.si, self.sf
+        cap = int(si[K.I_RING_CAP])
+        K.init_state(si, sf, self.period_ns)
+        si[K.I_RING_CAP] = cap
+        e = self.ecfg
+        si[K.I_WATCHDOG_NS] = int(e.watchdog_ms * 1e6) if self.watchdog else 0
+        si[K.I_RUNAWAY] = e.runaway_counts
+        si[K.I_SOFT_MIN] = e.soft_limit_min_counts
+        si[K.I_SOFT_MAX] = e.soft_limit_max_counts
+        si[K.I_MAX_JUMP] = e.max_jump_counts
+        si[K.I_SETTLE_N] = e.settle_samples
+        si[K.I_SETTLE_TIMEOUT_NS] = round(e.settle_timeout_s * 1e9)
+        si[K.I_MAX_PULSE_NS] = round(e.max_pulse_us * 1000)
+        si[K.I_LATE_BOUND_NS] = round(e.late_pulse_bound_us * 1000)
+        si[K.I_PID_MAX_NS] = round(e.pid_max_s * 1e9)
+        si[K.I_GUARD_NS] = self._guard_ns
+        self._publish_info()
+        self.driver.configure()
+        self.driver.activate()
+        rd = self.driver.read()
+        now = int(self.clock.now_ns())
+        si[K.I_Y] = int(rd[0])
+        si[K.I_YM] = int(rd[1])
+        sf[K.F_CUR] = float(rd[2])
+        if self._plant is not None:
+            _adv, read, pstate, pparams = self._plant
+            read(pstate, pparams, self._rbuf)
+            si[K.I_RAW_L] = int(self._rbuf[0])
+            si[K.I_RAW_M] = int(self._rbuf[1])
+            si[K.I_PLANT_T] = now
+            sf[K.F_PLANT_EFFORT] = 0.0
+        si[K.I_T_NEXT] = now if self.virtual else now + 2 * self.period_ns
+        K._enter_idle(si, now, False)
+        self.started = True
+        self._use_law(self.method)
+        self._emit({"ev": "state", "state": "idle"})
+        self._publish_map(force=True)
+        self._publish_info()
+
+    def zero_and_close(self) -> None:
+        """Zero the actuator, deactivate and close the driver. Never raises."""
+        try:
+            self.sf[K.F_OUT] = 0.0
+            self.si[K.I_EDGE_T] = K.NEVER
+        except Exception:
+            pass
+        self.driver.safe_stop()
+        self._sync_driver()
+        with contextlib.suppress(Exception):
+            self.driver.close()
+        try:
+            if int(self.si[K.I_MODE]) != K.M_FAULT:
+                self.si[K.I_MODE] = K.M_STOPPED
+            self._emit({"ev": "state", "state": "stopped", "reason": self.exit_reason})
+            self._publish_info()
+        except Exception:
+            pass
+
+    # ---- public helpers ----------------------------------------------------------------
+    def law(self, method: str | None = None) -> Any:
+        m = method or self.method
+        if m not in self._laws:
+            self._laws[m] = self._factory(m)
+        return self._laws[m]
+
+    def set_law(self, method: str, law: Any) -> None:
+        """Use ``law`` (an already built controller) for ``method`` (e.g. PID with ZN gains)."""
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+        self._laws[method] = law
+        if method == self.method and self.started:
+            self._use_law(method)
+
+    def idle(self) -> bool:
+        return self._job is None and not self._queue and not self._cmds.pending()
+
+    def mode_name(self) -> str:
+        return K.MODE_NAMES[int(self.si[K.I_MODE])]
+
+    # ---- real time ---------------------------------------------------------------------
+    def run_realtime(self) -> int:
+        """The engine process's loop until shutdown or a signal; always zeroes on exit."""
+
+        def on_signal(signum: int, _frame: Any) -> None:
+            self._signal = signum
+            self._stop_loop = True
+            self.driver.safe_stop()
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+        rc = 0
+        try:
+            with gc_quiet(self.ecfg.realtime.gc_freeze):
+                self._loop_python(K.NEVER, until_idle=False)
+            if self._signal is not None:
+                self.exit_reason = f"signal {signal.Signals(self._signal).name}"
+            elif not self.exit_reason:
+                self.exit_reason = "shutdown"
+        except DriverError as exc:
+            self.exit_reason = f"driver fault: {exc}"
+            K.trip(self.si, self.sf, K.F_DRIVER, 0)
+            self._emit({"ev": "fault", "reason": "driver", "detail": str(exc)})
+            rc = 3
+        except BaseException as exc:
+            self.exit_reason = f"exception: {type(exc).__name__}: {exc}"
+            K.trip(self.si, self.sf, K.F_EXCEPTION, 0)
+            self._emit({"ev": "fault", "reason": "exception", "detail": self.exit_reason})
+            raise
+        finally:
+            self.zero_and_close()
+            for s, h in old.items():
+                signal.signal(s, h)
+        return rc
+
+    # ---- virtual time ------------------------------------------------------------------
+    def run_virtual(self, *, seconds: float | None = None, until_idle: bool = True) -> None:
+        """Advance virtual time: until idle (no job, no command) and/or for ``seconds``."""
+        if not self.virtual:
+            raise RuntimeError("run_virtual needs a VirtualClock")
+        t_stop = K.NEVER if seconds is None else int(self.si[K.I_T_NEXT]) + int(seconds * 1e9)
+        if seconds is None and not until_idle:
+            raise ValueError("run_virtual needs seconds, until_idle or both")
+        try:
+            if self.fast:
+                self._loop_fast(t_stop, until_idle)
+            else:
+                self._loop_python(t_stop, until_idle)
+        except BaseException as exc:
+            self.exit_reason = f"exception: {type(exc).__name__}: {exc}"
+            K.trip(self.si, self.sf, K.F_EXCEPTION, 0)
+            self.zero_and_close()
+            raise
+
+    def _loop_fast(self, t_stop: int, until_idle: bool) -> None:
+        assert self._vrun is not None and self._plant is not None
+        si, sf, ring = self.si, self.sf, self.ring
+        _adv, _rd, pstate, pparams = self._plant
+        clock = self.clock
+        assert isinstance(clock, VirtualClock)
+        while True:
+            if self._cmds.pending():
+                self._poll_commands()
+            if self._stop_loop or (until_idle and self.idle()):
+                break
+            if int(si[K.I_T_NEXT]) >= t_stop:
+                break
+            ev = self._vrun(
+                si, sf, ring, self._pid_s, self._pid_p, pstate, pparams, self._rbuf, t_stop, 1 << 40
+            )
+            t_plant = int(si[K.I_PLANT_T])
+            if t_plant > clock.now_ns():
+                clock.set_ns(t_plant)
+            self._sync_driver()
+            if ev == K.EV_TIME or ev == K.EV_SAMPLES:
+                continue
+            self._on_event(ev)
+
+    def _sync_driver(self) -> None:
+        """After the compiled loop moved the plant, tell the driver where it is."""
+        if not self.fast:
+            return
+        drv: Any = self.driver
+        t = int(self.si[K.I_PLANT_T])
+        eff = float(self.sf[K.F_PLANT_EFFORT])
+        sync = getattr(drv, "sync_compiled", None)
+        if sync is not None:
+            sync(t, eff)
+        elif hasattr(drv, "_last_ns") and hasattr(drv, "_effort"):
+            drv._last_ns = t
+            drv._effort = eff
+
+    # ---- the per-sample Python loop (real time, or virtual without a compiled plant) ---
+    def _loop_python(self, t_stop: int, until_idle: bool) -> None:
+        si, sf, ring = self.si, self.sf, self.ring
+        clock = self.clock
+        wait = clock.wait_until
+        now = clock.now_ns
+        read = self.driver.read
+        write = self.driver.write_effort
+        guard = self._guard_ns
+        period = self.period_ns
+        tick, mark_write, mark_edge, schedule_next = (
+            K.tick,
+            K.mark_write,
+            K.mark_edge,
+            K.schedule_next,
+        )
+        cmds = self._cmds
+        while True:
+            if cmds.pending():
+                self._poll_commands()
+            if self._stop_loop:
+                break
+            t_s = int(si[K.I_T_NEXT])
+            if t_s >= t_stop or (until_idle and self.idle()):
+                break
+            te = int(si[K.I_EDGE_T])
+            if te <= t_s + guard:
+                wait(te)
+                tw = now()
+                write(0.0)
+                mark_edge(si, sf, tw)
+            wait(t_s)
+            t_r = now()
+            rd = read()
+            ev = tick(si, sf, ring, self._pid_s, self._pid_p, t_r, rd[0], rd[1], rd[2])
+            if sf[K.F_OUT] != sf[K.F_OUT_W]:
+                tw = now()
+                write(float(sf[K.F_OUT]))
+                mark_write(si, sf, tw)
+            te = int(si[K.I_EDGE_T])
+            if te < t_s + period:
+                wait(te)
+                tw = now()
+                write(0.0)
+                mark_edge(si, sf, tw)
+            schedule_next(si, t_s, now())
+            if ev:
+                self._on_event(ev)
+
+    # ---- events from the kernel ----------------------------------------------------------
+    def _on_event(self, ev: int) -> None:
+        job = self._job
+        if job is not None:
+            job.ticked = True
+        if ev == K.EV_FAULT:
+            self._on_fault()
+        elif ev == K.EV_SETTLED or ev == K.EV_SETTLE_TIMEOUT:
+            self._on_settled(timeout=ev == K.EV_SETTLE_TIMEOUT)
+        elif ev == K.EV_PID_DONE and job is not None:
+            y = int(self.si[K.I_Y])
+            self._finish(abs(job.r - y) <= job.tol, "pid_cap")
+
+    def _on_fault(self) -> None:
+        si = self.si
+        code = int(si[K.I_FAULT])
+        reason = K.FAULT_NAMES[code] if 0 <= code < len(K.FAULT_NAMES) else str(code)
+        detail = {
+            "encoder_jump": "load counts changed by {v} in one sample",
+            "watchdog": "no supervisor heartbeat for {v} us",
+            "soft_limit": "position {v} counts outside the soft limits",
+            "runaway": "axis moved {v} counts with no command",
+            "max_pulse": "output on for {v} us (hard cap)",
+        }.get(reason, "{v}")
+        self.driver.safe_stop()
+        with contextlib.suppress(Exception):
+            self.driver.deactivate()
+        self._emit(
+            {
+                "ev": "fault",
+                "reason": reason,
+                "detail": detail.format(v=int(si[K.I_FAULT_VALUE])),
+                "y": int(si[K.I_Y]),
+            }
+        )
+        self._abort("fault")
+        self._emit({"ev": "state", "state": "fault"})
+        self._publish_info()
+
+    def _on_settled(self, timeout: bool) -> None:
+        job = self._job
+        si = self.si
+        if job is None:
+            return
+        y_f = int(si[K.I_Y])
+        late = bool(si[K.I_PULSE_LATE])
+        t_end = int(si[K.I_T_SAMPLE])
+        still_since = t_end - (int(si[K.I_SETTLE_COUNT]) - 1) * self.period_ns
+        start = int(si[K.I_PULSE_START])
+        rec: dict[str, Any] = {
+            "ev": "pulse",
+            "cmd_id": job.cmd_id,
+            "r": job.r,
+            "y_i": job.y_i,
+            "e_i": job.e_i,
+            "p_us": job.p_us,
+            "delta": y_f - job.y_i,
+            "e_f": float(job.r - y_f) if job.kind == "move" else None,
+            "y_f": y_f,
+            "t_f_s": (still_since - start) * 1e-9,
+            "t_s": t_end * 1e-9,
+            "late": late,
+            "edge_error_us": int(si[K.I_PULSE_ERR]) / 1000.0,
+            "settle_timeout": timeout,
+            "clamped": job.clamped,
+            "training": job.kind == "train",
+            "method": job.method or self.method,
+        }
+        self._emit(rec)
+        job.pulses += 1
+        if job.kind == "train":
+            job.train_p.append(job.p_us)
+            job.train_d.append(float(y_f - job.y_i))
+            self._next_training()
+            return
+        if not late and not timeout:
+            law = self.law(job.method)
+            try:
+                law.observe(job.e_i, job.p_us, float(job.r - y_f))
+            except Exception as exc:
+                self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"observe: {exc}"})
+            self._map_dirty = True
+            self._publish_map()
+        self._decide()
+
+    # ---- figure 17 -----------------------------------------------------------------------
+    def _start_next_job(self) -> None:
+        while self._job is None and self._queue:
+            job = self._queue.popleft()
+            self._job = job
+            if job.kind == "train":
+                self._start_training(job)
+            else:
+                self._emit({"ev": "state", "state": "moving"})
+                self._begin_reference()
+        if self._job is None:
+            self._emit({"ev": "state", "state": "idle"})
+            self._publish_info()
+
+    def _begin_reference(self) -> None:
+        job = self._job
+        assert job is not None
+        si, sf = self.si, self.sf
+        job.index += 1
+        job.r = job.refs[job.index]
+        job.pulses = 0
+        job.ticked = False
+        si[K.I_REF] = job.r
+        sf[K.F_TOL] = job.tol
+        si[K.I_T_REF] = si[K.I_T_NEXT]
+        si[K.I_T_IN] = -1
+        si[K.I_MOVE_ACTIVE] = 1
+        method = job.method or self.method
+        law = self.law(method)
+        if hasattr(law, "kernel_state"):
+            law.reset()
+            self._pid_s = law.kernel_state()
+            self._pid_p = law.kernel_params()
+            si[K.I_PID_LAST_T] = 0
+            si[K.I_MODE] = K.M_PID
+        else:
+            self._decide()
+
+    def _decide(self) -> None:
+        job = self._job
+        assert job is not None
+        si = self.si
+        y = int(si[K.I_Y])
+        e = job.r - y
+        if abs(e) <= job.tol:
+            self._finish(True, "met")
+            return
+        if job.pulses >= self.n_max:
+            self._finish(False, "n_max")
+            return
+        law = self.law(job.method)
+        try:
+            p = float(law.next_pulse(float(e)))
+        except Exception as exc:
+            self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"next_pulse: {exc}"})
+            self._finish(False, f"controller error: {exc}")
+            return
+        if not math.isfinite(p):
+            self._finish(False, f"controller returned a non-finite pulse {p!r}")
+            return
+        job.y_i = y
+        job.e_i = float(e)
+        self._arm(job, p)
+
+    def _arm(self, job: _Job, p: float) -> None:
+        cap = self.ecfg.max_pulse_us
+        job.clamped = abs(p) > cap
+        if job.clamped:
+            p = math.copysign(cap, p)
+        job.p_us = p
+        si = self.si
+        si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
+        si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
+        si[K.I_PULSES] += 1
+        si[K.I_MODE] = K.M_ARMED
+
+    def _finish(self, met: bool, reason: str) -> None:
+        job = self._job
+        assert job is not None
+        si = self.si
+        if job.kind == "move":
+            t_in = int(si[K.I_T_IN])
+            if not job.ticked and met:
+                settling: float | None = 0.0
+            elif met and t_in >= 0:
+                settling = (t_in - int(si[K.I_T_REF])) * 1e-9
+            else:
+                settling = None
+            self._emit(
+                {
+                    "ev": "done",
+                    "cmd_id": job.cmd_id,
+                    "met": bool(met),
+                    "reference": job.r,
+                    "tolerance": job.tol,
+                    "y": int(si[K.I_Y]),
+                    "pulses": job.pulses,
+                    "settling_s": settling,
+                    "reason": reason,
+                    "method": job.method or self.method,
+                    "index": job.index,
+                    "last": job.index + 1 >= len(job.refs) or reason in ("fault", "stopped"),
+                }
+            )
+            si[K.I_MOVE_ACTIVE] = 0
+            if si[K.I_MODE] == K.M_PID:
+                self._zero_now()
+            if job.index + 1 < len(job.refs) and reason not in ("fault", "stopped"):
+                self._begin_reference()
+                return
+        else:
+            self._emit(
+                {
+                    "ev": "done",
+                    "cmd_id": job.cmd_id,
+                    "met": bool(met),
+                    "reason": reason,
+                    "pulses": job.pulses,
+                    "training": {"pulses_us": job.train_p, "displacements": job.train_d},
+                }
+            )
+        self._job = None
+        self._start_next_job()
+
+    def _start_training(self, job: _Job) -> None:
+        law = self.law(job.method)
+        if not hasattr(law, "training_pulses") or not hasattr(law, "train"):
+            self._job = None
+            self._emit(
+                {"ev": "error", "cmd_id": job.cmd_id, "message": f"{law.name} has no training"}
+            )
+            self._start_next_job()
+            return
+        job.refs = []
+        job.train_p = []
+        job.train_d = []
+        self._emit({"ev": "state", "state": "training"})
+        self._train_list = [float(p) for p in law.training_pulses()]
+        self._next_training()
+
+    def _next_training(self) -> None:
+        job = self._job
+        assert job is not None
+        i = len(job.train_p)
+        if i < len(self._train_list):
+            job.y_i = int(self.si[K.I_Y])
+            job.e_i = 0.0
+            self._arm(job, self._train_list[i])
+            return
+        law = self.law(job.method)
+        try:
+            law.train(job.train_p, job.train_d)
+        except Exception as exc:
+            self._finish(False, f"training failed: {exc}")
+            return
+        self._publish_map(force=True)
+        self._finish(True, "trained")
+
+    def _abort(self, reason: str) -> None:
+        job = self._job
+        if job is not None:
+            self._finish_abort(job, reason)
+        while self._queue:
+            self._finish_abort(self._queue.popleft(), reason)
+        self._job = None
+        self.si[K.I_MOVE_ACTIVE] = 0
+
+    def _finish_abort(self, job: _Job, reason: str) -> None:
+        self._emit(
+            {
+                "ev": "done",
+                "cmd_id": job.cmd_id,
+                "met": False,
+                "reference": job.r if job.index >= 0 else None,
+                "y": int(self.si[K.I_Y]),
+                "pulses": job.pulses,
+                "settling_s": None,
+                "reason": reason,
+                "method": job.method or self.method,
+                "index": job.index,
+                "last": True,
+            }
+        )
+
+    def _zero_now(self) -> None:
+        """Output to zero at once (between samples); cancel a pulse in progress."""
+        si, sf = self.si, self.sf
+        sf[K.F_OUT] = 0.0
+        si[K.I_EDGE_T] = K.NEVER
+        mode = int(si[K.I_MODE])
+        if mode in (K.M_ARMED, K.M_PULSE, K.M_SETTLE, K.M_PID):
+            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+        if sf[K.F_OUT_W] != 0.0:
+            if self.fast:
+                sf[K.F_PLANT_EFFORT] = 0.0
+            else:
+                try:
+                    self.driver.write_effort(0.0)
+                except DriverError:
+                    self.driver.safe_stop()
+            sf[K.F_OUT_W] = 0.0
+
+    # ---- commands ------------------------------------------------------------------------
+    def _poll_commands(self) -> None:
+        for cmd in self._cmds.pop_all():
+            try:
+                self._command(cmd)
+            except Exception as exc:  # the engine answers, never crashes on a command
+                self._emit(
+                    {
+                        "ev": "error",
+                        "cmd_id": cmd.get("id"),
+                        "message": f"{type(exc).__name__}: {exc}",
+                    }
+                )
+
+    def _error(self, cmd: dict[str, Any], message: str) -> None:
+        self._emit({"ev": "error", "cmd_id": cmd.get("id"), "message": message})
+
+    def _check_ref(self, v: Any) -> int | str:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return f"reference must be a finite integer of counts, got {v!r}"
+        if int(v) != v:
+            return f"reference must be a whole number of counts, got {v!r}"
+        lo, hi = self.ecfg.soft_limit_min_counts, self.ecfg.soft_limit_max_counts
+        if not lo <= int(v) <= hi:
+            return f"reference {int(v)} outside the soft limits [{lo}, {hi}] counts"
+        return int(v)
+
+    def _command(self, cmd: dict[str, Any]) -> None:
+        name = cmd.get("cmd")
+        si = self.si
+        in_fault = int(si[K.I_MODE]) == K.M_FAULT
+        if name in ("move", "run", "map.train"):
+            if in_fault:
+                self._error(cmd, "engine in fault: send 'reset' first")
+                return
+            method = cmd.get("method")
+            if method is not None and method not in METHODS:
+                self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+                return
+            if name == "map.train":
+                self._queue.append(_Job("train", cmd.get("id"), [], method=method))
+            else:
+                tol = cmd.get("tolerance", 0)
+                if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
+                    self._error(cmd, f"tolerance must be a number of counts >= 0, got {tol!r}")
+                    return
+                if not math.isfinite(tol):
+                    self._error(cmd, f"tolerance must be finite, got {tol!r}")
+                    return
+                raw = [cmd.get("reference")] if name == "move" else cmd.get("references")
+                if not isinstance(raw, list) or not raw:
+                    self._error(cmd, "references must be a non-empty list of counts")
+                    return
+                refs: list[int] = []
+                for v in raw:
+                    checked = self._check_ref(v)
+                    if isinstance(checked, str):
+                        self._error(cmd, checked)
+                        return
+                    refs.append(checked)
+                self._queue.append(_Job("move", cmd.get("id"), refs, tol=float(tol), method=method))
+            if self._job is None:
+                self._start_next_job()
+        elif name == "stop":
+            self._zero_now()
+            self._abort("stopped")
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "stop"})
+            self._emit({"ev": "state", "state": "fault" if in_fault else "idle"})
+        elif name == "shutdown":
+            self._zero_now()
+            self._abort("shutdown")
+            self.exit_reason = "shutdown"
+            self._stop_loop = True
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "shutdown"})
+        elif name == "reset":
+            if not in_fault:
+                self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset"})
+                return
+            self.driver.activate()
+            si[K.I_FAULT] = K.F_NONE
+            si[K.I_HB_T] = si[K.I_T_SAMPLE]
+            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset"})
+            self._emit({"ev": "state", "state": "idle"})
+            self._publish_info()
+        elif name == "method.set":
+            method = cmd.get("method")
+            if method not in METHODS:
+                self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+                return
+            if self._job is not None or self._queue:
+                self._error(cmd, "busy: method.set is refused while a move runs")
+                return
+            self.law(method)
+            self.method = method
+            self._use_law(method)
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "method.set"})
+            self._publish_map(force=True)
+            self._publish_info()
+        elif name == "map.set":
+            if self._job is not None:
+                self._error(cmd, "busy: map.set is refused while a move runs")
+                return
+            from aicd.control.aicmap import AICMap
+
+            law = self.law("aic")
+            data = cmd.get("map")
+            if data is None:
+                law.map = None
+            else:
+                if not isinstance(data, dict):
+                    self._error(cmd, "map must be an AICMap dict or null")
+                    return
+                law.map = AICMap.from_dict(data)
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "map.set"})
+            self._publish_map(force=True)
+        else:
+            self._error(
+                cmd,
+                f"unknown command {name!r}; expected move, run, stop, method.set, map.set, "
+                "map.train, reset or shutdown",
+            )
+
+    def _use_law(self, method: str) -> None:
+        law = self.law(method)
+        if hasattr(law, "kernel_state"):
+            self._pid_s = law.kernel_state()
+            self._pid_p = law.kernel_params()
+
+    # ---- publication -------------------------------------------------------------------
+    def _emit(self, ev: dict[str, Any]) -> None:
+        ev.setdefault("t", int(self.si[K.I_T_SAMPLE]) * 1e-9)
+        self._events.push(ev)
+
+    def current_map(self) -> dict[str, Any] | None:
+        law = self._laws.get("aic")
+        m = getattr(law, "map", None)
+        return None if m is None else dict(m.to_dict())
+
+    def _publish_map(self, force: bool = False) -> None:
+        t = int(self.si[K.I_T_SAMPLE])
+        interval = int(self.ecfg.map_publish_interval_s * 1e9)
+        if not force and t - self._map_published_ns < interval:
+            return
+        m = self.current_map()
+        self._map_published_ns = t
+        self._map_dirty = False
+        with contextlib.suppress(ValueError):
+            self.ch.map.write(m)
+        self._emit({"ev": "map", "map": m})
+
+    def flush_map(self) -> None:
+        if self._map_dirty:
+            self._publish_map(force=True)
+
+    def _publish_info(self) -> None:
+        info = {
+            "method": self.method,
+            "driver": getattr(self.driver, "name", "?"),
+            "virtual": self.virtual,
+            "fast": self.fast,
+            "rt": self.rt_report,
+            "exit_reason": self.exit_reason,
+            "updated_wall": time.time(),
+        }
+        with contextlib.suppress(ValueError):
+            self.ch.info.write(info)
+
+
+def _current_scale(driver: Any) -> tuple[float, float] | None:
+    f = getattr(driver, "compiled_current", None)
+    if f is not None:
+        off, scale = f()
+        return float(off), float(scale)
+    if hasattr(driver, "_adc_half") and hasattr(driver, "_amps_per_code"):
+        return float(driver._adc_half), float(driver._amps_per_code)
+    return None
+
+
+def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int) -> dict[str, Any]:
+    """The engine status built from its shared state (readable from any process)."""
+    samples = int(si[K.I_SAMPLES])
+    lat = K.lateness_hist(si)
+    edge = K.edge_hist(si)
+    mode = int(si[K.I_MODE])
+    fault = int(si[K.I_FAULT])
+    info = info or {}
+    rt = info.get("rt", {}) or {}
+    return {
+        "state": K.MODE_NAMES[mode] if 0 <= mode < len(K.MODE_NAMES) else str(mode),
+        "method": info.get("method"),
+        "driver": info.get("driver"),
+        "virtual": info.get("virtual"),
+        "position_counts": int(si[K.I_Y]),
+        "motor_counts": int(si[K.I_YM]),
+        "current_a": float(sf[K.F_CUR]),
+        "effort": float(sf[K.F_OUT_W]),
+        "reference_counts": int(si[K.I_REF]) if si[K.I_MOVE_ACTIVE] else None,
+        "t_s": int(si[K.I_T_SAMPLE]) * 1e-9,
+        "samples": samples,
+        "engine_heartbeat": int(si[K.I_ENGINE_HB]),
+        "missed": int(si[K.I_MISSED]),
+        "late_samples": int(si[K.I_LATE_SAMPLES]),
+        "late_fraction": (int(si[K.I_LATE_SAMPLES]) / samples) if samples else 0.0,
+        "lateness_us": {
+            "p50": K.percentile_from_hist(lat, 0.5),
+            "p99": K.percentile_from_hist(lat, 0.99),
+            "max": int(si[K.I_MAX_LATE]) / 1000.0,
+        },
+        "pulses": int(si[K.I_PULSES]),
+        "late_pulses": int(si[K.I_LATE_PULSES]),
+        "pulse_edge_error_us": {
+            "p99": K.percentile_from_hist(edge, 0.99),
+            "max": int(si[K.I_EDGE_MAX_ERR]) / 1000.0,
+        },
+        "fault": K.FAULT_NAMES[fault] if fault else None,
+        "sample_drops": sample_drops,
+        "sched": rt.get("sched", "SCHED_OTHER"),
+        "rt_degraded": bool(rt.get("degraded", True)),
+        "rt": rt,
+        "exit_reason": info.get("exit_reason", ""),
+    }

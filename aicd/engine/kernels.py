@@ -1,0 +1,654 @@
+"""The per-sample engine logic as numba kernels on state arrays ("tick" kernels).
+
+One implementation serves both time bases: the real-time loop (Python, one iteration
+per sample) calls :func:`tick`, :func:`mark_write` and :func:`mark_edge` once per sample;
+the virtual-time loop :func:`run_virtual` calls the very same kernels in compiled code
+together with the simulated plant's ``plant_advance``/``plant_read`` and returns to
+Python only at events (settle, settle time-out, PID done, fault, time limit).
+
+State lives in two arrays (in shared memory when the engine is its own process, so the
+supervisor reads status without asking): ``si`` (int64, layout ``I_*``, times in ns on
+the engine clock, positions in load counts) and ``sf`` (float64, layout ``F_*``).
+The lateness and pulse-edge histograms are regions of ``si``.
+
+One sample, in order (the loop's part, then :func:`tick`)::
+
+    t_s  = si[I_T_NEXT]                      scheduled sample time   t_s = t_0 + k·T
+    if edge pending and t_edge <= t_s + guard:            guard: 10 µs real time, 0 virtual
+        wait until t_edge; write 0; mark_edge            (a pulse end just after a sample
+                                                          is not delayed by the read)
+    wait until t_s; t_r = now; read (y, y_m, i)           lateness = t_r - t_s
+    tick(t_r, y, y_m, i)                                  safety, settle, PID, pulse start
+    if the output changed: write it; mark_write           (a pulse starts here: its end is
+                                                          t_edge = t_write + |p|)
+    if t_edge < t_s + T: wait until t_edge; write 0; mark_edge   (sub-sample pulse end)
+    next deadline t_s + T; if now >= t_s + 2T the missed deadlines are skipped and
+    counted (overrun policy: skip and count, never catch up)
+
+tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
+
+* statistics: lateness ``t_r - t_s`` into a 100 ns histogram; late if > T.
+* safety (any mode but FAULT), first trip wins, output forced to 0 at once:
+  encoder jump ``|y - y_prev| > max_jump`` (0 = off); watchdog: supervisor heartbeat
+  cell unchanged for ``watchdog`` ns (0 = off); soft limits when not IDLE; runaway in
+  IDLE: ``|y - y_hold| > runaway`` once the hold is armed (armed when the axis has been
+  still for ``settle_samples`` samples or ``settle_timeout`` after the output went to 0);
+  hard pulse cap: output on for longer than ``max_pulse + T``.
+* ARMED: output ``sgn(p)`` (effort ±1 = ±Vsat) — or, for ``|p| = 0``, straight to SETTLE.
+* PULSE: once the end edge was written: edge error ``t_write_off - t_edge``; late when
+  it exceeds ``late_bound``; → SETTLE.
+* SETTLE: count identical load readings; ``settle_samples`` of them → SETTLED event;
+  ``settle_timeout`` after the edge → SETTLE_TIMEOUT event. → IDLE.
+* PID: ``e = r - y``, ``dt = (t_r - t_r,prev)`` s, ``u = pid_step(e, dt)``; after
+  ``pid_max`` ns from the reference → PID_DONE, output 0, → IDLE.
+* while a move is active: ``t_in`` = first sample of the last unbroken run with
+  ``|r - y| <= tol`` (settling time = ``t_in - t_ref``); -1 while outside.
+* the sample ``(t_r s, y, y_m, i, output, mode)`` is pushed to the sample ring (dropped
+  and counted when the ring is full; never blocks).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from aicd.control.pid import pid_step
+
+IArray = npt.NDArray[np.int64]
+FArray = npt.NDArray[np.float64]
+
+NEVER = 1 << 62
+
+# engine modes (also the "state" column of the sample stream)
+M_STARTING = 0
+M_IDLE = 1
+M_ARMED = 2
+M_PULSE = 3
+M_SETTLE = 4
+M_PID = 5
+M_FAULT = 6
+M_STOPPED = 7
+MODE_NAMES = ("starting", "idle", "armed", "pulse", "settle", "pid", "fault", "stopped")
+
+# events returned by tick / run_virtual
+EV_NONE = 0
+EV_SETTLED = 1
+EV_SETTLE_TIMEOUT = 2
+EV_PID_DONE = 3
+EV_FAULT = 4
+EV_TIME = 5  # run_virtual reached its time limit
+EV_SAMPLES = 6  # run_virtual ran its sample budget
+
+# fault codes
+F_NONE = 0
+F_JUMP = 1
+F_WATCHDOG = 2
+F_SOFT_LIMIT = 3
+F_RUNAWAY = 4
+F_MAX_PULSE = 5
+F_DRIVER = 6
+F_EXCEPTION = 7
+F_SIGNAL = 8
+FAULT_NAMES = (
+    "none",
+    "encoder_jump",
+    "watchdog",
+    "soft_limit",
+    "runaway",
+    "max_pulse",
+    "driver",
+    "exception",
+    "signal",
+)
+
+# ---- si layout (int64) -------------------------------------------------------------
+I_MODE = 0
+I_PERIOD = 1
+I_T_NEXT = 2
+I_T_SAMPLE = 3
+I_T_READ = 4
+I_Y = 5
+I_YM = 6
+I_Y_PREV = 7
+I_SAMPLES = 8
+I_MISSED = 9
+I_LATE_SAMPLES = 10
+I_MAX_LATE = 11
+I_SUM_LATE = 12
+I_WRITES = 13
+I_FIRST = 14
+I_EDGE_T = 15
+I_EDGE_NOM = 16
+I_EDGE_ACT = 17
+I_PULSE_NS = 18
+I_PULSE_LEVEL = 19
+I_PULSE_START = 20
+I_PULSE_LATE = 21
+I_PULSE_ERR = 22
+I_PULSES = 23
+I_LATE_PULSES = 24
+I_EDGE_MAX_ERR = 25
+I_EDGE_COUNT = 26
+I_SETTLE_COUNT = 27
+I_SETTLE_Y = 28
+I_SETTLE_DEADLINE = 29
+I_REF = 30
+I_T_REF = 31
+I_T_IN = 32
+I_MOVE_ACTIVE = 33
+I_PID_DEADLINE = 34
+I_PID_LAST_T = 35
+I_FAULT = 36
+I_FAULT_VALUE = 37
+I_HOLD_Y = 38
+I_HOLD_ARMED = 39
+I_HOLD_DEADLINE = 40
+I_HOLD_COUNT = 41
+I_HB_SUP = 42
+I_HB_SEEN = 43
+I_HB_T = 44
+I_ENGINE_HB = 45
+I_EVENT = 46
+I_WATCHDOG_NS = 47
+I_RUNAWAY = 48
+I_SOFT_MIN = 49
+I_SOFT_MAX = 50
+I_MAX_JUMP = 51
+I_SETTLE_N = 52
+I_SETTLE_TIMEOUT_NS = 53
+I_MAX_PULSE_NS = 54
+I_LATE_BOUND_NS = 55
+I_PID_MAX_NS = 56
+I_GUARD_NS = 57
+I_PLANT_T = 58
+I_RAW_L = 59
+I_RAW_M = 60
+I_RING_HEAD = 61
+I_RING_TAIL = 62
+I_RING_DROPS = 63
+I_RING_CAP = 64
+SI_SCALARS = 65
+SI_NAMES = (
+    "MODE",
+    "PERIOD",
+    "T_NEXT",
+    "T_SAMPLE",
+    "T_READ",
+    "Y",
+    "YM",
+    "Y_PREV",
+    "SAMPLES",
+    "MISSED",
+    "LATE_SAMPLES",
+    "MAX_LATE",
+    "SUM_LATE",
+    "WRITES",
+    "FIRST",
+    "EDGE_T",
+    "EDGE_NOM",
+    "EDGE_ACT",
+    "PULSE_NS",
+    "PULSE_LEVEL",
+    "PULSE_START",
+    "PULSE_LATE",
+    "PULSE_ERR",
+    "PULSES",
+    "LATE_PULSES",
+    "EDGE_MAX_ERR",
+    "EDGE_COUNT",
+    "SETTLE_COUNT",
+    "SETTLE_Y",
+    "SETTLE_DEADLINE",
+    "REF",
+    "T_REF",
+    "T_IN",
+    "MOVE_ACTIVE",
+    "PID_DEADLINE",
+    "PID_LAST_T",
+    "FAULT",
+    "FAULT_VALUE",
+    "HOLD_Y",
+    "HOLD_ARMED",
+    "HOLD_DEADLINE",
+    "HOLD_COUNT",
+    "HB_SUP",
+    "HB_SEEN",
+    "HB_T",
+    "ENGINE_HB",
+    "EVENT",
+    "WATCHDOG_NS",
+    "RUNAWAY",
+    "SOFT_MIN",
+    "SOFT_MAX",
+    "MAX_JUMP",
+    "SETTLE_N",
+    "SETTLE_TIMEOUT_NS",
+    "MAX_PULSE_NS",
+    "LATE_BOUND_NS",
+    "PID_MAX_NS",
+    "GUARD_NS",
+    "PLANT_T",
+    "RAW_L",
+    "RAW_M",
+    "RING_HEAD",
+    "RING_TAIL",
+    "RING_DROPS",
+    "RING_CAP",
+)
+
+HIST_BIN_NS = 100
+LAT_BINS = 50_001  # 0 .. 5 ms in 100 ns bins, last bin = overflow
+EDGE_BINS = 10_001  # 0 .. 1 ms in 100 ns bins, last bin = overflow
+I_LAT_HIST = 128
+I_EDGE_HIST = I_LAT_HIST + LAT_BINS
+SI_SIZE = I_EDGE_HIST + EDGE_BINS
+assert SI_SCALARS <= I_LAT_HIST
+
+# ---- sf layout (float64) -----------------------------------------------------------
+F_OUT = 0  # effort the engine commands now (-1..1)
+F_OUT_W = 1  # effort last written to the driver
+F_CUR = 2  # last current reading [A] (NaN without current sense)
+F_PLANT_EFFORT = 3  # effort the compiled plant integrates with (virtual loop only)
+F_TOL = 4  # tolerance of the active move [counts]
+F_ERR = 5  # last error r - y [counts]
+F_PID_EFFORT = 6
+SF_SIZE = 16
+
+SAMPLE_WIDTH = 6
+
+
+def new_state(period_ns: int) -> tuple[IArray, FArray]:
+    si = np.zeros(SI_SIZE, dtype=np.int64)
+    sf = np.zeros(SF_SIZE, dtype=np.float64)
+    init_state(si, sf, period_ns)
+    return si, sf
+
+
+def init_state(si: IArray, sf: FArray, period_ns: int) -> None:
+    si[:] = 0
+    sf[:] = 0.0
+    si[I_PERIOD] = period_ns
+    si[I_MODE] = M_STARTING
+    si[I_EDGE_T] = NEVER
+    si[I_T_IN] = -1
+    si[I_FIRST] = 1
+    si[I_HOLD_ARMED] = 0
+    si[I_HOLD_DEADLINE] = NEVER
+    sf[F_CUR] = np.nan
+
+
+@njit(cache=True, inline="always")
+def _hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
+    b = value_ns // HIST_BIN_NS
+    if b < 0:
+        b = 0
+    if b >= nbins:
+        b = nbins - 1
+    si[base + b] += 1
+
+
+@njit(cache=True, inline="always")
+def _enter_idle(si: IArray, t_s: int, still: bool) -> None:
+    si[I_MODE] = M_IDLE
+    si[I_HOLD_Y] = si[I_Y]
+    si[I_HOLD_COUNT] = 1
+    if still:
+        si[I_HOLD_ARMED] = 1
+        si[I_HOLD_DEADLINE] = NEVER
+    else:
+        si[I_HOLD_ARMED] = 0
+        si[I_HOLD_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+
+
+@njit(cache=True)
+def trip(si: IArray, sf: FArray, code: int, value: int) -> None:
+    """Force the output to zero and enter FAULT (the loop writes the 0 at once)."""
+    if si[I_MODE] == M_FAULT:
+        return
+    si[I_MODE] = M_FAULT
+    si[I_FAULT] = code
+    si[I_FAULT_VALUE] = value
+    si[I_EDGE_T] = NEVER
+    sf[F_OUT] = 0.0
+
+
+@njit(cache=True)
+def tick(
+    si: IArray,
+    sf: FArray,
+    ring: FArray,
+    pid_s: FArray,
+    pid_p: FArray,
+    t_r: int,
+    y: int,
+    ym: int,
+    cur: float,
+) -> int:
+    """One sample's decisions (see the module header). Returns the event code."""
+    period = si[I_PERIOD]
+    t_s = si[I_T_NEXT]
+    late = t_r - t_s
+    si[I_SAMPLES] += 1
+    si[I_SUM_LATE] += late
+    if late > si[I_MAX_LATE]:
+        si[I_MAX_LATE] = late
+    if late > period:
+        si[I_LATE_SAMPLES] += 1
+    _hist_add(si, I_LAT_HIST, LAT_BINS, late)
+
+    first = si[I_FIRST] != 0
+    si[I_FIRST] = 0
+    y_prev = si[I_Y]
+    si[I_Y_PREV] = y_prev
+    si[I_Y] = y
+    si[I_YM] = ym
+    sf[F_CUR] = cur
+    si[I_T_SAMPLE] = t_s
+    si[I_T_READ] = t_r
+    si[I_ENGINE_HB] += 1
+    ev = EV_NONE
+    mode = si[I_MODE]
+
+    if mode != M_FAULT and mode != M_STOPPED:
+        fault = F_NONE
+        value = 0
+        # watchdog on the supervisor's heartbeat cell
+        hb = si[I_HB_SUP]
+        if first or hb != si[I_HB_SEEN]:
+            si[I_HB_SEEN] = hb
+            si[I_HB_T] = t_s
+        elif si[I_WATCHDOG_NS] > 0 and t_s - si[I_HB_T] > si[I_WATCHDOG_NS]:
+            fault = F_WATCHDOG
+            value = (t_s - si[I_HB_T]) // 1000
+        mj = si[I_MAX_JUMP]
+        if not first and mj > 0 and abs(y - y_prev) > mj:
+            fault = F_JUMP
+            value = y - y_prev
+        if mode != M_IDLE and mode != M_STARTING and (y < si[I_SOFT_MIN] or y > si[I_SOFT_MAX]):
+            fault = F_SOFT_LIMIT
+            value = y
+        if mode == M_IDLE and si[I_RUNAWAY] > 0:
+            if si[I_HOLD_ARMED] != 0:
+                if abs(y - si[I_HOLD_Y]) > si[I_RUNAWAY]:
+                    fault = F_RUNAWAY
+                    value = y - si[I_HOLD_Y]
+            else:
+                if y == si[I_HOLD_Y]:
+                    si[I_HOLD_COUNT] += 1
+                else:
+                    si[I_HOLD_Y] = y
+                    si[I_HOLD_COUNT] = 1
+                if si[I_HOLD_COUNT] >= si[I_SETTLE_N] or t_s >= si[I_HOLD_DEADLINE]:
+                    si[I_HOLD_ARMED] = 1
+                    si[I_HOLD_Y] = y
+        if (
+            mode == M_PULSE
+            and si[I_PULSE_START] > 0
+            and si[I_EDGE_ACT] == 0
+            and t_s - si[I_PULSE_START] > si[I_MAX_PULSE_NS] + period
+        ):
+            fault = F_MAX_PULSE
+            value = (t_s - si[I_PULSE_START]) // 1000
+
+        if fault != F_NONE:
+            trip(si, sf, fault, value)
+            ev = EV_FAULT
+        elif mode == M_ARMED:
+            if si[I_PULSE_NS] <= 0:
+                si[I_EDGE_ACT] = t_s
+                si[I_EDGE_NOM] = t_s
+                si[I_PULSE_START] = t_s
+                si[I_PULSE_ERR] = 0
+                si[I_PULSE_LATE] = 0
+                si[I_MODE] = M_SETTLE
+                si[I_SETTLE_COUNT] = 1
+                si[I_SETTLE_Y] = y
+                si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+            else:
+                sf[F_OUT] = float(si[I_PULSE_LEVEL])
+                si[I_PULSE_START] = 0
+                si[I_EDGE_ACT] = 0
+                si[I_MODE] = M_PULSE
+        elif mode == M_PULSE:
+            if si[I_EDGE_ACT] > 0:
+                err = si[I_EDGE_ACT] - si[I_EDGE_NOM]
+                si[I_PULSE_ERR] = err
+                si[I_PULSE_LATE] = 1 if err > si[I_LATE_BOUND_NS] else 0
+                si[I_LATE_PULSES] += si[I_PULSE_LATE]
+                si[I_MODE] = M_SETTLE
+                si[I_SETTLE_COUNT] = 1
+                si[I_SETTLE_Y] = y
+                si[I_SETTLE_DEADLINE] = si[I_EDGE_ACT] + si[I_SETTLE_TIMEOUT_NS]
+        elif mode == M_SETTLE:
+            if y == si[I_SETTLE_Y]:
+                si[I_SETTLE_COUNT] += 1
+            else:
+                si[I_SETTLE_Y] = y
+                si[I_SETTLE_COUNT] = 1
+            if si[I_SETTLE_COUNT] >= si[I_SETTLE_N]:
+                ev = EV_SETTLED
+                _enter_idle(si, t_s, True)
+            elif t_s >= si[I_SETTLE_DEADLINE]:
+                ev = EV_SETTLE_TIMEOUT
+                _enter_idle(si, t_s, False)
+        elif mode == M_PID:
+            last = si[I_PID_LAST_T]
+            dt_ns = t_r - last if last > 0 else period
+            if dt_ns <= 0:
+                dt_ns = period
+            si[I_PID_LAST_T] = t_r
+            e = float(si[I_REF] - y)
+            u = pid_step(pid_s, pid_p, e, dt_ns * 1e-9)
+            sf[F_PID_EFFORT] = u
+            sf[F_OUT] = u
+            if t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
+                ev = EV_PID_DONE
+                sf[F_OUT] = 0.0
+                _enter_idle(si, t_s, False)
+
+        if si[I_MOVE_ACTIVE] != 0:
+            err_now = si[I_REF] - y
+            sf[F_ERR] = float(err_now)
+            if abs(err_now) > sf[F_TOL]:
+                si[I_T_IN] = -1
+            elif si[I_T_IN] < 0:
+                si[I_T_IN] = t_s
+
+    # the sample stream
+    head = si[I_RING_HEAD]
+    cap = si[I_RING_CAP]
+    if cap > 0:
+        if head - si[I_RING_TAIL] >= cap:
+            si[I_RING_DROPS] += 1
+        else:
+            row = head & (cap - 1)
+            ring[row, 0] = t_r * 1e-9
+            ring[row, 1] = float(y)
+            ring[row, 2] = float(ym)
+            ring[row, 3] = cur
+            ring[row, 4] = sf[F_OUT]
+            ring[row, 5] = float(si[I_MODE])
+            si[I_RING_HEAD] = head + 1
+    si[I_EVENT] = ev
+    return ev
+
+
+@njit(cache=True)
+def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
+    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
+    sf[F_OUT_W] = sf[F_OUT]
+    si[I_WRITES] += 1
+    if si[I_MODE] == M_PULSE and si[I_PULSE_START] == 0:
+        si[I_PULSE_START] = t_w
+        si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
+        si[I_EDGE_T] = si[I_EDGE_NOM]
+
+
+@njit(cache=True)
+def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
+    """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
+    err = t_w - si[I_EDGE_NOM]
+    si[I_EDGE_ACT] = t_w if t_w > 0 else 1
+    si[I_EDGE_T] = NEVER
+    sf[F_OUT] = 0.0
+    sf[F_OUT_W] = 0.0
+    si[I_WRITES] += 1
+    si[I_EDGE_COUNT] += 1
+    if err > si[I_EDGE_MAX_ERR]:
+        si[I_EDGE_MAX_ERR] = err
+    _hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
+
+
+@njit(cache=True)
+def schedule_next(si: IArray, t_s: int, now: int) -> None:
+    """Next deadline after the sample at ``t_s``; skip (and count) deadlines already past."""
+    period = si[I_PERIOD]
+    nxt = t_s + period
+    if now >= nxt + period:
+        n = (now - nxt) // period
+        nxt += n * period
+        si[I_MISSED] += n
+    si[I_T_NEXT] = nxt
+
+
+@njit(cache=True, inline="always")
+def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
+    """Unwrap a 24-bit counter: the change is taken in [-2^23, 2^23)."""
+    d = (raw - prev_raw) & 0xFFFFFF
+    if d >= 0x800000:
+        d -= 0x1000000
+    return prev_unwrapped + d
+
+
+@njit(cache=True, inline="always")
+def _plant_to(
+    si: IArray, sf: FArray, advance: Any, pstate: FArray, pparams: FArray, t: int
+) -> None:
+    d = t - si[I_PLANT_T]
+    if d > 0:
+        advance(pstate, pparams, d * 1e-9, sf[F_PLANT_EFFORT])
+        si[I_PLANT_T] = t
+
+
+@njit(cache=True)
+def _virtual_loop(
+    si: IArray,
+    sf: FArray,
+    ring: FArray,
+    pid_s: FArray,
+    pid_p: FArray,
+    advance: Any,
+    read: Any,
+    pstate: FArray,
+    pparams: FArray,
+    rbuf: Any,
+    cur_off: float,
+    cur_scale: float,
+    t_stop: int,
+    max_samples: int,
+) -> int:
+    period = si[I_PERIOD]
+    n = 0
+    while True:
+        t_s = si[I_T_NEXT]
+        if t_s >= t_stop:
+            return EV_TIME
+        if n >= max_samples:
+            return EV_SAMPLES
+        n += 1
+        te = si[I_EDGE_T]
+        if te <= t_s:
+            _plant_to(si, sf, advance, pstate, pparams, te)
+            sf[F_PLANT_EFFORT] = 0.0
+            mark_edge(si, sf, te)
+        _plant_to(si, sf, advance, pstate, pparams, t_s)
+        read(pstate, pparams, rbuf)
+        raw_l = np.int64(rbuf[0])
+        raw_m = np.int64(rbuf[1])
+        y = unwrap24(si[I_RAW_L], raw_l, si[I_Y])  # type: ignore[arg-type]
+        ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
+        si[I_RAW_L] = raw_l
+        si[I_RAW_M] = raw_m
+        cur = (float(rbuf[2]) - cur_off) * cur_scale
+        ev = tick(si, sf, ring, pid_s, pid_p, t_s, y, ym, cur)
+        if sf[F_OUT] != sf[F_OUT_W]:
+            sf[F_PLANT_EFFORT] = sf[F_OUT]
+            mark_write(si, sf, t_s)
+        te = si[I_EDGE_T]
+        if te < t_s + period:
+            _plant_to(si, sf, advance, pstate, pparams, te)
+            sf[F_PLANT_EFFORT] = 0.0
+            mark_edge(si, sf, te)
+        schedule_next(si, t_s, t_s)
+        if ev != EV_NONE:
+            return ev
+
+
+def make_virtual_runner(
+    plant_advance: Callable[..., Any],
+    plant_read: Callable[..., Any],
+    current_scale: tuple[float, float] | None = None,
+) -> Callable[..., int]:
+    """A ``run(si, sf, ring, pid_s, pid_p, pstate, pparams, rbuf, t_stop, max_samples)``.
+
+    ``plant_read(state, params, out)`` fills ``out`` with the raw 24-bit load counter,
+    the raw 24-bit motor counter and the current code; the current in amperes is
+    ``(code - offset) * scale`` with ``current_scale = (offset, scale)`` (None: NaN).
+    """
+    cur_off, cur_scale = current_scale if current_scale is not None else (0.0, float("nan"))
+
+    def run(
+        si: IArray,
+        sf: FArray,
+        ring: FArray,
+        pid_s: FArray,
+        pid_p: FArray,
+        pstate: FArray,
+        pparams: FArray,
+        rbuf: Any,
+        t_stop: int,
+        max_samples: int,
+    ) -> int:
+        return int(
+            _virtual_loop(
+                si,
+                sf,
+                ring,
+                pid_s,
+                pid_p,
+                plant_advance,
+                plant_read,
+                pstate,
+                pparams,
+                rbuf,
+                cur_off,
+                cur_scale,
+                t_stop,
+                max_samples,
+            )
+        )
+
+    return run
+
+
+def percentile_from_hist(hist: IArray, q: float) -> float:
+    """The ``q`` quantile (0..1) of a 100 ns histogram, in µs (upper bin edge)."""
+    total = int(hist.sum())
+    if total == 0:
+        return float("nan")
+    c = np.cumsum(hist)
+    idx = int(np.searchsorted(c, q * total, side="left"))
+    idx = min(idx, len(hist) - 1)
+    return (idx + 1) * HIST_BIN_NS / 1000.0
+
+
+def lateness_hist(si: IArray) -> IArray:
+    return si[I_LAT_HIST : I_LAT_HIST + LAT_BINS]
+
+
+def edge_hist(si: IArray) -> IArray:
+    return si[I_EDGE_HIST : I_EDGE_HIST + EDGE_BINS]
