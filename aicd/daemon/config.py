@@ -1,4 +1,9 @@
-"""Daemon (supervisor) configuration: socket, state directory, persistence, logging."""
+"""Daemon (supervisor) configuration: socket, access, state directory, persistence,
+recording, logging and the limits that keep one client from hurting the others.
+
+Every limit here is enforced by the supervisor, never by the engine: the engine only ever
+sees commands that already passed these checks.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +14,69 @@ from pydantic import BaseModel, ConfigDict, Field
 
 class DaemonConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    socket_path: str = "/run/aicd/aicd.sock"
-    socket_mode: int = Field(0o660, ge=0, le=0o777)
-    socket_group: str | None = "aicd"
-    state_dir: str = "/var/lib/aicd"
-    map_save_interval_s: float = Field(5.0, gt=0, le=3600)
-    map_backups: int = Field(3, ge=0, le=100)
-    on_bad_map: Literal["train", "refuse"] = "train"
+
+    # --- socket and access -------------------------------------------------------------
+    socket_path: str = Field("/run/aicd/aicd.sock", min_length=1, max_length=107)
+    socket_mode: int = Field(0o660, ge=0, le=0o777, description="octal file mode of the socket")
+    socket_group: str | None = Field(
+        "aicd", description="group owning the socket; null = the daemon's own group"
+    )
+    allowed_uids: list[int] = Field(
+        default_factory=list,
+        description="peer uids allowed besides root and the daemon's own uid (SO_PEERCRED)",
+    )
+    allowed_groups: list[str | int] = Field(
+        default_factory=list,
+        description="groups (names or gids) whose members may connect; socket_group is "
+        "always included",
+    )
+
+    # --- state and map persistence -----------------------------------------------------
+    state_dir: str = Field("/var/lib/aicd", min_length=1)
+    map_save_interval_s: float = Field(5.0, gt=0, le=3600, description="throttle of map saves")
+    map_backups: int = Field(3, ge=0, le=100, description="rotated backups kept beside the map")
+    on_bad_map: Literal["train", "refuse"] = Field(
+        "train",
+        description="a corrupt or mismatched map file: set aside, then train from cold "
+        "(train) or refuse motion until a map is imported or trained (refuse)",
+    )
+    train_on_cold_start: bool = Field(
+        True, description="no map on disk: run the training pulses at start-up"
+    )
+
+    # --- recording ---------------------------------------------------------------------
+    record_dir: str | None = Field(
+        None, description="where recordings go; null = <state_dir>/recordings"
+    )
+    record_queue_chunks: int = Field(
+        256, ge=1, le=100_000, description="chunks queued to the writer thread before drops"
+    )
+
+    # --- protocol limits ---------------------------------------------------------------
+    max_line_bytes: int = Field(1 << 20, ge=1024, le=64 << 20, description="longest request")
+    max_clients: int = Field(64, ge=1, le=4096)
+    client_queue_max: int = Field(
+        1000, ge=10, le=1_000_000, description="messages queued to one client before it is dropped"
+    )
+    max_inflight_per_client: int = Field(16, ge=1, le=1024)
+    max_references: int = Field(100_000, ge=1, le=10_000_000, description="longest run")
+    reference_limit_counts: int = Field(
+        8_000_000, ge=1, le=2**31 - 1, description="|reference| above this is refused"
+    )
+    max_tolerance_counts: int = Field(100_000, ge=0, le=2**31 - 1)
+
+    # --- timing ------------------------------------------------------------------------
+    poll_interval_ms: float = Field(
+        5.0, gt=0, le=100, description="engine events/samples are drained this often"
+    )
+    heartbeat_interval_ms: float = Field(
+        20.0, gt=0, le=10_000, description="supervisor heartbeat to the engine"
+    )
+    engine_start_timeout_s: float = Field(15.0, gt=0, le=600)
+    engine_stall_s: float = Field(
+        2.0, gt=0, le=600, description="engine heartbeat not advancing this long = engine dead"
+    )
+
+    # --- logging -----------------------------------------------------------------------
     log_format: Literal["auto", "json", "console"] = "auto"
+    log_level: Literal["debug", "info", "warning", "error"] = "info"

@@ -1,0 +1,896 @@
+"""The supervisor: everything of aicd that is not real time.
+
+It owns one :class:`aicd.engine.api.EngineLink` and never touches the driver. Life cycle
+(:meth:`Supervisor.run`)::
+
+    lock <state_dir>/aicd.lock (one daemon per state dir)
+    load the map from disk (set aside a bad file; see aicd.daemon.mapstore)
+    EngineLink.start()          -> driver ACTIVE and a first good cycle, or exit 1
+    post map.set (map on disk) | map.train (cold start) | nothing (refuse, by config)
+    serve the socket            -> sd_notify READY=1
+    pump every poll_interval_ms: heartbeat, events, samples, watchdog, map saves
+    SIGTERM/SIGINT              -> STOPPING=1, refuse new work, EngineLink.stop()
+                                   (zero output), save the map, close, exit 0
+
+The pump (one asyncio task) is the only code that talks to the link after start-up:
+
+* ``heartbeat()`` every ``heartbeat_interval_ms`` (the engine zeroes and faults if it
+  stops, e.g. when this process is killed);
+* ``poll_events()``: ``pulse``/``done``/``fault``/``error``/``map``/``state`` events
+  complete pending commands, go to subscribers and to the recording;
+* ``read_samples()``: drained always (so the engine's ring never fills), handed to the
+  recorder only while recording;
+* ``engine_heartbeat()``: sd_notify ``WATCHDOG=1`` only if it advanced since the last
+  ping (:class:`aicd.daemon.notify.WatchdogGate`); not advancing for ``engine_stall_s``
+  means the engine is dead: the supervisor fails pending requests and exits 1, so
+  systemd restarts the unit (``ExecStopPost`` zeroes the actuator first);
+* the map: a ``map`` event marks it dirty; it is saved at most every
+  ``map_save_interval_s`` (write in a worker thread), and on shutdown.
+
+Motion (``move``, ``run``, ``map.train``) is one at a time: a second motion request while
+one runs gets ``busy`` (-32001); ``stop`` is always accepted. Every parameter is checked
+before anything is posted, so a refused request changes nothing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import fcntl
+import json
+import os
+import signal
+import time
+import typing
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import structlog
+
+from aicd.config import LoadedConfig, load_config
+from aicd.configfile import ConfigError
+from aicd.control.config import Method
+from aicd.daemon import rpc
+from aicd.daemon.config import DaemonConfig
+from aicd.daemon.mapstore import (
+    LoadResult,
+    MapFileError,
+    MapStore,
+    belongs_to,
+    check_map,
+    make_document,
+    parse_document,
+)
+from aicd.daemon.notify import Notifier, WatchdogGate, watchdog_interval_s
+from aicd.daemon.recorder import NAME_PATTERN, Recorder, RecordError
+from aicd.daemon.server import AccessPolicy, Client, RpcServer
+from aicd.engine.api import Command, EngineLink, Event
+
+log = structlog.get_logger("aicd.supervisor")
+
+METHODS: tuple[str, ...] = typing.get_args(Method)
+EVENT_KINDS: tuple[str, ...] = ("pulse", "done", "fault", "error", "map", "state", "status")
+LinkFactory = Callable[[LoadedConfig], EngineLink]
+
+#: daemon keys a SIGHUP can change while running; the others need a restart
+RELOADABLE_DAEMON_KEYS = frozenset(
+    {
+        "allowed_uids",
+        "allowed_groups",
+        "map_save_interval_s",
+        "map_backups",
+        "on_bad_map",
+        "train_on_cold_start",
+        "record_queue_chunks",
+        "max_clients",
+        "client_queue_max",
+        "max_inflight_per_client",
+        "max_references",
+        "reference_limit_counts",
+        "max_tolerance_counts",
+        "poll_interval_ms",
+        "heartbeat_interval_ms",
+        "engine_start_timeout_s",
+        "engine_stall_s",
+        "log_format",
+        "log_level",
+    }
+)
+_CONFIRM_TIMEOUT_S = 2.0
+_STOP_GRACE_S = 1.0
+
+
+@dataclass
+class Op:
+    """A command posted to the engine whose outcome a request may be waiting for."""
+
+    cmd_id: int
+    kind: str
+    future: asyncio.Future[dict[str, Any]]
+    expected: int = 1
+    references: list[int] = field(default_factory=list)
+    results: list[dict[str, Any]] = field(default_factory=list)
+    started_s: float = field(default_factory=time.monotonic)
+    client: int | None = None
+
+
+class Supervisor:
+    def __init__(
+        self,
+        loaded: LoadedConfig,
+        link_factory: LinkFactory,
+        *,
+        config_path: str | None = None,
+        socket_path: str | None = None,
+        state_dir: str | None = None,
+        notifier: Notifier | None = None,
+        on_log_config: Callable[[DaemonConfig], None] | None = None,
+    ) -> None:
+        self.loaded = loaded
+        self.config_path = config_path
+        self.overrides = {
+            k: v for k, v in (("socket_path", socket_path), ("state_dir", state_dir)) if v
+        }
+        self.dcfg = loaded.config.daemon.model_copy(update=self.overrides)
+        self.link_factory = link_factory
+        self.link: EngineLink | None = None
+        self.notifier = notifier if notifier is not None else Notifier()
+        self.on_log_config = on_log_config
+        self.state = "starting"
+        self.exit_code = 0
+        self.started_wall_s = time.time()
+        self.engine_state: str | None = None
+        self.fault: dict[str, Any] | None = None
+        self.last_done: dict[str, Any] | None = None
+        self.last_pulse: dict[str, Any] | None = None
+        self.pulses = 0
+        self.ops: dict[int, Op] = {}
+        self.motion: Op | None = None
+        self._next_id = 1
+        self._shutdown = asyncio.Event()
+        self._shutdown_reason = ""
+        self._lock_fd: int | None = None
+        self.store = MapStore(
+            self.dcfg.state_dir, belongs_to(loaded), backups=self.dcfg.map_backups
+        )
+        self.map_info: dict[str, Any] = {"source": "none", "problems": [], "set_aside": []}
+        self.map_refused: str | None = None
+        self._loaded = LoadResult(status="missing")
+        self.map_dirty = False
+        self.engine_map: dict[str, Any] | None = None
+        self._saving = False
+        self._last_save_s = -float("inf")
+        self.recorder = Recorder(self._record_dir(), self.dcfg.record_queue_chunks)
+        self.server = RpcServer(
+            self.dispatch,
+            AccessPolicy(self.dcfg.allowed_uids, self._groups()),
+            max_line_bytes=self.dcfg.max_line_bytes,
+            queue_max=self.dcfg.client_queue_max,
+            max_clients=self.dcfg.max_clients,
+            max_inflight=self.dcfg.max_inflight_per_client,
+        )
+        wd = watchdog_interval_s()
+        self.watchdog = WatchdogGate(wd) if wd is not None else None
+        self._hb_last_value: int | None = None
+        self._hb_last_change_s = time.monotonic()
+        self._last_heartbeat_s = -float("inf")
+        self._last_status_text = ""
+        self.reload_info: dict[str, Any] = {"count": 0, "ok": None, "message": None}
+        self.pump_errors = 0
+        self._tasks: set[asyncio.Future[None]] = set()
+        self.handlers: dict[str, Callable[[Client, rpc.Params], Any]] = {
+            "status": self._m_status,
+            "move": self._m_move,
+            "run": self._m_run,
+            "stop": self._m_stop,
+            "map.get": self._m_map_get,
+            "map.export": self._m_map_export,
+            "map.import": self._m_map_import,
+            "map.reset": self._m_map_reset,
+            "map.train": self._m_map_train,
+            "method.set": self._m_method_set,
+            "record.start": self._m_record_start,
+            "record.stop": self._m_record_stop,
+            "subscribe": self._m_subscribe,
+            "unsubscribe": self._m_unsubscribe,
+        }
+
+    # --- helpers ---------------------------------------------------------------------
+
+    def _groups(self) -> list[str | int]:
+        groups = list(self.dcfg.allowed_groups)
+        if self.dcfg.socket_group is not None:
+            groups.append(self.dcfg.socket_group)
+        return groups
+
+    def _record_dir(self) -> Path:
+        return Path(self.dcfg.record_dir or Path(self.dcfg.state_dir) / "recordings")
+
+    def _link(self) -> EngineLink:
+        if self.link is None:
+            raise rpc.RpcError(rpc.NOT_READY, "the engine is not running")
+        return self.link
+
+    def _new_id(self) -> int:
+        cid = self._next_id
+        self._next_id += 1
+        return cid
+
+    def _post(self, command: Command, kind: str, expected: int = 1, **extra: Any) -> Op:
+        link = self._link()
+        cid = self._new_id()
+        loop = asyncio.get_running_loop()
+        op = Op(cid, kind, loop.create_future(), expected=expected, **extra)
+        try:
+            link.post({**command, "id": cid})
+        except OverflowError:
+            raise rpc.RpcError(rpc.BUSY, "the engine's command queue is full; retry") from None
+        self.ops[cid] = op
+        op.future.add_done_callback(lambda f: self._op_finished(cid, f))
+        log.info("posted", cmd=command.get("cmd"), id=cid)
+        return op
+
+    def _op_finished(self, cid: int, fut: asyncio.Future[dict[str, Any]]) -> None:
+        self.ops.pop(cid, None)
+        if not fut.cancelled() and fut.exception() is not None:
+            log.info("command ended with an error", id=cid, error=str(fut.exception()))
+
+    def _check_can_command(self) -> None:
+        if self.state != "ready":
+            raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {self.state}, not ready")
+        if self.fault is not None:
+            raise rpc.RpcError(
+                rpc.ENGINE_FAULT,
+                f"engine fault: {self.fault.get('reason')}: {self.fault.get('detail', '')} "
+                "(the output is zero; restart the daemon after fixing the cause)",
+                {"fault": self.fault},
+            )
+
+    def _check_idle(self) -> None:
+        if self.motion is not None:
+            raise rpc.RpcError(
+                rpc.BUSY,
+                f"busy: {self.motion.kind} #{self.motion.cmd_id} is running (stop it or wait)",
+            )
+
+    def _check_can_move(self) -> None:
+        self._check_can_command()
+        self._check_idle()
+        if self.map_refused is not None:
+            raise rpc.RpcError(
+                rpc.NO_MAP,
+                f"no usable map: {self.map_refused} (map.import or map.train first)",
+            )
+
+    def _reference_range(self) -> tuple[int, int]:
+        eng = self.loaded.config.engine
+        lim = self.dcfg.reference_limit_counts
+        return max(-lim, eng.soft_limit_min_counts), min(lim, eng.soft_limit_max_counts)
+
+    def _set_status(self, text: str) -> None:
+        if text != self._last_status_text:
+            self._last_status_text = text
+            self.notifier.status(text)
+
+    # --- life cycle ------------------------------------------------------------------
+
+    async def run(self, install_signals: bool = True) -> int:
+        """Run until SIGTERM/SIGINT or a fatal engine failure; return the exit code."""
+        loop = asyncio.get_running_loop()
+        if install_signals:
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                loop.add_signal_handler(sig, self.request_shutdown, signal.Signals(sig).name)
+            loop.add_signal_handler(signal.SIGHUP, self._reload_soon)
+        pump: asyncio.Task[None] | None = None
+        try:
+            self._lock_state_dir()
+            self._load_map()
+            self._set_status("starting engine")
+            self.link = self.link_factory(self.loaded)
+            await asyncio.to_thread(self.link.start, self.dcfg.engine_start_timeout_s)
+            self.link.heartbeat()
+            self._last_heartbeat_s = time.monotonic()
+            log.info("engine started", status=rpc.to_jsonable(self._engine_status()))
+            pump = asyncio.create_task(self._pump())
+            self._apply_initial_map()
+            await self.server.start(
+                self.dcfg.socket_path, self.dcfg.socket_mode, self.dcfg.socket_group
+            )
+            self.state = "ready"
+            self.notifier.ready(self._status_line())
+            self._last_status_text = self._status_line()
+            log.info("ready", socket=self.dcfg.socket_path, state_dir=self.dcfg.state_dir)
+            await self._shutdown.wait()
+        except (OSError, RuntimeError, MapFileError) as exc:
+            log.error("start-up failed", error=str(exc))
+            self.exit_code = 1
+        finally:
+            await self._shutdown_sequence(pump)
+        return self.exit_code
+
+    def _bg(self, coro: Coroutine[Any, Any, None]) -> None:
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    def _reload_soon(self) -> None:
+        self._bg(self.reload())
+
+    def request_shutdown(self, reason: str = "request", code: int = 0) -> None:
+        if not self._shutdown.is_set():
+            log.info("shutdown requested", reason=reason)
+            self._shutdown_reason = reason
+            self.exit_code = self.exit_code or code
+            self._shutdown.set()
+
+    async def _shutdown_sequence(self, pump: asyncio.Task[None] | None) -> None:
+        self.state = "stopping"
+        self.notifier.stopping(f"stopping ({self._shutdown_reason or 'start-up failed'})")
+        await self.server.close()
+        final_map: dict[str, Any] | None = None
+        if self.link is not None:
+            with contextlib.suppress(Exception):
+                final_map = self.link.current_map()
+        if pump is not None:
+            pump.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await pump
+        if self.link is not None:
+            try:
+                await asyncio.to_thread(self.link.stop)
+                log.info("engine stopped (output zero)")
+            except Exception as exc:
+                log.error("engine stop failed", error=str(exc))
+                self.exit_code = self.exit_code or 1
+        for op in list(self.ops.values()):
+            if not op.future.done():
+                op.future.set_exception(rpc.RpcError(rpc.STOPPED, "the daemon is shutting down"))
+        if final_map is not None and self.map_refused is None:
+            self.engine_map = final_map
+            self.map_dirty = True
+        if self.map_dirty and self.engine_map is not None:
+            await asyncio.to_thread(self._save_map_now)
+        if self.recorder.active:
+            with contextlib.suppress(Exception):
+                await asyncio.to_thread(self.recorder.stop, self._map_json())
+        self._unlock_state_dir()
+        self.notifier.close()
+        log.info("exit", code=self.exit_code)
+
+    def _lock_state_dir(self) -> None:
+        d = Path(self.dcfg.state_dir)
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            fd = os.open(d / "aicd.lock", os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o640)
+        except OSError as exc:
+            raise OSError(
+                f"state dir {d}: {exc.strerror or exc} (choose another with --state-dir PATH)"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise OSError(f"state dir {d} is in use by another aicd (aicd.lock is held)") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._lock_fd = fd
+
+    def _unlock_state_dir(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    # --- the map -----------------------------------------------------------------------
+
+    def _load_map(self) -> None:
+        res: LoadResult = self.store.load()
+        self.map_info = {
+            "source": "none",
+            "path": res.path,
+            "problems": res.problems,
+            "set_aside": res.set_aside,
+        }
+        for problem in res.problems:
+            log.error("map file unusable", problem=problem)
+        for aside in res.set_aside:
+            log.warning("bad map file set aside", path=aside)
+        self._loaded = res
+
+    def _apply_initial_map(self) -> None:
+        res = self._loaded
+        if res.status == "loaded" and res.map is not None:
+            self._post({"cmd": "map.set", "map": res.map}, "map.set")
+            self.engine_map = res.map
+            self.map_info["source"] = "disk"
+            log.info("map loaded", path=res.path)
+            return
+        bad = res.status == "bad"
+        if bad and self.dcfg.on_bad_map == "refuse":
+            self.map_refused = "the map file was bad and was set aside (on_bad_map: refuse)"
+            self.map_info["source"] = "refused"
+            log.error("refusing motion until a map is imported or trained")
+            return
+        if self.loaded.config.controller.method != "aic":
+            return
+        if self.dcfg.train_on_cold_start or bad:
+            op = self._post({"cmd": "map.train"}, "train")
+            self.motion = op
+            op.future.add_done_callback(self._end_motion)
+            self.map_info["source"] = "training"
+            log.info("cold start: training", reason="bad map" if bad else "no map on disk")
+
+    def _map_json(self) -> str:
+        m = self.engine_map
+        if self.link is not None:
+            with contextlib.suppress(Exception):
+                m = self.link.current_map() or m
+        return json.dumps(rpc.to_jsonable(m))
+
+    def _save_map_now(self) -> None:
+        if self.engine_map is None:
+            return
+        try:
+            self.store.save(self.engine_map)
+            self.map_dirty = False
+            log.info("map saved", path=str(self.store.path), saves=self.store.saves)
+        except (OSError, MapFileError) as exc:
+            self.store.last_error = str(exc)
+            log.error("map save failed", error=str(exc))
+
+    async def _save_map_async(self) -> None:
+        try:
+            await asyncio.to_thread(self._save_map_now)
+        finally:
+            self._saving = False
+
+    # --- the pump ----------------------------------------------------------------------
+
+    async def _pump(self) -> None:
+        link = self._link()
+        while True:
+            now = time.monotonic()
+            try:
+                if now - self._last_heartbeat_s >= self.dcfg.heartbeat_interval_ms / 1000:
+                    link.heartbeat()
+                    self._last_heartbeat_s = now
+                for ev in link.poll_events():
+                    self._on_event(ev)
+                samples = link.read_samples()
+                if self.recorder.active and len(samples):
+                    self.recorder.add_samples(samples)
+                self._check_engine_alive(link.engine_heartbeat(), now)
+            except Exception as exc:
+                self.pump_errors += 1
+                if self.pump_errors <= 10 or self.pump_errors % 1000 == 0:
+                    log.exception("pump error", error=str(exc), count=self.pump_errors)
+            if (
+                self.map_dirty
+                and not self._saving
+                and now - self._last_save_s >= self.dcfg.map_save_interval_s
+            ):
+                self._saving = True
+                self._last_save_s = now
+                self._bg(self._save_map_async())
+            self._status_notifications(now)
+            await asyncio.sleep(self.dcfg.poll_interval_ms / 1000)
+
+    def _check_engine_alive(self, counter: int, now: float) -> None:
+        if counter != self._hb_last_value:
+            self._hb_last_value = counter
+            self._hb_last_change_s = now
+        elif now - self._hb_last_change_s > self.dcfg.engine_stall_s and self.state == "ready":
+            log.error(
+                "engine heartbeat stopped", counter=counter, stalled_s=now - self._hb_last_change_s
+            )
+            self._fail_all(rpc.ENGINE_FAULT, "the engine stopped running")
+            self.request_shutdown("engine heartbeat stopped", code=1)
+            return
+        if self.watchdog is not None and self.watchdog.offer(counter, now):
+            self.notifier.watchdog()
+
+    def _status_line(self) -> str:
+        if self.fault is not None:
+            return f"fault: {self.fault.get('reason')}"
+        if self.motion is not None:
+            m = self.motion
+            if m.kind == "run":
+                return f"running trajectory #{m.cmd_id}: {len(m.results)}/{m.expected}"
+            if m.kind == "move":
+                return f"moving to {m.references[0] if m.references else '?'}"
+            return m.kind
+        return f"{self.state}, method {self._method()}, map {self.map_info.get('source')}"
+
+    def _status_notifications(self, now: float) -> None:
+        if self.state == "ready":
+            self._set_status(self._status_line())
+        for client in list(self.server.clients.values()):
+            if (
+                "status" in client.subscriptions
+                and client.status_interval_s > 0
+                and now - client.last_status_s >= client.status_interval_s
+            ):
+                client.last_status_s = now
+                client.send(
+                    rpc.notification_message("event", {"kind": "status", **self.status_brief()})
+                )
+
+    # --- engine events -----------------------------------------------------------------
+
+    def _on_event(self, ev: Event) -> None:
+        kind = str(ev.get("ev"))
+        if self.recorder.active:
+            self.recorder.add_event(ev)
+        op = self.ops.get(ev["cmd_id"]) if isinstance(ev.get("cmd_id"), int) else None
+        if kind == "pulse":
+            self.pulses += 1
+            self.last_pulse = ev
+        elif kind == "done":
+            self.last_done = ev
+            if op is not None:
+                op.results.append(ev)
+                if len(op.results) >= op.expected and not op.future.done():
+                    op.future.set_result(self._op_result(op))
+        elif kind == "fault":
+            self.fault = dict(ev)
+            log.error("engine fault", reason=ev.get("reason"), detail=ev.get("detail"))
+            self._fail_all(
+                rpc.ENGINE_FAULT, f"engine fault: {ev.get('reason')}: {ev.get('detail', '')}"
+            )
+        elif kind == "error":
+            log.warning("engine refused a command", id=ev.get("cmd_id"), message=ev.get("message"))
+            if op is not None and not op.future.done():
+                op.future.set_exception(
+                    rpc.RpcError(rpc.ENGINE_REFUSED, f"engine refused: {ev.get('message')}")
+                )
+        elif kind == "map":
+            m = ev.get("map")
+            if isinstance(m, dict):
+                self.engine_map = m
+                if self.map_refused is None:
+                    self.map_dirty = True
+            for o in list(self.ops.values()):
+                if o.kind in ("map.set", "train") and not o.future.done():
+                    o.future.set_result({"id": o.cmd_id, "map": m})
+        elif kind == "state":
+            self.engine_state = str(ev.get("state"))
+        self.server.broadcast(kind if kind in EVENT_KINDS else "other", dict(ev))
+
+    def _op_result(self, op: Op) -> dict[str, Any]:
+        if op.kind == "move":
+            return {"id": op.cmd_id, **{k: v for k, v in op.results[-1].items() if k != "ev"}}
+        met = [bool(r.get("met")) for r in op.results]
+        return {
+            "id": op.cmd_id,
+            "met": all(met) and len(met) == op.expected,
+            "count": op.expected,
+            "done": len(op.results),
+            "met_count": sum(met),
+            "results": [{k: v for k, v in r.items() if k != "ev"} for r in op.results],
+        }
+
+    def _fail_all(self, code: int, message: str) -> None:
+        for op in list(self.ops.values()):
+            if not op.future.done():
+                op.future.set_exception(rpc.RpcError(code, message, {"fault": self.fault}))
+
+    def _end_motion(self, fut: asyncio.Future[dict[str, Any]]) -> None:
+        if self.motion is not None and self.motion.future is fut:
+            self.motion = None
+            if self.map_info.get("source") == "training":
+                self.map_info["source"] = "trained" if not fut.exception() else "none"
+                if fut.exception() is None:
+                    self.map_refused = None
+
+    # --- dispatch ------------------------------------------------------------------------
+
+    async def dispatch(self, client: Client, req: rpc.Request) -> Any:
+        handler = self.handlers.get(req.method)
+        if handler is None:
+            raise rpc.RpcError(
+                rpc.METHOD_NOT_FOUND,
+                f"method not found: {req.method!r} (known: {', '.join(sorted(self.handlers))})",
+            )
+        return await handler(client, req.params)
+
+    def _engine_status(self) -> dict[str, Any]:
+        if self.link is None:
+            return {}
+        try:
+            return dict(self.link.status())
+        except Exception as exc:
+            return {"error": f"{type(exc).__name__}: {exc}"}
+
+    def _method(self) -> str:
+        eng = self._engine_status()
+        return str(eng.get("method") or self.loaded.config.controller.method)
+
+    def status_brief(self) -> dict[str, Any]:
+        m = self.motion
+        eng = self._engine_status()
+        return {
+            "state": self.state,
+            "engine_state": self.engine_state or eng.get("state"),
+            "method": self._method(),
+            "position_counts": eng.get("position_counts", eng.get("position")),
+            "fault": self.fault,
+            "motion": None
+            if m is None
+            else {"kind": m.kind, "id": m.cmd_id, "done": len(m.results), "count": m.expected},
+            "pulses": self.pulses,
+        }
+
+    async def _m_status(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        age = None if self.store.last_save_s is None else time.monotonic() - self.store.last_save_s
+        return {
+            **self.status_brief(),
+            "pid": os.getpid(),
+            "uptime_s": time.time() - self.started_wall_s,
+            "engine": self._engine_status(),
+            "last_done": self.last_done,
+            "last_pulse": self.last_pulse,
+            "map": {
+                **self.map_info,
+                "refused": self.map_refused,
+                "dirty": self.map_dirty,
+                "last_save_age_s": age,
+                **self.store.status(),
+            },
+            "recording": self.recorder.status(),
+            "server": self.server.status(),
+            "watchdog": None
+            if self.watchdog is None
+            else {
+                "interval_s": self.watchdog.interval_s,
+                "pings": self.watchdog.pings,
+                "withheld": self.watchdog.withheld,
+            },
+            "config": {"source": self.loaded.source, "reload": self.reload_info},
+            "pump_errors": self.pump_errors,
+        }
+
+    async def _m_move(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        lo, hi = self._reference_range()
+        ref = p.get_int("reference", minval=lo, maxval=hi, unit="counts")
+        return await self._start_motion(client, p, "move", [ref])
+
+    async def _m_run(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        lo, hi = self._reference_range()
+        refs = p.get_int_list(
+            "references", minval=lo, maxval=hi, min_len=1,
+            max_len=self.dcfg.max_references, unit="counts",
+        )  # fmt: skip
+        return await self._start_motion(client, p, "run", refs)
+
+    async def _start_motion(
+        self, client: Client, p: rpc.Params, kind: str, refs: list[int]
+    ) -> dict[str, Any]:
+        """The shared tail of move and run: tolerance, method, wait; check; post; wait."""
+        tol = p.get_int(
+            "tolerance", 0, minval=0, maxval=self.dcfg.max_tolerance_counts, unit="counts"
+        )
+        method = p.get_str("method", None, choices=METHODS, nullable=True)
+        wait = p.get_bool("wait", True)
+        p.finish()
+        self._check_can_move()
+        command: Command = {"cmd": kind, "tolerance": tol, "method": method}
+        if kind == "move":
+            command["reference"] = refs[0]
+        else:
+            command["references"] = refs
+        op = self._post(command, kind, expected=len(refs), references=refs, client=client.id)
+        return await self._motion(op, wait)
+
+    async def _motion(self, op: Op, wait: bool) -> dict[str, Any]:
+        self.motion = op
+        op.future.add_done_callback(self._end_motion)
+        if not wait:
+            return {"id": op.cmd_id, "accepted": True}
+        return await asyncio.shield(op.future)
+
+    async def _m_stop(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        link = self._link()
+        cid = self._new_id()
+        try:
+            link.post({"cmd": "stop", "id": cid})
+        except OverflowError:
+            raise rpc.RpcError(rpc.BUSY, "the engine's command queue is full; retry") from None
+        log.warning("stop requested", client=client.id, uid=client.uid)
+        op = self.motion
+        if op is not None:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(asyncio.shield(op.future), _STOP_GRACE_S)
+            if not op.future.done():
+                op.future.set_result({**self._op_result_stopped(op)})
+        return {"id": cid, "stopped": op.cmd_id if op is not None else None}
+
+    def _op_result_stopped(self, op: Op) -> dict[str, Any]:
+        if op.kind == "move":
+            return {
+                "id": op.cmd_id,
+                "met": False,
+                "reference": op.references[0],
+                "reason": "stopped",
+            }
+        if op.kind == "run":
+            res = self._op_result(op)
+            res["met"], res["reason"] = False, "stopped"
+            return res
+        return {"id": op.cmd_id, "reason": "stopped"}
+
+    async def _m_method_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        method = p.get_str("method", choices=METHODS)
+        p.finish()
+        self._check_can_command()
+        self._check_idle()
+        op = self._post({"cmd": "method.set", "method": method}, "method.set")
+        confirmed = await self._confirm(op, lambda: self._engine_status().get("method") == method)
+        return {"id": op.cmd_id, "method": method, "confirmed": confirmed}
+
+    async def _confirm(self, op: Op, check: Callable[[], bool]) -> bool:
+        """Wait for an engine ``error`` (raised), or ``check()`` turning true (True), or a
+        timeout (False: posted, not confirmed; the engine has no ack event)."""
+        deadline = time.monotonic() + _CONFIRM_TIMEOUT_S
+        try:
+            while time.monotonic() < deadline:
+                if op.future.done():
+                    op.future.result()  # raises the engine's refusal
+                    return True
+                if check():
+                    return True
+                await asyncio.sleep(self.dcfg.poll_interval_ms / 1000)
+            return False
+        finally:
+            if not op.future.done():
+                op.future.cancel()
+
+    async def _m_map_get(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        m = self._link().current_map()
+        return {"map": m, "source": self.map_info.get("source"), "refused": self.map_refused}
+
+    async def _m_map_export(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        m = self._link().current_map()
+        if m is None:
+            raise rpc.RpcError(rpc.NO_MAP, "no map to export (the method is not AIC)")
+        try:
+            return make_document(m, self.store.belongs, saves=self.store.saves)
+        except MapFileError as exc:
+            raise rpc.RpcError(rpc.INTERNAL_ERROR, f"the engine's map is invalid: {exc}") from None
+
+    async def _m_map_import(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        doc = p.get_object("document", None)
+        bare = p.get_object("map", None)
+        force = p.get_bool("force", False)
+        p.finish()
+        if (doc is None) == (bare is None):
+            raise rpc.RpcError(
+                rpc.INVALID_PARAMS,
+                "map.import: expected exactly one of 'document' (an exported aicd map file) "
+                "or 'map' (a bare map object)",
+            )
+        try:
+            if doc is not None:
+                m = parse_document(doc, None if force else self.store.fingerprint)
+            else:
+                m = check_map(bare)
+        except MapFileError as exc:
+            raise rpc.RpcError(
+                rpc.INVALID_PARAMS, f"map.import: {exc}", {"param": "document" if doc else "map"}
+            ) from None
+        self._check_can_command()
+        self._check_idle()
+        op = self._post({"cmd": "map.set", "map": m}, "map.set")
+        confirmed = await self._confirm(op, lambda: self._map_equals(m))
+        self.engine_map = self._link().current_map() or m
+        self.map_refused = None
+        self.map_info["source"] = "imported"
+        await asyncio.to_thread(self._save_map_now)
+        return {"id": op.cmd_id, "confirmed": confirmed, "saved": str(self.store.path)}
+
+    def _map_equals(self, m: dict[str, Any]) -> bool:
+        cur = self._link().current_map()
+        return cur is not None and rpc.to_jsonable(cur) == rpc.to_jsonable(m)
+
+    async def _m_map_train(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        wait = p.get_bool("wait", True)
+        p.finish()
+        return await self._train(client, wait, "train")
+
+    async def _m_map_reset(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        wait = p.get_bool("wait", True)
+        p.finish()
+        return await self._train(client, wait, "reset")
+
+    async def _train(self, client: Client, wait: bool, why: str) -> dict[str, Any]:
+        self._check_can_command()
+        self._check_idle()
+        if self._method() != "aic":
+            raise rpc.RpcError(rpc.NO_MAP, f"map.{why}: the method is {self._method()}, not aic")
+        op = self._post({"cmd": "map.train"}, "train", client=client.id)
+        self.map_info["source"] = "training"
+        log.info("training", why=why, client=client.id)
+        return await self._motion(op, wait)
+
+    async def _m_record_start(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        name = p.get_str("name", None, pattern=NAME_PATTERN, max_len=64, nullable=True)
+        samples = p.get_bool("samples", True)
+        events = p.get_bool("events", True)
+        p.finish()
+        config_json = json.dumps(rpc.to_jsonable(self.loaded.raw))
+        try:
+            return self.recorder.start(name, config_json, self._map_json(), samples, events)
+        except RecordError as exc:
+            raise rpc.RpcError(rpc.IO_ERROR, f"record.start: {exc}") from None
+
+    async def _m_record_stop(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        if not self.recorder.active:
+            raise rpc.RpcError(rpc.IO_ERROR, "record.stop: no recording is running")
+        return await asyncio.to_thread(self.recorder.stop, self._map_json())
+
+    async def _m_subscribe(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        kinds = p.get_str_list("events", list(EVENT_KINDS), choices=EVENT_KINDS)
+        interval = p.get_float("status_interval_s", 1.0, minval=0.0, maxval=3600.0, unit="s")
+        p.finish()
+        client.subscriptions = frozenset(kinds)
+        client.status_interval_s = interval
+        return {"events": sorted(kinds), "status_interval_s": interval}
+
+    async def _m_unsubscribe(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        client.subscriptions = frozenset()
+        return {"events": []}
+
+    # --- reload --------------------------------------------------------------------------
+
+    async def reload(self) -> None:
+        """SIGHUP: re-read the config file; apply what is safe, report what needs a restart."""
+        self.notifier.reloading()
+        self.reload_info["count"] += 1
+        path = self.config_path or self.loaded.source
+        try:
+            new = await asyncio.to_thread(load_config, path)
+        except ConfigError as exc:
+            self.reload_info.update(ok=False, message=str(exc), at=time.time())
+            log.error("reload failed; the running config stays", problems=exc.problems)
+            self.notifier.ready(self._status_line())
+            return
+        restart: list[str] = []
+        for section in ("driver", "engine", "controller"):
+            if getattr(new.config, section) != getattr(self.loaded.config, section):
+                restart.append(section)
+        newd = new.config.daemon.model_copy(update=self.overrides)
+        update: dict[str, Any] = {}
+        for key in DaemonConfig.model_fields:
+            if getattr(newd, key) != getattr(self.dcfg, key):
+                if key in RELOADABLE_DAEMON_KEYS:
+                    update[key] = getattr(newd, key)
+                else:
+                    restart.append(f"daemon.{key}")
+        self.dcfg = self.dcfg.model_copy(update=update)
+        self._apply_daemon_config()
+        self.reload_info.update(
+            ok=True,
+            applied=sorted(update),
+            restart_needed=restart,
+            at=time.time(),
+            message="reloaded" + (f"; needs a restart for {', '.join(restart)}" if restart else ""),
+        )
+        log.info("reloaded", applied=sorted(update), restart_needed=restart)
+        self.notifier.ready(self._status_line())
+
+    def _apply_daemon_config(self) -> None:
+        d = self.dcfg
+        self.store.backups = d.map_backups
+        self.recorder.queue_chunks = d.record_queue_chunks
+        self.server.policy = AccessPolicy(d.allowed_uids, self._groups())
+        self.server.queue_max = d.client_queue_max
+        self.server.max_clients = d.max_clients
+        self.server.max_inflight = d.max_inflight_per_client
+        if self.on_log_config is not None:
+            self.on_log_config(d)

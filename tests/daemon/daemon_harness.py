@@ -1,0 +1,91 @@
+"""The test harness: a supervisor on a real Unix socket in a background thread, against
+the in-process EngineLink test double (fake_engine.py) or any other EngineLink."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from fake_engine import FakeEngineLink
+
+from aicd.client import AicdClient
+from aicd.config import AicdConfig, LoadedConfig
+from aicd.daemon.notify import Notifier
+from aicd.daemon.supervisor import Supervisor
+from drivers.base import DriverParams
+
+
+def make_loaded(daemon: dict[str, Any], extra: dict[str, Any] | None = None) -> LoadedConfig:
+    raw: dict[str, Any] = {
+        "driver": {"name": "fake", "params": {"seed": 1}},
+        "controller": {"method": "aic"},
+        "daemon": daemon,
+        **(extra or {}),
+    }
+    cfg = AicdConfig.model_validate(raw)
+    return LoadedConfig(source="test.yaml", config=cfg, driver_params=DriverParams(), raw=raw)
+
+
+class Harness:
+    def __init__(self, root: Path, link: FakeEngineLink | None = None, **daemon: Any) -> None:
+        self.root = root
+        self.socket = str(root / "s")
+        self.state_dir = root / "state"
+        self.link = link if link is not None else FakeEngineLink()
+        self.daemon = {
+            "socket_path": self.socket,
+            "socket_group": None,
+            "state_dir": str(self.state_dir),
+            "map_save_interval_s": 0.05,
+            **daemon,
+        }
+        self.notify_addr: str | None = None
+        self.sup: Supervisor | None = None
+        self.loop: asyncio.AbstractEventLoop | None = None
+        self.thread: threading.Thread | None = None
+        self.exit_code: int | None = None
+
+    def start(self, wait_ready: bool = True) -> Supervisor:
+        loaded = make_loaded(self.daemon)
+        self.sup = Supervisor(
+            loaded, lambda _cfg: self.link, notifier=Notifier(self.notify_addr or "")
+        )
+        started = threading.Event()
+
+        def main() -> None:
+            async def go() -> int:
+                self.loop = asyncio.get_running_loop()
+                started.set()
+                assert self.sup is not None
+                return await self.sup.run(install_signals=False)
+
+            self.exit_code = asyncio.run(go())
+
+        self.thread = threading.Thread(target=main, daemon=True)
+        self.thread.start()
+        started.wait(5)
+        if wait_ready:
+            deadline = time.monotonic() + 10
+            while self.sup.state != "ready":
+                assert self.thread.is_alive(), f"daemon exited with {self.exit_code}"
+                assert time.monotonic() < deadline, "daemon never became ready"
+                time.sleep(0.01)
+        return self.sup
+
+    def client(self, timeout_s: float = 10.0) -> AicdClient:
+        return AicdClient(self.socket, timeout_s=timeout_s)
+
+    def call(self, method: str, params: dict[str, Any] | None = None) -> Any:
+        with self.client() as c:
+            return c.call(method, params)
+
+    def stop(self) -> int | None:
+        if self.thread is not None and self.thread.is_alive():
+            assert self.loop is not None and self.sup is not None
+            self.loop.call_soon_threadsafe(self.sup.request_shutdown, "test")
+            self.thread.join(15)
+            assert not self.thread.is_alive(), "daemon did not stop"
+        return self.exit_code

@@ -1,0 +1,216 @@
+"""An in-process EngineLink test double that follows aicd.engine.api's contract.
+
+For protocol/server/supervisor unit tests only; the end-to-end tests use the real engine
+and SimDriver. Moves are simulated step by step: each ``poll_events`` advances the active
+command by one pulse (``pulses_per_move`` pulses, then ``done``), so a test can watch a
+motion in progress, stop it, or inject a fault. The output effort it would write is kept
+in ``effort`` (0.0 whenever it is not "pulsing") so safety tests can assert on it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from aicd.control.aicmap import AICMap
+from aicd.engine.api import SAMPLE_COLUMNS, Command, Event
+
+
+def default_map() -> dict[str, Any]:
+    """The training table of the SPEC (lighter brake) as an AICMap dict."""
+    d = [-1e5, -1e4, -1e3, -100.0, -10.0, -1.0, 0.0, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5]
+    p = [
+        -1008164.0,
+        -106651.0,
+        -12109.0,
+        -1797.0,
+        -361.0,
+        -100.0,
+        0.0,
+        100.0,
+        280.0,
+        1639.0,
+        12103.0,
+        109140.0,
+        1032332.0,
+    ]
+    return AICMap(d, p).to_dict()
+
+
+class FakeEngineLink:
+    def __init__(self, pulses_per_move: int = 2, fail_start: str | None = None) -> None:
+        self.pulses_per_move = pulses_per_move
+        self.fail_start = fail_start
+        self.posted: list[Command] = []
+        self.events: deque[Event] = deque()
+        self.queue: deque[tuple[int, int, int]] = deque()  # (cmd_id, reference, tol)
+        self.active: list[Any] | None = None  # [cmd_id, ref, tol, pulses_done]
+        self.method = "aic"
+        self.map: dict[str, Any] | None = None
+        self.position = 0
+        self.effort = 0.0
+        self.started = False
+        self.stopped = False
+        self.frozen = False  # engine heartbeat stops advancing
+        self.heartbeats = 0
+        self._hb = 0
+        self.samples_per_poll = 50
+        self.steps_per_poll = 1
+        self.lock = threading.Lock()
+        self.ring_limit = 10_000
+
+    # --- EngineLink ---------------------------------------------------------------------
+
+    def start(self, timeout_s: float = 10.0) -> None:
+        if self.fail_start:
+            raise RuntimeError(self.fail_start)
+        self.started = True
+        self.events.append({"ev": "state", "state": "idle"})
+
+    def post(self, command: Command) -> None:
+        with self.lock:
+            if len(self.posted) > self.ring_limit:
+                raise OverflowError("command ring full")
+            self.posted.append(dict(command))
+            cmd, cid = command["cmd"], command["id"]
+            if cmd == "move":
+                self.queue.append((cid, command["reference"], command["tolerance"]))
+            elif cmd == "run":
+                for r in command["references"]:
+                    self.queue.append((cid, r, command["tolerance"]))
+            elif cmd == "stop":
+                self.effort = 0.0
+                if self.active is not None:
+                    self._done(self.active[0], self.active[1], False, "stopped")
+                for cid2, r, _ in self.queue:
+                    self._done(cid2, r, False, "stopped")
+                self.queue.clear()
+                self.active = None
+            elif cmd == "method.set":
+                self.method = command["method"]
+                self.events.append({"ev": "state", "state": "idle"})
+            elif cmd == "map.set":
+                m = command["map"]
+                if not isinstance(m.get("d_counts"), list):
+                    self.events.append({"ev": "error", "cmd_id": cid, "message": "bad map"})
+                else:
+                    self.map = dict(m)
+                    self.events.append({"ev": "map", "map": dict(m)})
+            elif cmd == "map.train":
+                self.map = default_map()
+                self.events.append({"ev": "map", "map": dict(self.map)})
+            elif cmd == "shutdown":
+                self.stop()
+
+    def _done(self, cid: int, ref: int, met: bool, reason: str) -> None:
+        self.events.append(
+            {
+                "ev": "done",
+                "cmd_id": cid,
+                "met": met,
+                "reference": ref,
+                "y": self.position,
+                "pulses": 0,
+                "settling_s": 0.01,
+                "reason": reason,
+            }
+        )
+
+    def poll_events(self, max_events: int = 1000) -> list[Event]:
+        with self.lock:
+            if not self.stopped:
+                for _ in range(self.steps_per_poll):
+                    self._step()
+            out = []
+            while self.events and len(out) < max_events:
+                out.append(self.events.popleft())
+            return out
+
+    def _step(self) -> None:
+        if self.active is None and self.queue:
+            cid, r, tol = self.queue.popleft()
+            self.active = [cid, r, tol, 0]
+            self.events.append({"ev": "state", "state": "moving"})
+        if self.active is None:
+            return
+        cid, r, tol, n = self.active
+        e_i = r - self.position
+        self.effort = 1.0 if e_i > 0 else -1.0
+        self.position += e_i // 2 if n + 1 < self.pulses_per_move else e_i
+        self.events.append(
+            {
+                "ev": "pulse",
+                "cmd_id": cid,
+                "r": r,
+                "y_i": r - e_i,
+                "e_i": e_i,
+                "p_us": 100.0,
+                "delta": e_i,
+                "e_f": r - self.position,
+                "t_f_s": 0.02,
+                "late": False,
+            }
+        )
+        self.effort = 0.0
+        self.active[3] = n + 1
+        if n + 1 >= self.pulses_per_move:
+            self.events.append(
+                {
+                    "ev": "done",
+                    "cmd_id": cid,
+                    "met": abs(r - self.position) <= tol,
+                    "reference": r,
+                    "y": self.position,
+                    "pulses": n + 1,
+                    "settling_s": 0.05,
+                    "reason": "met",
+                }
+            )
+            self.active = None
+            if not self.queue:
+                self.events.append({"ev": "state", "state": "idle"})
+
+    def read_samples(self, max_samples: int = 100_000) -> np.ndarray:
+        n = 0 if self.stopped else self.samples_per_poll
+        arr = np.zeros((n, len(SAMPLE_COLUMNS)))
+        arr[:, 0] = time.monotonic()
+        arr[:, 1] = self.position
+        return arr
+
+    def heartbeat(self) -> None:
+        self.heartbeats += 1
+
+    def engine_heartbeat(self) -> int:
+        if not self.frozen and not self.stopped:
+            self._hb += 1
+        return self._hb
+
+    def current_map(self) -> dict[str, Any] | None:
+        return self.map if self.method == "aic" else None
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "state": "moving" if self.active else ("stopped" if self.stopped else "idle"),
+            "method": self.method,
+            "position_counts": self.position,
+            "overruns": 0,
+            "late_fraction": 0.0,
+            "current_a": float("nan"),
+        }
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self.effort = 0.0
+        self.stopped = True
+
+    # --- test hooks ---------------------------------------------------------------------
+
+    def inject_fault(self, reason: str = "runaway", detail: str = "test") -> None:
+        with self.lock:
+            self.effort = 0.0
+            self.active = None
+            self.queue.clear()
+            self.events.append({"ev": "fault", "reason": reason, "detail": detail})
