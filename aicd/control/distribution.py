@@ -14,21 +14,34 @@ each method returns the change ``Δp`` of every table point (table as in
 ``enhanced``   (eq. 61–62) ``Δp_j = (1-ξ)/(1-2ξ+2ξ²)·λΥ``,
                ``Δp_{j+1} = ξ/(1-2ξ+2ξ²)·λΥ``.
 
-``j, ξ`` for ``simple`` and ``enhanced`` are the lookup's own bracket and fraction
-(:func:`aicd.control.interpolation.fraction`: the log fraction on log-log segments,
-the linear one otherwise).
+``enhanced-log`` (ours, not the source's) the enhanced weights applied to ``ln|p|``:
+               with ``g = (p_γ + λΥ)/p_γ``, ``p_j ← p_j·g^((1-ξ)/D)``,
+               ``p_{j+1} ← p_{j+1}·g^(ξ/D)`` on segments whose ends are both nonzero;
+               the additive ``enhanced`` split on the two segments that end at 0, or
+               when ``g ≤ 0`` (a pro-forma pulse of the wrong sign, which no monotone
+               map can pass through: the guard then decides).
+
+``j, ξ`` for ``simple``, ``enhanced`` and ``enhanced-log`` are the lookup's own bracket
+and fraction (:func:`aicd.control.interpolation.fraction`: the log fraction on log-log
+segments, the linear one otherwise).
 
 Pass-through (with λ = 1, is the lookup at ``e_i`` after the update ``p_γ + Υ``?):
 ``enhanced`` satisfies ``(1-ξ)Δp_j + ξΔp_{j+1} = λΥ`` (eq. 54), which is exactly the
 pass-through condition of **linear** interpolation: it holds for every ξ with
-``interp="linear"``. It does **not** hold in general for ``loglog`` (the lookup is
-the weighted *geometric* mean ``|p_j|^(1-ξ)|p_{j+1}|^ξ``, so it misses by the AM–GM
-gap; exact only at ξ = 0), nor for ``pchip`` (the knot slopes change too) or
-``nearest`` (the nearest point only gets its share); all modes pass through at ξ = 0.
+``interp="linear"``. It does **not** hold in general for ``loglog``, even with the
+lookup's own log fraction ξ: the lookup is the weighted *geometric* mean
+``|p_j|^(1-ξ)|p_{j+1}|^ξ``, not linear in ``Δp`` (exact only at ξ = 0; on the map of
+eq. 25 the curve lands 10–55 % of ``Υ`` beyond the pro-forma point: it over-corrects,
+since the smaller point's relative change weighs more), nor for ``pchip`` (the knot
+slopes change too) or ``nearest`` (the nearest point only gets its share); all modes
+pass through at ξ = 0.
 On a segment that ends at the pinned zero, the zero's share is dropped, so the
 curve moves by ``ξ·Δp_{j+1}`` (or ``(1-ξ)·Δp_j``) only. ``global`` passes through for
 every interpolation mode (all four are homogeneous: scaling the table scales the
-lookup). tests/control/test_distribution.py checks each statement.
+lookup). ``enhanced-log`` makes the ``loglog`` lookup pass exactly through
+``p_γ + λΥ`` for every ξ and every λ (``ln`` of the lookup moves by
+``((1-ξ)²+ξ²)/D·ln g = ln g``), except on the zero-adjacent segments.
+tests/control/test_distribution.py checks each statement.
 """
 
 from __future__ import annotations
@@ -42,8 +55,8 @@ import numpy.typing as npt
 from aicd.control.interpolation import Interp, check_choice, fraction
 
 Array = npt.NDArray[np.float64]
-Distribution = Literal["enhanced", "simple", "one-point", "global"]
-DISTRIBUTIONS: tuple[str, ...] = ("enhanced", "simple", "one-point", "global")
+Distribution = Literal["enhanced", "simple", "one-point", "global", "enhanced-log"]
+DISTRIBUTIONS: tuple[str, ...] = ("enhanced", "simple", "one-point", "global", "enhanced-log")
 
 
 def check_distribution(name: str) -> Distribution:
@@ -78,9 +91,14 @@ def update_vector(
         k = min(max(math.floor(jl + xil + 0.5), 0), d.size - 1)
         delta[k] = step_us
     else:
-        wl, wr = enhanced_weights(xi) if distribution == "enhanced" else (1.0 - xi, xi)
-        delta[j] = wl * step_us
-        delta[j + 1] = wr * step_us
+        wl, wr = (1.0 - xi, xi) if distribution == "simple" else enhanced_weights(xi)
+        g = (p_gamma + step_us) / p_gamma if p_gamma != 0.0 else 0.0
+        if distribution == "enhanced-log" and d[j] * d[j + 1] > 0.0 and g > 0.0:
+            delta[j] = p[j] * (g**wl - 1.0)
+            delta[j + 1] = p[j + 1] * (g**wr - 1.0)
+        else:
+            delta[j] = wl * step_us
+            delta[j + 1] = wr * step_us
     delta[d == 0.0] = 0.0
     return delta, j, xi
 

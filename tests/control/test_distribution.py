@@ -137,3 +137,22 @@ def test_lambda_zero_changes_no_pulse() -> None:
     m = AICMap(D25, P25)
     r = m.update(300.0, 25.0, 0.0)
     assert m.p.tolist() == P25 and r.delta_us == [0.0] * 13
+
+
+@given(
+    xi=st.floats(0.0, 1.0, exclude_max=True),
+    seg=st.sampled_from(SEGMENTS[:5]),
+    e_f=st.floats(-5.0, 5.0),
+    lam=st.floats(0.0, 1.0),
+)
+def test_enhanced_log_passes_through_exactly_with_loglog(
+    xi: float, seg: tuple[float, float], e_f: float, lam: float
+) -> None:
+    m = AICMap(D25, P25, "loglog")
+    e_i = _point(seg, xi, "loglog")
+    assume(e_i != seg[1])
+    try:
+        r = m.update(e_i, e_f, lam, "enhanced-log")
+    except MapUpdateError:
+        assume(False)
+    assert m.lookup(e_i) == pytest.approx(r.p_gamma_us + lam * r.upsilon_us, rel=1e-9)

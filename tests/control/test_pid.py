@@ -154,3 +154,21 @@ def test_bad_zn_and_step_inputs_change_nothing() -> None:
     with pytest.raises(TypeError):
         c.step("1", DT)  # type: ignore[arg-type]
     np.testing.assert_array_equal(c.kernel_state(), before)
+
+
+def test_kernel_runs_inside_a_compiled_loop() -> None:
+    from numba import njit
+
+    @njit(cache=False)  # type: ignore[misc]
+    def run(state: np.ndarray, params: np.ndarray, n: int) -> float:
+        y = 0.0
+        u = 0.0
+        for _ in range(n):
+            u = pid_step(state, params, 100.0 - y, 1e-4)
+            y += 1.0 * u  # a toy integrating axis: 1 count per sample at full effort
+        return y
+
+    c = PID(0.024, 0.014, 0.0038)
+    y = run(c.kernel_state(), c.kernel_params(), 5000)
+    assert abs(100.0 - y) < 1.0
+    assert c.status()["seeded"] is True  # the wrapper sees the loop's state
