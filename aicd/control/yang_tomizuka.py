@@ -223,7 +223,7 @@ class MRAC(_YTBase):
         self.a = 1.0 / self.b0
         self.eps0 = 0.0
         self.eps = 0.0
-        self.margin_152 = math.nan
+        self.margin_152: float | None = None  # None until the first update
 
     @property
     def b(self) -> float:

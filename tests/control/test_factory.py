@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from pydantic import ValidationError
 
@@ -9,12 +11,15 @@ from aicd.control import (
     LAWS,
     PID,
     AICController,
+    AICMap,
     ImpulseController,
     SampleController,
     controller_from_config,
     make_controller,
 )
 from aicd.control.config import ControllerConfig
+
+from .conftest import D25, P25
 
 
 @pytest.mark.parametrize("name", sorted(LAWS))
@@ -73,3 +78,18 @@ def test_config_defaults_and_ranges() -> None:
     for data in bad:
         with pytest.raises(ValidationError):
             ControllerConfig.model_validate(data)
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_status_is_plain_json(name: str) -> None:
+    params: dict[str, object] = {"b": 9.8e-7} if name == "fixed" else {}
+    if name == "aic":
+        params = {"aic_map": AICMap(D25, P25)}
+    law = make_controller(name, **params)
+    for e in (500.0, -30.0, 7.0):
+        if isinstance(law, SampleController):
+            law.step(e, 1e-4)
+        else:
+            p = law.next_pulse(e)
+            law.observe(e, p, 0.1 * e)
+    json.dumps(law.status(), allow_nan=False)
