@@ -5,11 +5,12 @@ STR and MRAC, the fixed law, and PID; :func:`make_controller` builds any by name
 """
 
 from aicd.control.aic import AICController
-from aicd.control.aicmap import AICMap, MapUpdateError, UpdateResult, envelope_us, stability_b
+from aicd.control.aicmap import AICMap, MapUpdateError, UpdateResult
 from aicd.control.base import ImpulseController, SampleController
 from aicd.control.factory import LAWS, controller_from_config, make_controller
 from aicd.control.fixed_law import FixedInit, FixedLaw, fixed_b_from_output_str
 from aicd.control.pid import PID, pid_reset, pid_step
+from aicd.control.stability import envelope_us, stability_b
 from aicd.control.yang_tomizuka import MRAC, InputSTR, OutputSTR
 
 __all__ = [

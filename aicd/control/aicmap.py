@@ -30,7 +30,6 @@ A failed call (bad argument, or ``guard="raise"`` refusing) changes no state.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -50,6 +49,8 @@ from aicd.control.interpolation import (
     validate_table,
 )
 from aicd.control.sensitivity import SqrtSensitivity, mu_of, sqrt_fit
+from aicd.control.stability import clamp_pulse, clamp_table
+from aicd.control.training import training_table
 
 Array = npt.NDArray[np.float64]
 MAP_FORMAT = "aicd.aicmap"
@@ -59,34 +60,6 @@ GUARDS: tuple[str, ...] = ("raise", "skip", "limit")
 
 class MapUpdateError(ValueError):
     """An update would make the map non-monotone (``guard="raise"``); nothing changed."""
-
-
-def stability_b(
-    tau_a_max_nm: float,
-    tau_f_min_nm: float,
-    inertia_kg_m2: float,
-    counts_per_rev: float = 16000.0,
-) -> float:
-    """Eq. 66/98: ``B = (τa,max/τf,min)·(τa,max − τf,min)/J``, returned in counts/µs².
-
-    ``B`` in rad/s² is converted with ``counts_per_rev/(2π)`` counts/rad and
-    ``1e-12`` s²/µs². Needs ``0 < τf,min < τa,max`` and ``J > 0``.
-    """
-    ta = check_finite("tau_a_max_nm", tau_a_max_nm)
-    tf = check_finite("tau_f_min_nm", tau_f_min_nm)
-    j = check_finite("inertia_kg_m2", inertia_kg_m2)
-    cpr = check_finite("counts_per_rev", counts_per_rev)
-    if not (0.0 < tf < ta):
-        raise ValueError(f"need 0 < tau_f_min_nm < tau_a_max_nm, got {tf!r} and {ta!r}")
-    if j <= 0.0 or cpr <= 0.0:
-        raise ValueError("inertia_kg_m2 and counts_per_rev must be > 0")
-    b_rad_s2 = (ta / tf) * (ta - tf) / j
-    return b_rad_s2 * cpr / (2.0 * math.pi) * 1e-12
-
-
-def envelope_us(e: float, b: float) -> float:
-    """Eq. 114: the largest stable pulse ``2·sqrt(|e|/B)`` [µs] for error ``e`` counts."""
-    return 2.0 * math.sqrt(abs(e) / b)
 
 
 @dataclass(frozen=True)
@@ -185,9 +158,7 @@ class AICMap:
     def lookup(self, e: float) -> float:
         """Pulse [µs] meant to move the axis by ``e`` counts (clamped if ``B > 0``)."""
         p = self.lookup_unclamped(e)
-        if self.stability_b > 0.0 and e != 0.0:
-            p = math.copysign(min(abs(p), envelope_us(e, self.stability_b)), e)
-        return p
+        return clamp_pulse(p, float(e), self.stability_b)
 
     def sensitivity(self, e: float) -> float:
         """µ(e) [µs/count] as the next update would use it (eq. 43–46)."""
@@ -231,11 +202,9 @@ class AICMap:
             scale, outcome = (0.0, "skipped") if guard == "skip" else (0.5 * s_crit, "limited")
         new_p = self._p + scale * delta
         clamped = False
-        if self.stability_b > 0.0:
-            env = 2.0 * np.sqrt(np.abs(self._d) / self.stability_b)
-            limited = np.sign(self._d) * np.minimum(np.abs(new_p), env)
-            clamped = bool(np.any(limited != new_p))
-            new_p = limited
+        limited = clamp_table(self._d, new_p, self.stability_b)
+        clamped = bool(np.any(limited != new_p))
+        new_p = limited
         # commit (nothing above changed state)
         self._sens.advance(self._d, self._p)
         self._p = new_p
@@ -272,47 +241,9 @@ class AICMap:
         interp: str = "loglog",
         **kwargs: Any,
     ) -> AICMap:
-        """Initial map from open-loop training pulses (eq. 22–25).
-
-        The (displacement, pulse) pairs, plus the anchor (0, 0), are interpolated
-        **linearly** onto ``d_grid``; beyond the outermost pairs the end segments are
-        extrapolated linearly. Pairs that did not move (displacement 0) are dropped;
-        pulses of pairs with equal displacement are averaged. Refused: NaN/inf, a pair
-        that moved against its pulse's sign, training data that is not monotone
-        (a longer pulse moving less), and a grid side with no training pair on it.
-        """
-        pt = as_finite_vector("pulses", pulses)
-        dt = as_finite_vector("displacements", displacements)
-        if pt.shape != dt.shape:
-            raise ValueError(f"pulses and displacements must pair up, got {pt.size} and {dt.size}")
-        moved = dt != 0.0
-        wrong = np.flatnonzero(moved & (np.sign(pt) != np.sign(dt)))
-        if wrong.size:
-            i = int(wrong[0])
-            raise ValueError(
-                f"training pair {i}: pulse {pt[i]:g} µs moved {dt[i]:g} counts, "
-                "against the pulse's sign"
-            )
-        dd, inv = np.unique(dt[moved], return_inverse=True)
-        pp = np.bincount(inv, weights=pt[moved]) / np.bincount(inv)
-        k = int(np.searchsorted(dd, 0.0))
-        dd = np.insert(dd, k, 0.0)
-        pp = np.insert(pp, k, 0.0)
-        steps = np.diff(pp)
-        if (steps <= 0.0).any():
-            i = int(np.flatnonzero(steps <= 0.0)[0])
-            raise ValueError(
-                "training data is not monotone: displacement "
-                f"{dd[i]:g} came from pulse {pp[i]:g} µs but {dd[i + 1]:g} from {pp[i + 1]:g} µs"
-            )
-        grid = as_finite_vector("d_grid", d_grid)
-        if (grid < 0).any() and k == 0:
-            raise ValueError("d_grid has negative points but no training pair moved negative")
-        if (grid > 0).any() and k == dd.size - 1:
-            raise ValueError("d_grid has positive points but no training pair moved positive")
-        idx = np.clip(np.searchsorted(dd, grid, side="right") - 1, 0, dd.size - 2)
-        xi = (grid - dd[idx]) / (dd[idx + 1] - dd[idx])
-        p0 = pp[idx] + xi * (pp[idx + 1] - pp[idx])
+        """Initial map from open-loop training pulses (eq. 22–25; rules in
+        :mod:`aicd.control.training`); ``interp`` and ``kwargs`` as for the constructor."""
+        grid, p0 = training_table(pulses, displacements, d_grid)
         return cls(grid, p0, interp, **kwargs)
 
     # ----- persistence -------------------------------------------------------------
