@@ -226,9 +226,13 @@ class MapStore:
             return result
         return result
 
-    def _set_aside(self, path: Path) -> str | None:
+    def set_aside(self, tag: str = "bad") -> str | None:
+        """Rename ``map.json`` to ``map.json.<tag>-<UTC time>`` (kept for the operator)."""
+        return self._set_aside(self.path, tag) if self.path.exists() else None
+
+    def _set_aside(self, path: Path, tag: str = "bad") -> str | None:
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
-        target = path.with_name(f"{path.name}.bad-{stamp}")
+        target = path.with_name(f"{path.name}.{tag}-{stamp}")
         try:
             os.replace(path, target)
             _fsync_dir(self.dir)

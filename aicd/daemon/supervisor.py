@@ -71,7 +71,9 @@ from aicd.engine.api import Command, EngineLink, Event
 log = structlog.get_logger("aicd.supervisor")
 
 METHODS: tuple[str, ...] = typing.get_args(Method)
-EVENT_KINDS: tuple[str, ...] = ("pulse", "done", "fault", "error", "map", "state", "status")
+EVENT_KINDS: tuple[str, ...] = (
+    "pulse", "done", "fault", "error", "map", "state", "ack", "status",
+)  # fmt: skip
 LinkFactory = Callable[[LoadedConfig], EngineLink]
 
 #: daemon keys a SIGHUP can change while running; the others need a restart
@@ -193,6 +195,7 @@ class Supervisor:
             "method.set": self._m_method_set,
             "record.start": self._m_record_start,
             "record.stop": self._m_record_stop,
+            "reset": self._m_reset,
             "subscribe": self._m_subscribe,
             "unsubscribe": self._m_unsubscribe,
         }
@@ -244,7 +247,7 @@ class Supervisor:
             raise rpc.RpcError(
                 rpc.ENGINE_FAULT,
                 f"engine fault: {self.fault.get('reason')}: {self.fault.get('detail', '')} "
-                "(the output is zero; restart the daemon after fixing the cause)",
+                "(the output is zero; fix the cause, then send reset)",
                 {"fault": self.fault},
             )
 
@@ -487,7 +490,11 @@ class Supervisor:
             self._fail_all(rpc.ENGINE_FAULT, "the engine stopped running")
             self.request_shutdown("engine heartbeat stopped", code=1)
             return
-        if self.watchdog is not None and self.watchdog.offer(counter, now):
+        if (
+            self.watchdog is not None
+            and self.state == "ready"
+            and self.watchdog.offer(counter, now)
+        ):
             self.notifier.watchdog()
 
     def _status_line(self) -> str:
@@ -530,8 +537,16 @@ class Supervisor:
             self.last_done = ev
             if op is not None:
                 op.results.append(ev)
-                if len(op.results) >= op.expected and not op.future.done():
-                    op.future.set_result(self._op_result(op))
+                last = bool(ev.get("last", False)) or len(op.results) >= op.expected
+                if op.kind == "train" or last:
+                    if not op.future.done():
+                        op.future.set_result(self._op_result(op))
+        elif kind == "ack":
+            if op is not None and op.kind in ("map.set", "method.set", "reset"):
+                if op.kind == "reset":
+                    self.fault = None
+                if not op.future.done():
+                    op.future.set_result({"id": op.cmd_id, "ack": ev.get("cmd")})
         elif kind == "fault":
             self.fault = dict(ev)
             log.error("engine fault", reason=ev.get("reason"), detail=ev.get("detail"))
@@ -550,14 +565,20 @@ class Supervisor:
                 self.engine_map = m
                 if self.map_refused is None:
                     self.map_dirty = True
-            for o in list(self.ops.values()):
-                if o.kind in ("map.set", "train") and not o.future.done():
-                    o.future.set_result({"id": o.cmd_id, "map": m})
         elif kind == "state":
             self.engine_state = str(ev.get("state"))
         self.server.broadcast(kind if kind in EVENT_KINDS else "other", dict(ev))
 
     def _op_result(self, op: Op) -> dict[str, Any]:
+        if op.kind == "train":
+            r = op.results[-1]
+            return {
+                "id": op.cmd_id,
+                "met": bool(r.get("met")),
+                "reason": r.get("reason"),
+                "pulses": r.get("pulses"),
+                "training": r.get("training"),
+            }
         if op.kind == "move":
             return {"id": op.cmd_id, **{k: v for k, v in op.results[-1].items() if k != "ev"}}
         met = [bool(r.get("met")) for r in op.results]
@@ -579,9 +600,11 @@ class Supervisor:
         if self.motion is not None and self.motion.future is fut:
             self.motion = None
             if self.map_info.get("source") == "training":
-                self.map_info["source"] = "trained" if not fut.exception() else "none"
-                if fut.exception() is None:
+                ok = not fut.cancelled() and fut.exception() is None and fut.result().get("met")
+                self.map_info["source"] = "trained" if ok else "none"
+                if ok:
                     self.map_refused = None
+                    self.map_dirty = True
 
     # --- dispatch ------------------------------------------------------------------------
 
@@ -721,31 +744,36 @@ class Supervisor:
             return res
         return {"id": op.cmd_id, "reason": "stopped"}
 
+    async def _m_reset(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        """Clear an engine fault (the engine re-activates the driver, output still zero)."""
+        p.finish()
+        if self.state != "ready":
+            raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {self.state}, not ready")
+        op = self._post({"cmd": "reset"}, "reset")
+        confirmed = await self._acked(op)
+        if confirmed:
+            self.fault = None
+        log.warning("fault reset", client=client.id, uid=client.uid, confirmed=confirmed)
+        return {"id": op.cmd_id, "confirmed": confirmed, "fault": self.fault}
+
     async def _m_method_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         method = p.get_str("method", choices=METHODS)
         p.finish()
         self._check_can_command()
         self._check_idle()
         op = self._post({"cmd": "method.set", "method": method}, "method.set")
-        confirmed = await self._confirm(op, lambda: self._engine_status().get("method") == method)
+        confirmed = await self._acked(op)
         return {"id": op.cmd_id, "method": method, "confirmed": confirmed}
 
-    async def _confirm(self, op: Op, check: Callable[[], bool]) -> bool:
-        """Wait for an engine ``error`` (raised), or ``check()`` turning true (True), or a
-        timeout (False: posted, not confirmed; the engine has no ack event)."""
-        deadline = time.monotonic() + _CONFIRM_TIMEOUT_S
+    async def _acked(self, op: Op) -> bool:
+        """Wait for the engine's ``ack`` (True) or ``error`` (raised as RpcError); False if
+        neither came within a few seconds (posted, not confirmed)."""
         try:
-            while time.monotonic() < deadline:
-                if op.future.done():
-                    op.future.result()  # raises the engine's refusal
-                    return True
-                if check():
-                    return True
-                await asyncio.sleep(self.dcfg.poll_interval_ms / 1000)
+            await asyncio.wait_for(asyncio.shield(op.future), _CONFIRM_TIMEOUT_S)
+        except TimeoutError:
+            op.future.cancel()
             return False
-        finally:
-            if not op.future.done():
-                op.future.cancel()
+        return True
 
     async def _m_map_get(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         p.finish()
@@ -785,16 +813,12 @@ class Supervisor:
         self._check_can_command()
         self._check_idle()
         op = self._post({"cmd": "map.set", "map": m}, "map.set")
-        confirmed = await self._confirm(op, lambda: self._map_equals(m))
+        confirmed = await self._acked(op)
         self.engine_map = self._link().current_map() or m
         self.map_refused = None
         self.map_info["source"] = "imported"
         await asyncio.to_thread(self._save_map_now)
         return {"id": op.cmd_id, "confirmed": confirmed, "saved": str(self.store.path)}
-
-    def _map_equals(self, m: dict[str, Any]) -> bool:
-        cur = self._link().current_map()
-        return cur is not None and rpc.to_jsonable(cur) == rpc.to_jsonable(m)
 
     async def _m_map_train(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         wait = p.get_bool("wait", True)
@@ -811,6 +835,11 @@ class Supervisor:
         self._check_idle()
         if self._method() != "aic":
             raise rpc.RpcError(rpc.NO_MAP, f"map.{why}: the method is {self._method()}, not aic")
+        if why == "reset":
+            self._post({"cmd": "map.set", "map": None}, "map.set")
+            aside = await asyncio.to_thread(self.store.set_aside, "reset")
+            self.map_dirty = False
+            log.warning("map reset: the learned map is forgotten", kept_as=aside)
         op = self._post({"cmd": "map.train"}, "train", client=client.id)
         self.map_info["source"] = "training"
         log.info("training", why=why, client=client.id)

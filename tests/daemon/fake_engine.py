@@ -56,6 +56,9 @@ class FakeEngineLink:
         self.started = False
         self.stopped = False
         self.frozen = False  # engine heartbeat stops advancing
+        self.fault: str | None = None
+        self.trainings = 0
+        self.miss = False  # moves end one count short (not met at tol 0)
         self.heartbeats = 0
         self._hb = 0
         self.samples_per_poll = 50
@@ -90,21 +93,40 @@ class FakeEngineLink:
                     self._done(cid2, r, False, "stopped")
                 self.queue.clear()
                 self.active = None
+                self._ack(cid, cmd)
+            elif cmd == "reset":
+                self.fault = None
+                self._ack(cid, cmd)
             elif cmd == "method.set":
                 self.method = command["method"]
-                self.events.append({"ev": "state", "state": "idle"})
+                self._ack(cid, cmd)
             elif cmd == "map.set":
                 m = command["map"]
-                if not isinstance(m.get("d_counts"), list):
+                if m is not None and not isinstance(m.get("d_counts"), list):
                     self.events.append({"ev": "error", "cmd_id": cid, "message": "bad map"})
                 else:
-                    self.map = dict(m)
-                    self.events.append({"ev": "map", "map": dict(m)})
+                    self.map = None if m is None else dict(m)
+                    self._ack(cid, cmd)
+                    self.events.append({"ev": "map", "map": self.map})
             elif cmd == "map.train":
+                self.trainings += 1
                 self.map = default_map()
                 self.events.append({"ev": "map", "map": dict(self.map)})
+                self.events.append(
+                    {
+                        "ev": "done",
+                        "cmd_id": cid,
+                        "met": True,
+                        "reason": "trained",
+                        "pulses": 10,
+                        "training": {"pulses_us": [], "displacements": []},
+                    }
+                )
             elif cmd == "shutdown":
                 self.stop()
+
+    def _ack(self, cid: int, cmd: str) -> None:
+        self.events.append({"ev": "ack", "cmd_id": cid, "cmd": cmd})
 
     def _done(self, cid: int, ref: int, met: bool, reason: str) -> None:
         self.events.append(
@@ -115,8 +137,9 @@ class FakeEngineLink:
                 "reference": ref,
                 "y": self.position,
                 "pulses": 0,
-                "settling_s": 0.01,
+                "settling_s": None,
                 "reason": reason,
+                "last": True,
             }
         )
 
@@ -140,7 +163,8 @@ class FakeEngineLink:
         cid, r, tol, n = self.active
         e_i = r - self.position
         self.effort = 1.0 if e_i > 0 else -1.0
-        self.position += e_i // 2 if n + 1 < self.pulses_per_move else e_i
+        last = n + 1 >= self.pulses_per_move
+        self.position += e_i // 2 if not last else e_i - (1 if self.miss and e_i else 0)
         self.events.append(
             {
                 "ev": "pulse",
@@ -167,7 +191,8 @@ class FakeEngineLink:
                     "y": self.position,
                     "pulses": n + 1,
                     "settling_s": 0.05,
-                    "reason": "met",
+                    "reason": "met" if abs(r - self.position) <= tol else "n_max",
+                    "last": not self.queue or self.queue[0][0] != cid,
                 }
             )
             self.active = None
@@ -213,4 +238,5 @@ class FakeEngineLink:
             self.effort = 0.0
             self.active = None
             self.queue.clear()
+            self.fault = reason
             self.events.append({"ev": "fault", "reason": reason, "detail": detail})

@@ -1,0 +1,264 @@
+"""Map persistence: atomic writes, backups, bad files set aside (never used, never a
+crash), and a real writer process killed with SIGKILL at random moments."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from daemon_harness import Harness, make_loaded
+from fake_engine import default_map
+
+from aicd.daemon.mapstore import MapFileError, MapStore, belongs_to, make_document
+
+BELONGS = {"driver.name": "sim", "driver.params": {"seed": 1}, "controller.aic.d_grid": [0, 1]}
+
+
+def a_map(scale: float = 1.0) -> dict[str, Any]:
+    m = default_map()
+    m["p_us"] = [p * scale for p in m["p_us"]]
+    return m
+
+
+def test_roundtrip_and_document(tmp_path: Path) -> None:
+    store = MapStore(tmp_path, BELONGS)
+    store.save(a_map())
+    doc = json.loads((tmp_path / "map.json").read_text())
+    assert doc["schema"] == "aicd-map" and doc["version"] == 1
+    assert doc["belongs_to"] == BELONGS and doc["fingerprint"] == store.fingerprint
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "loaded" and res.map == a_map()
+    assert not list(tmp_path.glob("map.json.tmp-*"))
+
+
+def test_backups_rotate(tmp_path: Path) -> None:
+    store = MapStore(tmp_path, BELONGS, backups=2, backup_interval_s=0.0)
+    for i in range(1, 5):
+        store.save(a_map(float(i)), now_s=float(i))
+    assert MapStore(tmp_path, BELONGS).read(tmp_path / "map.json") == a_map(4.0)
+    assert MapStore(tmp_path, BELONGS).read(tmp_path / "map.json.1") == a_map(3.0)
+    assert MapStore(tmp_path, BELONGS).read(tmp_path / "map.json.2") == a_map(2.0)
+    assert not (tmp_path / "map.json.3").exists()
+
+
+def test_backups_are_throttled(tmp_path: Path) -> None:
+    store = MapStore(tmp_path, BELONGS, backups=3, backup_interval_s=600.0)
+    for i in range(1, 6):
+        store.save(a_map(float(i)), now_s=float(i))
+    # the first save had no file to back up; later ones are within the interval
+    assert not (tmp_path / "map.json.1").exists()
+
+
+def _good_doc_text() -> str:
+    return json.dumps(make_document(a_map(), BELONGS))
+
+
+def _tampered() -> str:
+    doc = make_document(a_map(), BELONGS)
+    doc["map"]["p_us"][-1] += 1.0
+    return json.dumps(doc)
+
+
+def _wrong_version() -> str:
+    doc = make_document(a_map(), BELONGS)
+    doc["version"] = 2
+    return json.dumps(doc)
+
+
+def _mismatched() -> str:
+    return json.dumps(make_document(a_map(), {**BELONGS, "driver.name": "pc7166"}))
+
+
+def _nan_map() -> str:
+    return _good_doc_text().replace('"alpha": 1.0', '"alpha": NaN')
+
+
+BAD_FILES = {
+    "garbage": "\x00\x01 not json at all",
+    "empty": "",
+    "truncated": _good_doc_text()[: len(_good_doc_text()) // 2],
+    "not-an-object": "[1, 2, 3]",
+    "wrong-schema": json.dumps({"schema": "something", "version": 1}),
+    "wrong-version": _wrong_version(),
+    "bad-checksum": _tampered(),
+    "mismatched-config": _mismatched(),
+    "nan": _nan_map(),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BAD_FILES))
+def test_bad_file_is_set_aside_never_used(tmp_path: Path, kind: str) -> None:
+    (tmp_path / "map.json").write_text(BAD_FILES[kind])
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "bad" and res.map is None
+    assert res.problems and str(tmp_path / "map.json") in res.problems[0]
+    assert not (tmp_path / "map.json").exists()
+    (aside,) = res.set_aside
+    assert Path(aside).name.startswith("map.json.bad-")
+    assert Path(aside).read_text() == BAD_FILES[kind]  # kept for the operator
+
+
+def test_bad_file_falls_back_to_a_good_backup(tmp_path: Path) -> None:
+    store = MapStore(tmp_path, BELONGS, backups=2, backup_interval_s=0.0)
+    store.save(a_map(1.0), now_s=1.0)
+    store.save(a_map(2.0), now_s=2.0)
+    (tmp_path / "map.json").write_text(BAD_FILES["truncated"])
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "loaded" and res.map == a_map(1.0)
+    assert res.path == str(tmp_path / "map.json.1")
+    assert res.problems and res.set_aside
+
+
+def test_mismatched_backups_are_not_used(tmp_path: Path) -> None:
+    other = MapStore(tmp_path, {**BELONGS, "driver.name": "other"}, backup_interval_s=0.0)
+    other.save(a_map(1.0), now_s=1.0)
+    other.save(a_map(2.0), now_s=2.0)
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "bad" and res.map is None
+    assert (tmp_path / "map.json.1").exists()  # a foreign backup is left alone
+
+
+def test_save_refuses_an_invalid_map(tmp_path: Path) -> None:
+    store = MapStore(tmp_path, BELONGS)
+    with pytest.raises(MapFileError):
+        store.save({"d_counts": [1, 2]})
+    assert not (tmp_path / "map.json").exists()
+
+
+WRITER = r"""
+import sys
+from aicd.daemon.mapstore import MapStore
+from aicd.control.aicmap import AICMap
+d = [-1e4, -1e3, -100.0, -10.0, -1.0, 0.0, 1.0, 10.0, 100.0, 1e3, 1e4]
+store = MapStore(sys.argv[1], {"k": 1}, backups=2, backup_interval_s=0.0)
+i = 1
+print("ready", flush=True)
+while True:
+    p = [x * (1.0 + i * 1e-6) * 100.0 for x in d]
+    store.save(AICMap(d, p).to_dict(), now_s=float(i))
+    i += 1
+"""
+
+
+def test_kill_9_during_writes_leaves_a_valid_map(tmp_path: Path) -> None:
+    """A real process saving as fast as it can, SIGKILLed at random moments: after every
+    kill the map loads (from map.json, or a backup on the very first save)."""
+    rng = random.Random(5)
+    for round_ in range(12):
+        proc = subprocess.Popen(
+            [sys.executable, "-c", WRITER, str(tmp_path)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.0, 0.08))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        if round_ == 0 and not (tmp_path / "map.json").exists():
+            continue  # killed before its first save completed: no map yet, also fine
+        res = MapStore(tmp_path, {"k": 1}).load()
+        assert res.status == "loaded", res.problems
+        assert res.path == str(tmp_path / "map.json"), res.problems
+        assert not res.set_aside
+    assert not list(tmp_path.glob("map.json.bad-*"))
+
+
+# --- the supervisor's use of the store ---------------------------------------------------
+
+
+def _store_for(h: Harness) -> MapStore:
+    return MapStore(h.state_dir, belongs_to(make_loaded(h.daemon)))
+
+
+def test_cold_start_trains_and_saves(harness: Harness) -> None:
+    harness.start()
+    assert harness.link.trainings == 1
+    harness.stop()
+    assert _store_for(harness).load().map == default_map()
+
+
+def test_restart_loads_the_map_without_training(harness: Harness) -> None:
+    _store_for(harness).save(a_map(1.5))
+    harness.start()
+    assert harness.link.trainings == 0
+    sets = [c for c in harness.link.posted if c["cmd"] == "map.set"]
+    assert sets and sets[0]["map"] == a_map(1.5)
+    assert harness.call("status")["map"]["source"] == "disk"
+
+
+def test_map_updates_are_saved_throttled_and_on_shutdown(harness: Harness) -> None:
+    harness.daemon["map_save_interval_s"] = 3600.0
+    _store_for(harness).save(a_map(1.0))
+    harness.start()
+    harness.link.map = a_map(2.0)
+    harness.link.events.append({"ev": "map", "map": a_map(2.0)})
+    deadline = time.monotonic() + 5
+    while not harness.call("status")["map"]["dirty"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    # throttled: this run saved once already (after map.set), so the update waits ...
+    assert _store_for(harness).load().map == a_map(1.0)
+    # ... until shutdown
+    harness.stop()
+    assert _store_for(harness).load().map == a_map(2.0)
+
+
+@pytest.mark.parametrize("policy", ["train", "refuse"])
+def test_bad_map_on_start(harness: Harness, policy: str) -> None:
+    harness.daemon["on_bad_map"] = policy
+    harness.state_dir.mkdir(parents=True)
+    (harness.state_dir / "map.json").write_text("{corrupt")
+    harness.start()
+    st = harness.call("status")
+    assert st["map"]["problems"] and st["map"]["set_aside"]
+    assert list(harness.state_dir.glob("map.json.bad-*"))
+    if policy == "train":
+        assert harness.link.trainings == 1
+        assert harness.call("move", {"reference": 10})["met"]
+    else:
+        assert harness.link.trainings == 0
+        from aicd.client import RemoteError
+
+        with pytest.raises(RemoteError) as exc:
+            harness.call("move", {"reference": 10})
+        assert exc.value.code == -32007 and "map" in exc.value.message
+        doc = make_document(a_map(), belongs_to(make_loaded(harness.daemon)))
+        r = harness.call("map.import", {"document": doc})
+        assert r["confirmed"] is True
+        assert harness.call("move", {"reference": 10})["met"]
+        assert _store_for(harness).load().map == a_map()
+
+
+def test_export_import_roundtrip_and_mismatch(daemon: Harness) -> None:
+    from aicd.client import RemoteError
+
+    doc = daemon.call("map.export")
+    assert doc["schema"] == "aicd-map" and doc["map"] == daemon.link.map
+    assert daemon.call("map.import", {"document": doc})["confirmed"]
+    foreign = make_document(a_map(3.0), {"driver.name": "elsewhere"})
+    before = list(daemon.link.posted)
+    with pytest.raises(RemoteError) as exc:
+        daemon.call("map.import", {"document": foreign})
+    assert exc.value.code == -32602 and "another configuration" in exc.value.message
+    assert daemon.link.posted == before
+    assert daemon.call("map.import", {"document": foreign, "force": True})["confirmed"]
+    assert daemon.link.map == a_map(3.0)
+
+
+def test_map_reset_forgets_and_retrains(daemon: Harness) -> None:
+    daemon.link.map = a_map(2.0)
+    daemon.call("map.import", {"map": a_map(2.0)})
+    r = daemon.call("map.reset")
+    assert r["met"] is True and r["reason"] == "trained"
+    assert daemon.link.trainings == 2
+    assert list(daemon.state_dir.glob("map.json.reset-*"))
+    assert daemon.link.map == default_map()
