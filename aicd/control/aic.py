@@ -40,7 +40,11 @@ from aicd.control.sensitivity import check_alpha
 
 
 class AICController:
-    """Adaptive Impulse Control (an :class:`~aicd.control.base.ImpulseController`)."""
+    """Adaptive Impulse Control (an :class:`~aicd.control.base.ImpulseController`).
+
+    ``interp``, ``alpha``, ``stability_b`` and ``d_grid`` shape the maps :meth:`train`
+    builds; a map given (``aic_map``) or assigned to ``.map`` keeps its own settings.
+    """
 
     name = "aic"
 

@@ -2,11 +2,6 @@
 
 from __future__ import annotations
 
-from hypothesis import settings
-
-settings.register_profile("control", max_examples=60, deadline=None)
-settings.load_profile("control")
-
 # eq. 22 pulses [µs] with the consistent pairing of displacements [counts] (SPEC.md):
 # negative pulses -> -1, -32, -800, -9336, -99185; positive -> 1, 46, 806, 9109, 96848.
 TRAIN_PULSES = [-100, 100, 1000, -1000, 10000, -10000, 100000, -100000, 1000000, -1000000]

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aicd.control import AICMap, envelope_us, stability_b
@@ -72,6 +72,7 @@ def test_stability_b_helper() -> None:
         stability_b(0.32, 0.1, 0.0)
 
 
+@settings(max_examples=60, deadline=None)
 @given(
     b=st.floats(1e-8, 1e-4),
     e=st.floats(-2e5, 2e5).filter(lambda v: v != 0),
@@ -84,6 +85,7 @@ def test_clamp_keeps_pulses_in_the_envelope(b: float, e: float, mode: str) -> No
     assert np.sign(p) == np.sign(e) or p == 0.0
 
 
+@settings(max_examples=60, deadline=None)
 @given(
     b=st.floats(1e-7, 1e-5),
     e_i=st.sampled_from([-3000.0, -40.0, -2.0, 3.0, 77.0, 500.0, 5e4]),

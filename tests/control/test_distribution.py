@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from aicd.control import AICMap, MapUpdateError
@@ -25,6 +25,7 @@ def _point(seg: tuple[float, float], xi: float, mode: str) -> float:
     return lo + xi * (hi - lo)
 
 
+@settings(max_examples=60, deadline=None)
 @given(
     xi=st.floats(0.0, 1.0, exclude_max=True),
     seg=st.sampled_from(SEGMENTS),
@@ -139,6 +140,7 @@ def test_lambda_zero_changes_no_pulse() -> None:
     assert m.p.tolist() == P25 and r.delta_us == [0.0] * 13
 
 
+@settings(max_examples=60, deadline=None)
 @given(
     xi=st.floats(0.0, 1.0, exclude_max=True),
     seg=st.sampled_from(SEGMENTS[:5]),

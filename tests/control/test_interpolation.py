@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import PchipInterpolator
 
@@ -88,6 +88,7 @@ def monotone_maps(draw: st.DrawFn) -> tuple[list[float], list[float]]:
 
 
 @pytest.mark.parametrize("mode", ["loglog", "pchip", "linear"])
+@settings(max_examples=60, deadline=None)
 @given(table=monotone_maps())
 def test_lookup_preserves_monotonicity(mode: str, table: tuple[list[float], list[float]]) -> None:
     d, p = table

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from aicd.control import MRAC, InputSTR, OutputSTR
@@ -69,6 +69,7 @@ def test_mrac_step_by_hand() -> None:
 
 
 @pytest.mark.parametrize("cls", LAWS)
+@settings(max_examples=60, deadline=None)
 @given(b_true=st.floats(2e-7, 3e-6), seed=st.integers(0, 2**16))
 def test_estimate_converges_on_a_noisy_plant(cls: Any, b_true: float, seed: int) -> None:
     rng = np.random.default_rng(seed)
