@@ -1,0 +1,47 @@
+# Real hardware: a CANopen CiA 402 servo drive on SocketCAN (`ip link set can0 up type can
+# bitrate 1000000` first). Check with `aicd probe --config config/can-servo.yaml`.
+# Vendor-dependent values (0x6007, 0x605A, position units) are marked; see docs/hardware.md.
+driver:
+  name: can-servo
+  params:
+    interface: socketcan
+    channel: can0
+    node_id: 1
+    host_node_id: 127
+    eds: /etc/aicd/drive.eds     # the drive vendor's EDS file
+    mode: auto
+    sync_period_us: 1000
+    host_heartbeat_ms: 20
+    drive_consumer_timeout_ms: 100
+    drive_heartbeat_ms: 20
+    drive_heartbeat_timeout_ms: 100
+    tpdo_timeout_ms: 20
+    abort_connection_option: 3   # UNCONFIRMED value list: 1 fault, 2 disable voltage, 3 quick stop
+    quick_stop_option: 2         # 0x605A: quick-stop ramp, then SWITCH ON DISABLED
+    effort_full_scale_permille: 1000   # effort 1 = rated torque 0x6076
+    counts_per_position_unit: 1.0      # load counts per 0x6064 unit (drive dependent)
+    position_invert: false
+    boot_timeout_ms: 2000
+    reset_node: true
+    state_timeout_cycles: 100
+    sdo_timeout_s: 0.3
+    auto_fault_reset: false
+
+engine:
+  sample_rate_hz: 10000
+  settle_samples: 200
+  settle_timeout_s: 2.0
+  max_pulse_us: 2000000
+  watchdog_ms: 100
+  realtime:
+    sched_fifo_priority: 80
+    cpu: 1
+    lock_memory: true
+
+controller:
+  method: aic
+  n_max: 50
+
+daemon:
+  socket_path: /run/aicd/aicd.sock
+  state_dir: /var/lib/aicd

@@ -1,0 +1,504 @@
+"""CANopen CiA 402 servo drive over python-can: torque pulses out, position back.
+
+canopen does SDO, PDO configuration, NMT and EMCY; the CiA 402 state machine is walked by
+our own non-blocking :class:`~drivers.can_servo.cia402.Stepper` (one transition per cycle,
+one cycle = one fresh statusword TPDO = one SYNC period; timeouts counted in cycles), never
+by canopen's blocking ``BaseNode402.state`` setter.
+
+configure (outputs stay off; inputs flow)
+    connect python-can (``interface``/``channel``/``bitrate``); NMT reset communication and
+    wait for the boot-up frame (``boot_timeout_ms``); read identity 0x1018, device type
+    0x1000, supported modes 0x6502, rated torque 0x6076; choose the mode (``mode: auto``:
+    cyclic synchronous torque 10 when 0x6502 has bit 0x200, else profile torque 4 with bit
+    0x08, else refuse); write 0x605A quick stop option, 0x6007 abort connection option
+    (the drive's own reaction to losing the host), 0x6060 mode, 0x6071 = 0, 0x1006 = SYNC
+    period, 0x1017 drive heartbeat, 0x1016:1 = host_node_id << 16 | consumer ms; map
+    TPDO1 = 0x6041 statusword, 0x6064 position, 0x6077 torque (transmission type 1: every
+    SYNC) and RPDO1 = 0x6040 controlword, 0x6071 target torque (type 255: applied on
+    reception; a CST drive applies it on the next SYNC), disable the other PDOs; start the
+    host heartbeat (0x700 + host_node_id, ``host_heartbeat_ms``) and SYNC (``sync_period_us``);
+    NMT start; wait for the first TPDO.
+activate   stepper to OPERATION ENABLED, sending RPDO1 = (controlword, torque 0) each cycle.
+write      permille = round(effort * effort_full_scale_permille) (per-mille of 0x6076);
+           RPDO1 = (0x000F, permille), sent only when the value changes (a pulse = 2 frames).
+read       the last TPDO: counts = round(position * counts_per_position_unit) (negated with
+           ``position_invert``); a DriverFault when: an EMCY arrived, a frame was malformed
+           (TPDO, heartbeat or EMCY of the wrong length), the drive's heartbeat is older than
+           ``drive_heartbeat_timeout_ms`` or it reports a state other than OPERATIONAL, no
+           TPDO for ``tpdo_timeout_ms``, the statusword shows FAULT, or (ACTIVE) the drive
+           left OPERATION ENABLED by itself, or the bus refused a frame.
+safe_stop  RPDO1 = (quick stop 0x0002, torque 0) (or SDO 0x6071 = 0 and 0x6040 = 0x0002 if
+           the RPDO is not mapped yet); never raises.
+deactivate stepper to SWITCH ON DISABLED. close: SYNC off, 0x1016 consumer off, NMT
+           pre-operational, host heartbeat off, disconnect.
+
+UNCONFIRMED (vendor dependent) and therefore options: the 0x6007 values (default 3 = quick
+stop; 1 fault, 2 disable voltage), the 0x605A quick-stop option (default 2), whether a drive
+takes 0x1006 and 0x1016 writes (most do), the position unit (``counts_per_position_unit``).
+
+``simulated_drive`` (with ``interface: virtual``) starts :class:`SimulatedDrive` in this
+process on the same virtual channel, coupled to the emulator plant.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from drivers.base import (
+    Driver,
+    DriverError,
+    DriverFault,
+    DriverParams,
+    DriverState,
+    Reading,
+    TimeSource,
+)
+from drivers.can_servo.cia402 import (
+    CW_ENABLE_OPERATION,
+    CW_QUICK_STOP,
+    SW_FAULT,
+    State,
+    Stepper,
+    StepperError,
+    decode,
+)
+from drivers.emulators.source import SourceParams, make_source
+
+MODE_PT = 4
+MODE_CST = 10
+SUPPORT_PT = 0x08
+SUPPORT_CST = 0x200
+NMT_OPERATIONAL = 5
+_TPDO = struct.Struct("<Hih")  # statusword, position, torque actual
+_RPDO = struct.Struct("<Hh")  # controlword, target torque
+
+
+class SimulatedDriveParams(DriverParams):
+    """A simulated drive on the same virtual bus (``simulated_drive`` section)."""
+
+    plant: SourceParams = Field(default_factory=SourceParams)
+    supports_cst: bool = Field(True, description="0x6502 shows CST (else profile torque only)")
+    full_scale_permille: int = Field(1000, ge=1, le=32767, description="torque = effort 1")
+
+
+class CanServoParams(DriverParams):
+    interface: str = Field("socketcan", min_length=1, description="python-can interface")
+    channel: str = Field("can0", min_length=1, description="python-can channel")
+    bitrate: int | None = Field(None, ge=10_000, le=1_000_000, description="null = as set")
+    node_id: int = Field(1, ge=1, le=127, description="the drive's CANopen node id")
+    host_node_id: int = Field(127, ge=1, le=127, description="our id (heartbeat 0x700+id)")
+    eds: str | None = Field(None, description="the drive's EDS; null = the simulated drive's")
+    mode: Literal["auto", "cst", "pt"] = Field("auto", description="CST (10) or PT (4)")
+    sync_period_us: int = Field(1000, ge=250, le=100_000, description="SYNC period")
+    host_heartbeat_ms: int = Field(20, ge=1, le=10_000, description="our heartbeat period")
+    drive_consumer_timeout_ms: int = Field(
+        100, ge=1, le=65_535, description="0x1016: the drive stops when ours is this late"
+    )
+    drive_heartbeat_ms: int = Field(20, ge=1, le=65_535, description="0x1017 of the drive")
+    drive_heartbeat_timeout_ms: int = Field(100, ge=1, description="we fault when it is late")
+    tpdo_timeout_ms: float = Field(50.0, gt=0, description="no position TPDO this long: fault")
+    abort_connection_option: Literal[1, 2, 3] = Field(
+        3, description="0x6007 (UNCONFIRMED values): 1 fault, 2 disable voltage, 3 quick stop"
+    )
+    quick_stop_option: int | None = Field(2, ge=-32768, le=32767, description="0x605A")
+    effort_full_scale_permille: int = Field(
+        1000, ge=1, le=32767, description="per-mille of rated torque 0x6076 at effort 1"
+    )
+    counts_per_position_unit: float = Field(1.0, gt=0, description="load counts per 0x6064")
+    position_invert: bool = Field(False)
+    boot_timeout_ms: int = Field(2000, ge=10, description="wait for the boot-up frame")
+    reset_node: bool = Field(True, description="NMT reset communication at configure")
+    state_timeout_cycles: int = Field(100, ge=2, le=100_000, description="per state walk")
+    sdo_timeout_s: float = Field(0.3, gt=0, le=10)
+    auto_fault_reset: bool = Field(False, description="reset a drive FAULT at activate")
+    simulated_drive: SimulatedDriveParams | None = Field(None, description="virtual bus only")
+
+    @model_validator(mode="after")
+    def _check(self) -> CanServoParams:
+        if self.simulated_drive is not None and self.interface != "virtual":
+            raise ValueError("simulated_drive needs interface: virtual")
+        if self.host_node_id == self.node_id:
+            raise ValueError("host_node_id must differ from node_id")
+        if self.drive_consumer_timeout_ms <= self.host_heartbeat_ms:
+            raise ValueError("drive_consumer_timeout_ms must exceed host_heartbeat_ms")
+        if self.drive_heartbeat_timeout_ms <= self.drive_heartbeat_ms:
+            raise ValueError("drive_heartbeat_timeout_ms must exceed drive_heartbeat_ms")
+        return self
+
+
+class CanServoDriver(Driver):
+    name = "can-servo"
+    params_model = CanServoParams
+    has_motor_encoder = False
+    has_current_sense = False
+
+    def __init__(self, params: Any, clock: TimeSource) -> None:
+        super().__init__(params, clock)
+        self.p: CanServoParams = self.params  # type: ignore[assignment]
+        self.network: Any = None
+        self.node: Any = None
+        self.sim: Any = None
+        self.identity: dict[str, int] = {}
+        self.supported_modes = 0
+        self.rated_torque_mnm = 0
+        self.op_mode = 0
+        self.stepper = Stepper(self.p.state_timeout_cycles, self.p.auto_fault_reset)
+        self._hb_task: Any = None
+        self._rpdo_ready = False
+        self._tpdo_cv = threading.Condition()
+        self._tpdo_seq = 0
+        self._tpdo_ns = 0
+        self._statusword = 0
+        self._position = 0
+        self._torque = 0
+        self._hb_ns = 0
+        self._hb_state: int | None = None
+        self._bootup = threading.Event()
+        self._nmt_operational = False
+        self._problem: str | None = None
+        self._emcy: list[str] = []
+        self._last_permille: int | None = None
+        self._cw = 0
+        self.frames_sent = 0
+        self.last_write_ns = 0
+
+    # -- bus callbacks (notifier thread): record, never raise ---------------------------
+    def _flag(self, problem: str) -> None:
+        if self._problem is None:
+            self._problem = problem
+
+    def _on_tpdo(self, pdo: Any) -> None:
+        data = bytes(pdo.data)
+        if len(data) != _TPDO.size:
+            self._flag(f"malformed TPDO 0x{pdo.cob_id:X}: {len(data)} bytes (expected 8)")
+            return
+        sw, pos, torque = _TPDO.unpack(data)
+        with self._tpdo_cv:
+            self._statusword, self._position, self._torque = sw, pos, torque
+            self._tpdo_ns = time.monotonic_ns()
+            self._tpdo_seq += 1
+            self._tpdo_cv.notify_all()
+
+    def _check_heartbeat_frame(self, can_id: int, data: bytearray, ts: float) -> None:
+        if len(data) != 1:
+            self._flag(f"malformed heartbeat 0x{can_id:X}: {len(data)} bytes (expected 1)")
+            return
+        self._hb_ns = time.monotonic_ns()
+        self._hb_state = data[0] & 0x7F
+        if self._hb_state == 0:
+            self._bootup.set()
+
+    def _check_emcy_frame(self, can_id: int, data: bytearray, ts: float) -> None:
+        if len(data) != 8:
+            self._flag(f"malformed EMCY 0x{can_id:X}: {len(data)} bytes (expected 8)")
+
+    def _on_emcy(self, entry: Any) -> None:
+        if entry.code & 0xFF00:
+            self._emcy.append(f"0x{entry.code:04X} ({entry.get_desc() or 'vendor'})")
+
+    # -- configure -----------------------------------------------------------------------
+    def _on_configure(self) -> None:
+        import canopen
+
+        p = self.p
+        net = canopen.Network()
+        self.network = net
+        nid = p.node_id
+        # our validators first: canopen's own handlers raise on a malformed frame
+        net.subscribe(0x700 + nid, self._check_heartbeat_frame)
+        net.subscribe(0x80 + nid, self._check_emcy_frame)
+        if p.simulated_drive is not None:
+            from drivers.can_servo.sim_drive import SimulatedDrive
+
+            sd = p.simulated_drive
+            self.sim = SimulatedDrive(
+                p.channel,
+                nid,
+                make_source(sd.plant),
+                supports_cst=sd.supports_cst,
+                full_scale_permille=sd.full_scale_permille,
+            )
+        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
+        if p.bitrate is not None:
+            kwargs["bitrate"] = p.bitrate
+        net.connect(**kwargs)
+        if p.eds is None:
+            from drivers.can_servo.sim_drive import EDS_PATH
+
+            eds = EDS_PATH
+        else:
+            eds = p.eds
+        node = canopen.RemoteNode(nid, eds)
+        net.add_node(node)
+        self.node = node
+        node.sdo.RESPONSE_TIMEOUT = p.sdo_timeout_s
+        node.emcy.add_callback(self._on_emcy)
+        self._boot()
+        self._read_identity()
+        self._choose_mode()
+        self._write_parameters()
+        self._map_pdos()
+        self._hb_task = net.send_periodic(
+            0x700 + p.host_node_id, bytes([NMT_OPERATIONAL]), p.host_heartbeat_ms / 1000
+        )
+        net.sync.start(p.sync_period_us / 1e6)
+        node.nmt.state = "OPERATIONAL"  # a command only: canopen does not wait here
+        if not self._wait_tpdo(self._tpdo_seq, max(0.2, 20 * p.sync_period_us / 1e6)):
+            raise DriverError(f"can-servo: no TPDO from node {nid} after NMT start")
+        end = time.monotonic_ns() + p.drive_heartbeat_timeout_ms * 1_000_000
+        while self._hb_state != NMT_OPERATIONAL:  # its heartbeat must say OPERATIONAL
+            if time.monotonic_ns() > end:
+                raise DriverError(
+                    f"can-servo: drive heartbeat shows NMT state {self._hb_state}, not "
+                    f"OPERATIONAL, {p.drive_heartbeat_timeout_ms} ms after NMT start"
+                )
+            time.sleep(0.001)
+        self._nmt_operational = True
+        self._check_faults(active=False)
+
+    def _boot(self) -> None:
+        p, node = self.p, self.node
+        if p.reset_node:
+            self._bootup.clear()
+            node.nmt.send_command(0x82)  # reset communication
+            if not self._bootup.wait(p.boot_timeout_ms / 1000):
+                raise DriverError(
+                    f"can-servo: no boot-up frame from node {p.node_id} on {p.interface}:"
+                    f"{p.channel} within {p.boot_timeout_ms} ms (is the drive powered and "
+                    "the node id, bitrate and termination right?)"
+                )
+
+    def _read_identity(self) -> None:
+        sdo = self.node.sdo
+        names = ("vendor_id", "product_code", "revision", "serial")
+        self.identity = {n: int(sdo[0x1018][i + 1].raw) for i, n in enumerate(names)}
+        self.identity["device_type"] = int(sdo[0x1000].raw)
+        self.supported_modes = int(sdo[0x6502].raw)
+        self.rated_torque_mnm = int(sdo[0x6076].raw)
+
+    def _choose_mode(self) -> None:
+        sm, want = self.supported_modes, self.p.mode
+        if want in ("auto", "cst") and sm & SUPPORT_CST:
+            self.op_mode = MODE_CST
+        elif want in ("auto", "pt") and sm & SUPPORT_PT:
+            self.op_mode = MODE_PT
+        else:
+            raise DriverError(
+                f"can-servo: the drive supports modes 0x{sm:08X} (0x6502); mode {want} needs "
+                "cyclic synchronous torque (0x200) or profile torque (0x08)"
+            )
+
+    def _write_parameters(self) -> None:
+        p, sdo = self.p, self.node.sdo
+        if p.quick_stop_option is not None:
+            sdo[0x605A].raw = p.quick_stop_option
+        sdo[0x6007].raw = p.abort_connection_option
+        sdo[0x6071].raw = 0
+        sdo[0x6060].raw = self.op_mode
+        sdo[0x1006].raw = p.sync_period_us
+        sdo[0x1017].raw = p.drive_heartbeat_ms
+        sdo[0x1016][1].raw = (p.host_node_id << 16) | p.drive_consumer_timeout_ms
+        for _ in range(10):  # a drive may take a moment to switch modes
+            shown = int(sdo[0x6061].raw)
+            if shown == self.op_mode:
+                break
+            time.sleep(0.01)
+        else:
+            raise DriverError(f"can-servo: 0x6061 shows mode {shown} after 0x6060 = {self.op_mode}")
+
+    def _map_pdos(self) -> None:
+        node, nid = self.node, self.p.node_id
+        node.tpdo.read()
+        node.rpdo.read()
+        for n, pdo in node.tpdo.map.items():
+            pdo.enabled = False
+            if n == 1:
+                pdo.clear()
+                pdo.add_variable(0x6041)
+                pdo.add_variable(0x6064)
+                pdo.add_variable(0x6077)
+                pdo.cob_id = 0x180 + nid
+                pdo.trans_type = 1
+                pdo.enabled = True
+                pdo.add_callback(self._on_tpdo)
+        for n, pdo in node.rpdo.map.items():
+            pdo.enabled = False
+            if n == 1:
+                pdo.clear()
+                pdo.add_variable(0x6040)
+                pdo.add_variable(0x6071)
+                pdo.cob_id = 0x200 + nid
+                pdo.trans_type = 255
+                pdo.enabled = True
+        node.tpdo.save()
+        node.rpdo.save()
+        self._rpdo_ready = True
+
+    # -- cycles --------------------------------------------------------------------------
+    def _wait_tpdo(self, seq: int, timeout_s: float) -> bool:
+        with self._tpdo_cv:
+            return self._tpdo_cv.wait_for(lambda: self._tpdo_seq > seq, timeout_s)
+
+    def _send(self, cw: int, permille: int) -> None:
+        rpdo = self.node.rpdo[1]
+        rpdo.data = bytearray(_RPDO.pack(cw, permille))
+        rpdo.transmit()
+        self._cw = cw
+        self.frames_sent += 1
+
+    def _walk(self, target: State) -> None:
+        st = self.stepper
+        st.request(target)
+        cycle_s = max(0.05, 5 * self.p.sync_period_us / 1e6)
+        while True:
+            self._check_faults(active=False)
+            seq = self._tpdo_seq
+            try:
+                cw = st.step(self._statusword)
+            except StepperError as exc:
+                raise DriverError(f"can-servo: {exc}") from None
+            if cw is None:
+                return
+            self._send(cw, 0)
+            if not self._wait_tpdo(seq, cycle_s):
+                raise DriverFault(f"can-servo: no statusword TPDO within {cycle_s:.3f} s")
+
+    def _on_activate(self) -> None:
+        self._last_permille = 0
+        self._walk(State.OPERATION_ENABLED)
+        self._send(CW_ENABLE_OPERATION, 0)
+
+    def _on_deactivate(self) -> None:
+        self._walk(State.SWITCH_ON_DISABLED)
+
+    # -- I/O -----------------------------------------------------------------------------
+    def _check_faults(self, active: bool) -> None:
+        p, now = self.p, time.monotonic_ns()
+        if self._problem is not None:
+            raise DriverFault(f"can-servo: {self._problem}")
+        if self._emcy:
+            raise DriverFault(f"can-servo: drive EMCY {', '.join(self._emcy)}")
+        if self.network is not None:
+            try:
+                self.network.check()
+            except Exception as exc:
+                raise DriverFault(f"can-servo: CAN receive thread died: {exc}") from exc
+        if self._hb_ns and now - self._hb_ns > p.drive_heartbeat_timeout_ms * 1_000_000:
+            raise DriverFault(
+                f"can-servo: drive heartbeat lost ({(now - self._hb_ns) / 1e6:.0f} ms > "
+                f"{p.drive_heartbeat_timeout_ms} ms): the drive dropped off the bus"
+            )
+        if self._nmt_operational and self._hb_state != NMT_OPERATIONAL:
+            raise DriverFault(
+                f"can-servo: drive NMT state {self._hb_state} (expected 5, OPERATIONAL): "
+                "it rebooted or was stopped"
+            )
+        if self._tpdo_ns and now - self._tpdo_ns > p.tpdo_timeout_ms * 1_000_000:
+            raise DriverFault(f"can-servo: no TPDO for {(now - self._tpdo_ns) / 1e6:.0f} ms")
+        if self._statusword & SW_FAULT and decode(self._statusword) is State.FAULT and active:
+            raise DriverFault(f"can-servo: drive FAULT (statusword 0x{self._statusword:04X})")
+        if active:
+            st = decode(self._statusword)
+            if st is not State.OPERATION_ENABLED:
+                shown = st.value if st else f"0x{self._statusword:04X}"
+                raise DriverFault(f"can-servo: drive left OPERATION ENABLED ({shown})")
+
+    def _read(self) -> Reading:
+        self._check_faults(active=self.state is DriverState.ACTIVE)
+        pos = self._position * self.p.counts_per_position_unit
+        counts = -round(pos) if self.p.position_invert else round(pos)
+        return Reading(counts, counts, math.nan)
+
+    def _write(self, effort: float) -> None:
+        permille = round(effort * self.p.effort_full_scale_permille)
+        if permille == self._last_permille:
+            return
+        self.last_write_ns = time.monotonic_ns()
+        try:
+            self._send(CW_ENABLE_OPERATION, permille)
+        except Exception as exc:
+            raise DriverFault(f"can-servo: bus refused the RPDO: {exc}") from exc
+        self._last_permille = permille
+
+    def _zero_output(self) -> None:
+        node = getattr(self, "node", None)
+        if node is None:
+            return
+        self._last_permille = 0
+        if getattr(self, "_rpdo_ready", False):
+            self._send(CW_QUICK_STOP, 0)
+            return
+        node.sdo[0x6071].raw = 0
+        node.sdo[0x6040].raw = CW_QUICK_STOP
+
+    def _on_close(self) -> None:
+        net, node = self.network, self.node
+        try:
+            if net is not None:
+                net.sync.stop()
+            self._nmt_operational = False
+            if node is not None and self._problem is None and self._hb_state is not None:
+                try:
+                    node.sdo[0x1016][1].raw = 0  # a clean exit is not a lost host
+                    node.nmt.state = "PRE-OPERATIONAL"
+                except Exception as exc:
+                    self.last_error = f"can-servo: close: {exc}"
+        finally:
+            if self._hb_task is not None:
+                self._hb_task.stop()
+                self._hb_task = None
+            if net is not None:
+                net.disconnect()
+            if self.sim is not None:
+                self.sim.close()
+            self._rpdo_ready = False
+            self.node = None
+            self.network = None
+
+    # -- probe / status ------------------------------------------------------------------
+    def probe(self) -> list[str]:
+        ident = self.identity
+        st = decode(self._statusword)
+        modes = [
+            n
+            for bit, n in ((SUPPORT_PT, "PT"), (0x80, "CSP"), (SUPPORT_CST, "CST"))
+            if self.supported_modes & bit
+        ]
+        return [
+            f"CAN {self.p.interface}:{self.p.channel}, node {self.p.node_id}"
+            + (" (simulated drive)" if self.sim is not None else ""),
+            f"identity 0x1018: vendor 0x{ident.get('vendor_id', 0):08X}, product "
+            f"0x{ident.get('product_code', 0):08X}, revision 0x{ident.get('revision', 0):08X}, "
+            f"serial 0x{ident.get('serial', 0):08X}; device type "
+            f"0x{ident.get('device_type', 0):08X}",
+            f"supported modes 0x6502: 0x{self.supported_modes:08X} ({', '.join(modes) or '-'}); "
+            f"using mode {self.op_mode}",
+            f"rated torque 0x6076: {self.rated_torque_mnm} mNm; state "
+            f"{st.value if st else '?'} (statusword 0x{self._statusword:04X}); "
+            f"NMT {self._hb_state}",
+        ]
+
+    def status(self) -> dict[str, Any]:
+        st = super().status()
+        st.update(
+            {
+                "node_id": self.p.node_id,
+                "mode": self.op_mode,
+                "statusword": self._statusword,
+                "cia402": self.stepper.status(),
+                "position": self._position,
+                "torque_actual_permille": self._torque,
+                "last_permille": self._last_permille,
+                "frames_sent": self.frames_sent,
+                "problem": self._problem,
+                "emcy": list(self._emcy),
+                "drive_nmt": self._hb_state,
+            }
+        )
+        return st
