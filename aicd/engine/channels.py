@@ -231,6 +231,14 @@ def sizes_from_config(engine_cfg: Any) -> dict[str, int]:
     }
 
 
+class _Shm(shared_memory.SharedMemory):
+    """SharedMemory whose finaliser stays quiet while numpy views still exist."""
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+
 class SharedChannels:
     """:class:`Channels` on a named shared-memory segment (owner creates, engine attaches)."""
 
@@ -244,7 +252,7 @@ class SharedChannels:
     @classmethod
     def create(cls, sizes: dict[str, int]) -> SharedChannels:
         name = "aicd-" + secrets.token_hex(6)
-        shm = shared_memory.SharedMemory(name=name, create=True, size=Channels._raw_size(sizes))
+        shm = _Shm(name=name, create=True, size=Channels._raw_size(sizes))
         sc = cls(shm, sizes, owner=True)
         assert sc.channels is not None
         sc.channels.si[:] = 0
@@ -258,7 +266,7 @@ class SharedChannels:
         register = resource_tracker.register
         resource_tracker.register = lambda *a, **k: None
         try:
-            shm = shared_memory.SharedMemory(name=name, create=False)
+            shm = _Shm(name=name, create=False)
         finally:
             resource_tracker.register = register
         return cls(shm, sizes, owner=False)

@@ -118,7 +118,7 @@ class ListChannel:
 
 @dataclass
 class _Job:
-    kind: str  # "move" (one or more references) or "train"
+    kind: str  # "move" (one or more references), "train" or "pulses" (open loop)
     cmd_id: Any
     refs: list[int]
     tol: float = 0.0
@@ -133,6 +133,7 @@ class _Job:
     ticked: bool = False
     train_p: list[float] = field(default_factory=list)
     train_d: list[float] = field(default_factory=list)
+    train_list: list[float] = field(default_factory=list)
 
 
 def default_factory(cfg: AicdConfig) -> Callable[[str], Any]:
@@ -197,8 +198,9 @@ class Engine:
         self._plant: tuple[Any, Any, Any, Any] | None = None
         self._amps: tuple[float, float] | None = None
         self.fast = False
-        if fast and self.virtual and hasattr(driver, "compiled_plant"):
-            adv, rd, pstate, pparams = driver.compiled_plant()
+        compiled = getattr(driver, "compiled_plant", None)
+        if fast and self.virtual and callable(compiled):
+            adv, rd, pstate, pparams = compiled()
             self._plant = (adv, rd, pstate, pparams)
             self._amps = _current_scale(driver)
             self._vrun = K.make_virtual_runner(adv, rd, self._amps)
@@ -225,6 +227,7 @@ class Engine:
         si[K.I_PID_MAX_NS] = round(e.pid_max_s * 1e9)
         si[K.I_GUARD_NS] = self._guard_ns
         self._publish_info()
+        warm_up()
         self.driver.configure()
         self.driver.activate()
         rd = self.driver.read()
@@ -300,6 +303,8 @@ class Engine:
         rc = 0
         try:
             with gc_quiet(self.ecfg.realtime.gc_freeze):
+                # the schedule starts now: compilation, imports and gc are behind us
+                self.si[K.I_T_NEXT] = self.clock.now_ns() + 2 * self.period_ns
                 self._loop_python(K.NEVER, until_idle=False)
             if self._signal is not None:
                 self.exit_reason = f"signal {signal.Signals(self._signal).name}"
@@ -493,11 +498,12 @@ class Engine:
             "settle_timeout": timeout,
             "clamped": job.clamped,
             "training": job.kind == "train",
+            "open_loop": job.kind != "move",
             "method": job.method or self.method,
         }
         self._emit(rec)
         job.pulses += 1
-        if job.kind == "train":
+        if job.kind in ("train", "pulses"):
             job.train_p.append(job.p_us)
             job.train_d.append(float(y_f - job.y_i))
             self._next_training()
@@ -519,6 +525,9 @@ class Engine:
             self._job = job
             if job.kind == "train":
                 self._start_training(job)
+            elif job.kind == "pulses":
+                self._emit({"ev": "state", "state": "pulsing"})
+                self._next_training()
             else:
                 self._emit({"ev": "state", "state": "moving"})
                 self._begin_reference()
@@ -649,17 +658,20 @@ class Engine:
         job.train_p = []
         job.train_d = []
         self._emit({"ev": "state", "state": "training"})
-        self._train_list = [float(p) for p in law.training_pulses()]
+        job.train_list = [float(p) for p in law.training_pulses()]
         self._next_training()
 
     def _next_training(self) -> None:
         job = self._job
         assert job is not None
         i = len(job.train_p)
-        if i < len(self._train_list):
+        if i < len(job.train_list):
             job.y_i = int(self.si[K.I_Y])
             job.e_i = 0.0
-            self._arm(job, self._train_list[i])
+            self._arm(job, job.train_list[i])
+            return
+        if job.kind == "pulses":
+            self._finish(True, "applied")
             return
         law = self.law(job.method)
         try:
@@ -745,6 +757,28 @@ class Engine:
         name = cmd.get("cmd")
         si = self.si
         in_fault = int(si[K.I_MODE]) == K.M_FAULT
+        if name == "pulses":
+            if in_fault:
+                self._error(cmd, "engine in fault: send 'reset' first")
+                return
+            ps = cmd.get("pulses_us")
+            if (
+                not isinstance(ps, list)
+                or not ps
+                or not all(
+                    isinstance(p, int | float) and not isinstance(p, bool) and math.isfinite(p)
+                    for p in ps
+                )
+            ):
+                self._error(cmd, "pulses_us must be a non-empty list of finite numbers of µs")
+                return
+            if any(abs(p) > self.ecfg.max_pulse_us for p in ps):
+                self._error(cmd, f"a pulse exceeds max_pulse_us = {self.ecfg.max_pulse_us}")
+                return
+            self._queue.append(_Job("pulses", cmd.get("id"), [], train_list=[float(p) for p in ps]))
+            if self._job is None:
+                self._start_next_job()
+            return
         if name in ("move", "run", "map.train"):
             if in_fault:
                 self._error(cmd, "engine in fault: send 'reset' first")
@@ -833,8 +867,8 @@ class Engine:
         else:
             self._error(
                 cmd,
-                f"unknown command {name!r}; expected move, run, stop, method.set, map.set, "
-                "map.train, reset or shutdown",
+                f"unknown command {name!r}; expected move, run, pulses, stop, method.set, "
+                "map.set, map.train, reset or shutdown",
             )
 
     def _use_law(self, method: str) -> None:
@@ -881,6 +915,19 @@ class Engine:
         }
         with contextlib.suppress(ValueError):
             self.ch.info.write(info)
+
+
+def warm_up() -> None:
+    """Compile (or load from the numba cache) every kernel the loop calls, off-schedule."""
+    si, sf = K.new_state(100_000)
+    ring = np.zeros((4, K.SAMPLE_WIDTH))
+    d = np.zeros(16)
+    si[K.I_MODE] = K.M_IDLE
+    K.tick(si, sf, ring, d, d, 0, 0, 0, 0.0)
+    K.mark_write(si, sf, 0)
+    K.mark_edge(si, sf, 0)
+    K.schedule_next(si, 0, 0)
+    K.trip(si, sf, K.F_NONE, 0)
 
 
 def _current_scale(driver: Any) -> tuple[float, float] | None:

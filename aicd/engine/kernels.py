@@ -28,8 +28,9 @@ One sample, in order (the loop's part, then :func:`tick`)::
 tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
 
 * statistics: lateness ``t_r - t_s`` into a 100 ns histogram; late if > T.
-* safety (any mode but FAULT), first trip wins, output forced to 0 at once:
-  encoder jump ``|y - y_prev| > max_jump`` (0 = off); watchdog: supervisor heartbeat
+* safety (any mode but FAULT), last check that trips wins, output forced to 0 at once:
+  encoder jump ``|y - y_prev| > max_jump·(n+1)`` after ``n`` whole periods since the
+  previous read (0 = off); watchdog: supervisor heartbeat
   cell unchanged for ``watchdog`` ns (0 = off); soft limits when not IDLE; runaway in
   IDLE: ``|y - y_hold| > runaway`` once the hold is armed (armed when the axis has been
   still for ``settle_samples`` samples or ``settle_timeout`` after the output went to 0);
@@ -171,7 +172,8 @@ I_RING_HEAD = 61
 I_RING_TAIL = 62
 I_RING_DROPS = 63
 I_RING_CAP = 64
-SI_SCALARS = 65
+I_T_READ_PREV = 65
+SI_SCALARS = 66
 SI_NAMES = (
     "MODE",
     "PERIOD",
@@ -238,6 +240,7 @@ SI_NAMES = (
     "RING_TAIL",
     "RING_DROPS",
     "RING_CAP",
+    "T_READ_PREV",
 )
 
 HIST_BIN_NS = 100
@@ -348,6 +351,7 @@ def tick(
     si[I_YM] = ym
     sf[F_CUR] = cur
     si[I_T_SAMPLE] = t_s
+    si[I_T_READ_PREV] = si[I_T_READ]
     si[I_T_READ] = t_r
     si[I_ENGINE_HB] += 1
     ev = EV_NONE
@@ -365,6 +369,9 @@ def tick(
             fault = F_WATCHDOG
             value = (t_s - si[I_HB_T]) // 1000
         mj = si[I_MAX_JUMP]
+        if mj > 0 and not first:
+            # the bound is per period: a stall of n periods allows n+1 times the change
+            mj = mj * ((t_r - si[I_T_READ_PREV]) // period + 1)
         if not first and mj > 0 and abs(y - y_prev) > mj:
             fault = F_JUMP
             value = y - y_prev
@@ -387,8 +394,8 @@ def tick(
                     si[I_HOLD_Y] = y
         if (
             mode == M_PULSE
-            and si[I_PULSE_START] > 0
-            and si[I_EDGE_ACT] == 0
+            and si[I_PULSE_START] >= 0
+            and si[I_EDGE_ACT] < 0
             and t_s - si[I_PULSE_START] > si[I_MAX_PULSE_NS] + period
         ):
             fault = F_MAX_PULSE
@@ -410,11 +417,11 @@ def tick(
                 si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
             else:
                 sf[F_OUT] = float(si[I_PULSE_LEVEL])
-                si[I_PULSE_START] = 0
-                si[I_EDGE_ACT] = 0
+                si[I_PULSE_START] = -1  # set by mark_write
+                si[I_EDGE_ACT] = -1  # set by mark_edge
                 si[I_MODE] = M_PULSE
         elif mode == M_PULSE:
-            if si[I_EDGE_ACT] > 0:
+            if si[I_EDGE_ACT] >= 0:
                 err = si[I_EDGE_ACT] - si[I_EDGE_NOM]
                 si[I_PULSE_ERR] = err
                 si[I_PULSE_LATE] = 1 if err > si[I_LATE_BOUND_NS] else 0
@@ -482,7 +489,7 @@ def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
     """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
     sf[F_OUT_W] = sf[F_OUT]
     si[I_WRITES] += 1
-    if si[I_MODE] == M_PULSE and si[I_PULSE_START] == 0:
+    if si[I_MODE] == M_PULSE and si[I_PULSE_START] < 0:
         si[I_PULSE_START] = t_w
         si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
         si[I_EDGE_T] = si[I_EDGE_NOM]
@@ -492,7 +499,7 @@ def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
 def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
     """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
     err = t_w - si[I_EDGE_NOM]
-    si[I_EDGE_ACT] = t_w if t_w > 0 else 1
+    si[I_EDGE_ACT] = t_w
     si[I_EDGE_T] = NEVER
     sf[F_OUT] = 0.0
     sf[F_OUT_W] = 0.0

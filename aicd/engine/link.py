@@ -1,7 +1,7 @@
 """The two :class:`~aicd.engine.api.EngineLink` implementations.
 
 * :class:`ProcessEngineLink` (real time; what the daemon uses): creates the shared
-  memory, spawns the engine process (``multiprocessing`` spawn: a fresh interpreter,
+  memory, spawns the engine process (``python -m aicd.engine.link``: a fresh interpreter,
   nothing inherited from the supervisor's heap), waits until the driver is ACTIVE and
   a first good cycle ran, then talks to it through the rings.
 * :class:`LocalEngineLink` (virtual time; tests, the study, ``aicd demo``): the same
@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import contextlib
 import json
-import multiprocessing as mp
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -36,7 +37,28 @@ def build_driver(cfg: AicdConfig, params: DriverParams | dict[str, Any], clock: 
     return cls(params, clock)
 
 
-class LocalEngineLink:
+class _SharedState:
+    """What both links read straight from the engine's state: samples and heartbeats."""
+
+    @property
+    def channels(self) -> Channels:
+        raise NotImplementedError
+
+    def read_samples(self, max_samples: int = 100_000) -> np.ndarray:
+        return self.channels.samples.read(max_samples)
+
+    def heartbeat(self) -> None:
+        self.channels.si[K.I_HB_SUP] += 1
+
+    def engine_heartbeat(self) -> int:
+        return int(self.channels.si[K.I_ENGINE_HB])
+
+    def _status(self) -> dict[str, Any]:
+        ch = self.channels
+        return status_from(ch.si, ch.sf, ch.info.read(), ch.samples.drops)
+
+
+class LocalEngineLink(_SharedState):
     """In-process engine on a virtual clock (see module docstring)."""
 
     def __init__(
@@ -62,16 +84,16 @@ class LocalEngineLink:
         if driver is not None:
             driver.clock = self.clock
         sizes = sizes_from_config(cfg.engine)
-        self.channels = Channels.local(sizes)
+        self._channels = Channels.local(sizes)
         if not samples:
-            self.channels.si[K.I_RING_CAP] = 0
+            self._channels.si[K.I_RING_CAP] = 0
         self._cmds = ListChannel()
         self._events = ListChannel()
         self.engine = Engine(
             cfg,
             self.driver,
             self.clock,
-            self.channels,
+            self._channels,
             commands=self._cmds,
             events=self._events,
             laws=laws,
@@ -81,6 +103,10 @@ class LocalEngineLink:
             rt_report={"sched": "virtual", "degraded": False, "virtual": True},
         )
         self._stopped = False
+
+    @property
+    def channels(self) -> Channels:
+        return self._channels
 
     # -- EngineLink ------------------------------------------------------------------
     def start(self, timeout_s: float = 10.0) -> None:
@@ -100,21 +126,11 @@ class LocalEngineLink:
             out.append(q.popleft())
         return out
 
-    def read_samples(self, max_samples: int = 100_000) -> np.ndarray:
-        return self.channels.samples.read(max_samples)
-
-    def heartbeat(self) -> None:
-        self.channels.si[K.I_HB_SUP] += 1
-
-    def engine_heartbeat(self) -> int:
-        return int(self.channels.si[K.I_ENGINE_HB])
-
     def current_map(self) -> dict[str, Any] | None:
         return self.engine.current_map()
 
     def status(self) -> dict[str, Any]:
-        ch = self.channels
-        return status_from(ch.si, ch.sf, ch.info.read(), ch.samples.drops)
+        return self._status()
 
     def stop(self, timeout_s: float = 5.0) -> None:
         if self._stopped:
@@ -154,10 +170,11 @@ class LocalEngineLink:
         return self.clock.now_ns() * 1e-9
 
 
-def _engine_process(
-    shm_name: str, sizes: dict[str, int], raw_config: dict[str, Any], realtime: bool
-) -> None:
-    """Entry point of the engine process (spawned)."""
+def engine_main(argv: list[str] | None = None) -> int:
+    """Entry point of the engine process: ``python -m aicd.engine.link SHM SIZES REALTIME``.
+
+    The config (the raw, already validated document) comes as JSON on stdin.
+    """
     import sys
 
     from aicd.config import load_config_text
@@ -165,6 +182,10 @@ def _engine_process(
     from aicd.engine.engine import JsonCommandRing, JsonEventRing
     from aicd.engine.rt import setup_realtime
 
+    args = sys.argv[1:] if argv is None else argv
+    shm_name, sizes_json, realtime_flag = args[0], args[1], args[2]
+    sizes = {str(k): int(v) for k, v in json.loads(sizes_json).items()}
+    raw_config = json.loads(sys.stdin.read())
     sc = SharedChannels.attach(shm_name, sizes)
     ch = sc.channels
     assert ch is not None
@@ -172,7 +193,7 @@ def _engine_process(
     try:
         loaded = load_config_text(json.dumps(raw_config), "<engine>")
         cfg = loaded.config
-        report = setup_realtime(cfg.engine.realtime, realtime=realtime)
+        report = setup_realtime(cfg.engine.realtime, realtime=realtime_flag == "1")
         for w in report["warnings"]:
             print(f"aicd engine: warning: {w}", file=sys.stderr, flush=True)
         clock = MonotonicClock(cfg.engine.realtime.spin_us)
@@ -189,19 +210,20 @@ def _engine_process(
     except BaseException as exc:
         events.push({"ev": "fault", "reason": "start", "detail": f"{type(exc).__name__}: {exc}"})
         ch.si[K.I_MODE] = K.M_FAULT
-        raise SystemExit(2) from exc
+        print(f"aicd engine: start failed: {exc}", file=sys.stderr, flush=True)
+        return 2
     try:
         engine.start()
     except BaseException as exc:
         engine.zero_and_close()
         events.push({"ev": "fault", "reason": "start", "detail": f"{type(exc).__name__}: {exc}"})
         ch.si[K.I_MODE] = K.M_FAULT
-        raise SystemExit(2) from exc
-    rc = engine.run_realtime()
-    raise SystemExit(rc)
+        print(f"aicd engine: start failed: {exc}", file=sys.stderr, flush=True)
+        return 2
+    return engine.run_realtime()
 
 
-class ProcessEngineLink:
+class ProcessEngineLink(_SharedState):
     """The engine in its own real-time process (see module docstring)."""
 
     def __init__(self, config: LoadedConfig, *, realtime: bool = True) -> None:
@@ -225,22 +247,26 @@ class ProcessEngineLink:
 
     def start(self, timeout_s: float = 10.0) -> None:
         self._sc = SharedChannels.create(self.sizes)
-        ctx = mp.get_context("spawn")
-        raw = _jsonable(self.loaded.raw)
-        self._proc = ctx.Process(
-            target=_engine_process,
-            args=(self._sc.name, self.sizes, raw, self.realtime),
-            name="aicd-engine",
-            daemon=True,
-        )
-        self._proc.start()
+        raw = json.dumps(_jsonable(self.loaded.raw))
+        cmd = [
+            sys.executable,
+            "-m",
+            "aicd.engine.link",
+            self._sc.name,
+            json.dumps(self.sizes),
+            "1" if self.realtime else "0",
+        ]
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, close_fds=True)
+        assert self._proc.stdin is not None
+        self._proc.stdin.write(raw.encode())
+        self._proc.stdin.close()
         si = self.channels.si
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             self.heartbeat()
             if int(si[K.I_ENGINE_HB]) > 0 and int(si[K.I_MODE]) == K.M_IDLE:
                 return
-            if int(si[K.I_MODE]) == K.M_FAULT or not self._proc.is_alive():
+            if int(si[K.I_MODE]) == K.M_FAULT or not self._alive():
                 break
             time.sleep(0.005)
         reason = "timed out"
@@ -249,6 +275,9 @@ class ProcessEngineLink:
                 reason = str(ev.get("detail"))
         self.stop(1.0)
         raise RuntimeError(f"engine failed to start: {reason}")
+
+    def _alive(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
 
     def post(self, command: dict[str, Any]) -> None:
         blob = json.dumps(command, separators=(",", ":")).encode()
@@ -263,25 +292,15 @@ class ProcessEngineLink:
                 out.append(json.loads(blob))
         return out
 
-    def read_samples(self, max_samples: int = 100_000) -> np.ndarray:
-        return self.channels.samples.read(max_samples)
-
-    def heartbeat(self) -> None:
-        self.channels.si[K.I_HB_SUP] += 1
-
-    def engine_heartbeat(self) -> int:
-        return int(self.channels.si[K.I_ENGINE_HB])
-
     def current_map(self) -> dict[str, Any] | None:
         doc = self.channels.map.read()
         return doc if isinstance(doc, dict) else None
 
     def status(self) -> dict[str, Any]:
-        ch = self.channels
-        st = status_from(ch.si, ch.sf, ch.info.read(), ch.samples.drops)
-        st["event_drops"] = ch.events.drops
+        st = self._status()
+        st["event_drops"] = self.channels.events.drops
         st["engine_pid"] = self.pid
-        st["engine_alive"] = bool(self._proc is not None and self._proc.is_alive())
+        st["engine_alive"] = self._alive()
         return st
 
     def stop(self, timeout_s: float = 5.0) -> None:
@@ -289,18 +308,19 @@ class ProcessEngineLink:
             return
         self._stopped = True
         proc = self._proc
-        if proc is not None and proc.is_alive():
+        if proc is not None and proc.poll() is None:
             try:
                 self.post({"cmd": "shutdown", "id": "link.stop"})
             except OverflowError:
                 proc.terminate()
-            proc.join(timeout_s)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout_s)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(1.0)
+            for action in (None, proc.terminate, proc.kill):
+                if action is not None:
+                    action()
+                try:
+                    proc.wait(timeout_s)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
         if self._sc is not None:
             with contextlib.suppress(Exception):
                 self._pending_events.extend(json.loads(b) for b in self.channels.events.pop_all())
@@ -309,8 +329,12 @@ class ProcessEngineLink:
 
     @property
     def exitcode(self) -> int | None:
-        return None if self._proc is None else self._proc.exitcode
+        return None if self._proc is None else self._proc.poll()
 
 
 def _jsonable(raw: Any) -> Any:
     return json.loads(json.dumps(raw, default=str))
+
+
+if __name__ == "__main__":
+    raise SystemExit(engine_main())

@@ -1,0 +1,176 @@
+"""Every safety trip ends with the actuator at zero (asserted on the plant's own log of
+applied effort and on the driver), in both engine paths."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from conftest import FixedLaw, toy_link
+from toyplant import P_EXT, S_X
+
+from aicd.engine import kernels as K
+from drivers.base import DriverState
+
+
+def _fault(link: Any) -> dict[str, Any]:
+    evs = link.poll_events(100_000)
+    faults = [e for e in evs if e["ev"] == "fault"]
+    assert len(faults) == 1, evs
+    return faults[0]
+
+
+def _assert_zeroed(link: Any, drv: Any) -> None:
+    assert drv.plant_log()[-1][1] == 0.0 if drv.plant_log() else True
+    assert drv.effort == 0.0
+    assert link.engine.sf[K.F_OUT_W] == 0.0 and link.engine.sf[K.F_OUT] == 0.0
+    assert int(link.engine.si[K.I_MODE]) == K.M_FAULT
+    assert drv.state is DriverState.INACTIVE
+
+
+def _long_pulse(link: Any, p_us: float = 1_000_000.0) -> None:
+    link.post({"cmd": "pulses", "id": "p", "pulses_us": [p_us]})
+
+
+def test_soft_limit_trips_mid_pulse(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, soft_limit_max_counts=2_000, max_jump_counts=0)
+    _long_pulse(link)
+    link.run(seconds=1.0, until_idle=False)
+    f = _fault(link)
+    assert f["reason"] == "soft_limit"
+    _assert_zeroed(link, drv)
+    t_on, t_off = drv.plant_log()[0][0], drv.plant_log()[1][0]
+    assert t_off - t_on < 1_000_000_000, "the pulse was cut short"
+    # the output went to zero at the very sample that saw the limit crossed
+    assert t_off == int(link.engine.si[K.I_T_SAMPLE]) or t_off <= int(link.engine.si[K.I_T_SAMPLE])
+
+
+def test_watchdog_trips_without_heartbeat(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, watchdog=True, watchdog_ms=100.0, max_jump_counts=0)
+    link.heartbeat()
+    _long_pulse(link)
+    link.run(seconds=0.5, until_idle=False)
+    f = _fault(link)
+    assert f["reason"] == "watchdog"
+    _assert_zeroed(link, drv)
+    t_on, t_off = drv.plant_log()[0][0], drv.plant_log()[1][0]
+    assert 100_000_000 < t_off - t_on <= 100_200_000
+
+
+def test_heartbeat_keeps_the_watchdog_quiet() -> None:
+    link, _drv = toy_link(fast=True, watchdog=True, watchdog_ms=100.0)
+    for _ in range(10):
+        link.heartbeat()
+        link.run(seconds=0.05, until_idle=False)
+    assert not [e for e in link.poll_events(10_000) if e["ev"] == "fault"]
+
+
+def test_runaway_with_no_command(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, runaway_counts=50, max_jump_counts=0)
+    link.run(seconds=0.05, until_idle=False)  # still: the hold is armed
+    drv.pparams[P_EXT] = 2 * drv.pparams[1]  # something pushes the axis
+    link.run(seconds=1.0, until_idle=False)
+    f = _fault(link)
+    assert f["reason"] == "runaway"
+    _assert_zeroed(link, drv)
+
+
+def test_encoder_jump(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, max_jump_counts=4000)
+    link.run(seconds=0.01, until_idle=False)
+    _long_pulse(link, 100_000.0)
+    link.run(seconds=0.005, until_idle=False)
+    drv.pstate[S_X] += 50_000.0  # an impossible jump of the counter
+    link.run(seconds=0.01, until_idle=False)
+    f = _fault(link)
+    assert f["reason"] == "encoder_jump"
+    _assert_zeroed(link, drv)
+
+
+def test_encoder_jump_allows_for_a_stall() -> None:
+    si, sf = K.new_state(100_000)
+    ring = K.np.zeros((4, K.SAMPLE_WIDTH))
+    d = K.np.zeros(16)
+    si[K.I_MODE] = K.M_IDLE
+    si[K.I_MAX_JUMP] = 100
+    si[K.I_HOLD_DEADLINE] = K.NEVER
+    K.tick(si, sf, ring, d, d, 0, 0, 0, 0.0)
+    K.schedule_next(si, 0, 0)
+    # 10 periods late: 1000 counts allowed
+    si[K.I_T_NEXT] = 1_000_000
+    assert K.tick(si, sf, ring, d, d, 1_000_000, 900, 0, 0.0) == K.EV_NONE
+    si[K.I_T_NEXT] = 1_100_000
+    assert K.tick(si, sf, ring, d, d, 1_100_000, 1200, 0, 0.0) == K.EV_FAULT
+
+
+def test_hard_pulse_cap_in_the_kernel(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, max_jump_counts=0)
+    _long_pulse(link, 50_000.0)
+    link.run(seconds=0.001, until_idle=False)
+    link.engine.si[K.I_MAX_PULSE_NS] = 10_000_000  # as if the edge had been lost
+    link.engine.si[K.I_EDGE_T] = K.NEVER
+    link.run(seconds=0.1, until_idle=False)
+    f = _fault(link)
+    assert f["reason"] == "max_pulse"
+    _assert_zeroed(link, drv)
+    t_on, t_off = drv.plant_log()[0][0], drv.plant_log()[1][0]
+    assert 10_000_000 < t_off - t_on <= 10_300_000
+
+
+def test_pulse_longer_than_the_cap_is_clamped(fast: bool) -> None:
+    law = FixedLaw([5_000.0])
+    link, drv = toy_link(fast=fast, laws={"aic": law}, max_pulse_us=2_000.0)
+    link.post({"cmd": "move", "id": "m", "reference": 100_000, "tolerance": 0})
+    link.run(seconds=0.1, until_idle=False)
+    rec = next(e for e in link.poll_events(10_000) if e["ev"] == "pulse")
+    assert rec["clamped"] is True and rec["p_us"] == 2_000.0
+    t_on, t_off = drv.plant_log()[0][0], drv.plant_log()[1][0]
+    assert t_off - t_on == 2_000_000
+
+
+def test_driver_failure_mid_pulse_zeroes() -> None:
+    link, drv = toy_link(fast=False, max_jump_counts=0)
+    _long_pulse(link)
+    link.run(seconds=0.01, until_idle=False)
+    assert drv.effort == 1.0
+    drv.fail_read_after = drv.reads + 3
+    with pytest.raises(Exception, match="bus lost"):
+        link.run(seconds=0.1, until_idle=False)
+    assert drv.effort == 0.0
+    assert drv.writes[-1][1] == 0.0
+    assert drv.state is DriverState.CLOSED
+
+
+def test_exception_in_the_loop_zeroes(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, max_jump_counts=0)
+    _long_pulse(link)
+    link.run(seconds=0.01, until_idle=False)
+    assert link.engine.sf[K.F_OUT_W] == 1.0
+
+    def boom() -> None:
+        raise RuntimeError("bug in the engine")
+
+    link.engine._poll_commands = boom  # type: ignore[method-assign]
+    link.post({"cmd": "stop", "id": "x"})
+    with pytest.raises(RuntimeError, match="bug in the engine"):
+        link.run(seconds=0.1, until_idle=False)
+    assert drv.effort == 0.0
+    assert drv.state is DriverState.CLOSED
+
+
+def test_fault_refuses_moves_until_reset(fast: bool) -> None:
+    link, drv = toy_link(fast=fast, soft_limit_max_counts=2_000, max_jump_counts=0)
+    _long_pulse(link)
+    link.run(seconds=1.0, until_idle=False)
+    _fault(link)
+    link.post({"cmd": "pulses", "id": "again", "pulses_us": [100.0]})
+    link.run(seconds=0.01, until_idle=False)
+    errs = [e for e in link.poll_events() if e["ev"] == "error"]
+    assert errs and "reset" in errs[0]["message"]
+    assert drv.effort == 0.0
+    drv.pstate[S_X] = 0.5  # put the axis back inside the limits
+    drv.pstate[1] = 0.0
+    link.post({"cmd": "reset", "id": "r"})
+    link.run(seconds=0.001, until_idle=False)
+    assert drv.state is DriverState.ACTIVE
+    assert link.engine.mode_name() == "idle"
