@@ -25,11 +25,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def make_engine_link(loaded: LoadedConfig) -> EngineLink:
-    """The real-time engine process for ``loaded`` (aicd.engine's EngineLink)."""
-    from aicd.engine import make_link  # type: ignore[attr-defined]
+    """The real-time engine in its own process (``aicd.engine.link.ProcessEngineLink``)."""
+    from aicd.engine.link import ProcessEngineLink
 
-    link: EngineLink = make_link(loaded)
-    return link
+    return ProcessEngineLink(loaded, realtime=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -72,6 +72,12 @@ class DaemonConfig(BaseModel):
     heartbeat_interval_ms: float = Field(
         20.0, gt=0, le=10_000, description="supervisor heartbeat to the engine"
     )
+    heartbeat_priority: int = Field(
+        10, ge=0, le=99, description="SCHED_FIFO priority of the heartbeat thread; 0 = none"
+    )
+    loop_stall_s: float = Field(
+        2.0, gt=0, le=60, description="event loop silent this long: stop the heartbeat"
+    )
     engine_start_timeout_s: float = Field(15.0, gt=0, le=600)
     engine_stall_s: float = Field(
         2.0, gt=0, le=600, description="engine heartbeat not advancing this long = engine dead"

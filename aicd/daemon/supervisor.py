@@ -14,8 +14,9 @@ It owns one :class:`aicd.engine.api.EngineLink` and never touches the driver. Li
 
 The pump (one asyncio task) is the only code that talks to the link after start-up:
 
-* ``heartbeat()`` every ``heartbeat_interval_ms`` (the engine zeroes and faults if it
-  stops, e.g. when this process is killed);
+* tells the heartbeat thread the loop is alive (:mod:`aicd.daemon.heartbeat`: it calls
+  ``heartbeat()`` every ``heartbeat_interval_ms`` at SCHED_FIFO while the loop iterates;
+  the engine zeroes and faults if beats stop, e.g. when this process is killed);
 * ``poll_events()``: ``pulse``/``done``/``fault``/``error``/``map``/``state`` events
   complete pending commands, go to subscribers and to the recording;
 * ``read_samples()``: drained always (so the engine's ring never fills), handed to the
@@ -54,6 +55,7 @@ from aicd.configfile import ConfigError
 from aicd.control.config import Method
 from aicd.daemon import rpc
 from aicd.daemon.config import DaemonConfig
+from aicd.daemon.heartbeat import Heartbeat
 from aicd.daemon.mapstore import (
     LoadResult,
     MapFileError,
@@ -93,7 +95,6 @@ RELOADABLE_DAEMON_KEYS = frozenset(
         "reference_limit_counts",
         "max_tolerance_counts",
         "poll_interval_ms",
-        "heartbeat_interval_ms",
         "engine_start_timeout_s",
         "engine_stall_s",
         "log_format",
@@ -177,7 +178,7 @@ class Supervisor:
         self.watchdog = WatchdogGate(wd) if wd is not None else None
         self._hb_last_value: int | None = None
         self._hb_last_change_s = time.monotonic()
-        self._last_heartbeat_s = -float("inf")
+        self.beat: Heartbeat | None = None
         self._last_status_text = ""
         self.reload_info: dict[str, Any] = {"count": 0, "ok": None, "message": None}
         self.pump_errors = 0
@@ -293,8 +294,15 @@ class Supervisor:
             self._set_status("starting engine")
             self.link = self.link_factory(self.loaded)
             await asyncio.to_thread(self.link.start, self.dcfg.engine_start_timeout_s)
-            self.link.heartbeat()
-            self._last_heartbeat_s = time.monotonic()
+            self.beat = Heartbeat(
+                self.link,
+                self.dcfg.heartbeat_interval_ms / 1000,
+                self.dcfg.loop_stall_s,
+                self.dcfg.heartbeat_priority,
+            )
+            self.beat.start()
+            if self.beat.sched_error:
+                log.warning("heartbeat priority", error=self.beat.sched_error)
             log.info("engine started", status=rpc.to_jsonable(self._engine_status()))
             pump = asyncio.create_task(self._pump())
             self._apply_initial_map()
@@ -347,6 +355,8 @@ class Supervisor:
             except Exception as exc:
                 log.error("engine stop failed", error=str(exc))
                 self.exit_code = self.exit_code or 1
+        if self.beat is not None:
+            self.beat.stop()
         for op in list(self.ops.values()):
             if not op.future.done():
                 op.future.set_exception(rpc.RpcError(rpc.STOPPED, "the daemon is shutting down"))
@@ -455,9 +465,8 @@ class Supervisor:
         while True:
             now = time.monotonic()
             try:
-                if now - self._last_heartbeat_s >= self.dcfg.heartbeat_interval_ms / 1000:
-                    link.heartbeat()
-                    self._last_heartbeat_s = now
+                if self.beat is not None:
+                    self.beat.loop_alive(now)
                 for ev in link.poll_events():
                     self._on_event(ev)
                 samples = link.read_samples()
@@ -538,9 +547,8 @@ class Supervisor:
             if op is not None:
                 op.results.append(ev)
                 last = bool(ev.get("last", False)) or len(op.results) >= op.expected
-                if op.kind == "train" or last:
-                    if not op.future.done():
-                        op.future.set_result(self._op_result(op))
+                if (op.kind == "train" or last) and not op.future.done():
+                    op.future.set_result(self._op_result(op))
         elif kind == "ack":
             if op is not None and op.kind in ("map.set", "method.set", "reset"):
                 if op.kind == "reset":
@@ -671,6 +679,7 @@ class Supervisor:
                 "withheld": self.watchdog.withheld,
             },
             "config": {"source": self.loaded.source, "reload": self.reload_info},
+            "heartbeat": None if self.beat is None else self.beat.status(),
             "pump_errors": self.pump_errors,
         }
 
