@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import json
 import secrets
+import time
 from multiprocessing import resource_tracker, shared_memory
 from typing import Any
 
@@ -125,16 +126,21 @@ class SeqlockBlock:
         self.hdr[1] = len(blob)
         self.hdr[0] += 1  # even: stable
 
-    def read(self, retries: int = 1000) -> Any:
-        for _ in range(retries):
+    def read(self, timeout_s: float = 1.0) -> Any:
+        deadline = time.monotonic() + timeout_s
+        tries = 0
+        while True:
             s1 = int(self.hdr[0])
-            if s1 & 1:
-                continue
-            n = int(self.hdr[1])
-            blob = self.data[:n].tobytes()
-            if int(self.hdr[0]) == s1:
-                return None if n == 0 else json.loads(blob)
-        raise TimeoutError("seqlock block kept changing while being read")
+            if not s1 & 1:
+                n = int(self.hdr[1])
+                blob = self.data[:n].tobytes()
+                if int(self.hdr[0]) == s1:
+                    return None if n == 0 else json.loads(blob)
+            tries += 1
+            if tries % 64 == 0:
+                if time.monotonic() > deadline:
+                    raise TimeoutError("seqlock block kept changing while being read")
+                time.sleep(0)  # let the writer finish
 
 
 class SampleReader:

@@ -258,6 +258,9 @@ class Engine:
         except Exception:
             pass
         self.driver.safe_stop()
+        with contextlib.suppress(Exception):
+            self.sf[K.F_OUT_W] = 0.0
+            self.sf[K.F_PLANT_EFFORT] = 0.0
         self._sync_driver()
         with contextlib.suppress(Exception):
             self.driver.close()
