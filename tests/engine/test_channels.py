@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -59,7 +60,7 @@ def test_byte_ring_flat_out_producer_in_another_process() -> None:
         assert prod.wait(60) == 0
         drops = ch.events.drops
         assert len(got) + drops == N, "every record arrived or was counted as dropped"
-        assert all(b > a for a, b in zip(got, got[1:], strict=False)), "in order, no repeats"
+        assert all(b > a for a, b in itertools.pairwise(got)), "in order, no repeats"
         assert got[0] == 0 and len(got) > 1000
     finally:
         sc.close()
