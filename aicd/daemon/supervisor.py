@@ -14,9 +14,10 @@ It owns one :class:`aicd.engine.api.EngineLink` and never touches the driver. Li
 
 The pump (one asyncio task) is the only code that talks to the link after start-up:
 
-* tells the heartbeat thread the loop is alive (:mod:`aicd.daemon.heartbeat`: it calls
-  ``heartbeat()`` every ``heartbeat_interval_ms`` at SCHED_FIFO while the loop iterates;
-  the engine zeroes and faults if beats stop, e.g. when this process is killed);
+* tells the heartbeat helper the loop is alive (:mod:`aicd.daemon.heartbeat`: a forked
+  helper calls ``heartbeat()`` every ``heartbeat_interval_ms`` at SCHED_FIFO while the
+  loop iterates; the engine zeroes and faults if beats stop, e.g. when this process is
+  killed);
 * ``poll_events()``: ``pulse``/``done``/``fault``/``error``/``map``/``state`` events
   complete pending commands, go to subscribers and to the recording;
 * ``read_samples()``: drained always (so the engine's ring never fills), handed to the
@@ -301,8 +302,6 @@ class Supervisor:
                 self.dcfg.heartbeat_priority,
             )
             self.beat.start()
-            if self.beat.sched_error:
-                log.warning("heartbeat priority", error=self.beat.sched_error)
             log.info("engine started", status=rpc.to_jsonable(self._engine_status()))
             pump = asyncio.create_task(self._pump())
             self._apply_initial_map()

@@ -9,6 +9,7 @@ in ``effort`` (0.0 whenever it is not "pulsing") so safety tests can assert on i
 
 from __future__ import annotations
 
+import mmap
 import threading
 import time
 from collections import deque
@@ -59,7 +60,8 @@ class FakeEngineLink:
         self.fault: str | None = None
         self.trainings = 0
         self.miss = False  # moves end one count short (not met at tol 0)
-        self.heartbeats = 0
+        self._hb_mem = mmap.mmap(-1, mmap.PAGESIZE)  # shared: the helper process beats
+        self._hb_cells = np.frombuffer(self._hb_mem, dtype=np.int64, count=1)
         self._hb = 0
         self.samples_per_poll = 50
         self.steps_per_poll = 1
@@ -207,7 +209,11 @@ class FakeEngineLink:
         return arr
 
     def heartbeat(self) -> None:
-        self.heartbeats += 1
+        self._hb_cells[0] += 1
+
+    @property
+    def heartbeats(self) -> int:
+        return int(self._hb_cells[0])
 
     def engine_heartbeat(self) -> int:
         if not self.frozen and not self.stopped:
