@@ -36,7 +36,7 @@ engine:
   settle_samples: 200
   settle_timeout_s: 2.0
   max_pulse_us: 2000000
-  watchdog_ms: 100
+  watchdog_ms: 1000           # the emulators cost CPU in the engine process; see docs/hardware.md
 
 controller:
   method: aic

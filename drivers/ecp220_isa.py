@@ -99,7 +99,7 @@ class ECP220ISADriver(PortIODriver):
         enc, daq = self.encoder, self.daq
         if enc is None or daq is None:
             raise DriverError("ecp220-isa: not open")
-        load, motor = enc.read(self.clock.now_ns())
+        load, motor = enc.read(self.clock.now_ns)
         cur = daq.read_current_a() if daq.p.read_current else NAN
         return Reading(load, motor if motor is not None else 0, cur)
 

@@ -27,7 +27,8 @@ Algorithm (all writes to a channel's control port unless "data")
                           counts += delta (Python int, unbounded); inverted channels negate.
     jump check:           |delta| > max_counts_per_sample * max(1, dt / sample_period_us)
                           is a DriverFault (impossible motion; 0 = off); the state is left
-                          unchanged. dt is measured on the driver's clock.
+                          unchanged. dt runs from the previous read's start to this read's
+                          end on the driver's clock (a stall inside a read is credited).
 Counts are zero at configure (the counters are reset; there is no absolute reference).
 ICR bits other than 0x08, OSR bit order and QR 0xC0 are UNCONFIRMED (HARDWARE.md 1.4-1.8).
 """
@@ -35,6 +36,7 @@ ICR bits other than 0x08, OSR bit order and QR 0xC0 are UNCONFIRMED (HARDWARE.md
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, Literal
 
 from pydantic import Field, model_validator
@@ -219,23 +221,31 @@ class PC7166Card:
         b2 = io.inb(c.data)
         return sign_extend24(b0 | b1 << 8 | b2 << 16)
 
-    def read(self, now_ns: int) -> tuple[int, int | None]:
-        """(load_counts, motor_counts or None); raises DriverFault on an impossible jump."""
+    def read(self, clock: Callable[[], int]) -> tuple[int, int | None]:
+        """(load_counts, motor_counts or None); raises DriverFault on an impossible jump.
+
+        The jump limit is credited for the time from the previous read's start to this
+        read's end: the longest time that can separate two latches of one channel (a stall
+        inside a read must not look like an impossible jump).
+        """
+        t_start = clock()
+        raws = [self.latch_raw(c) for c in self.used]
+        t_end = clock()
         limit = self.p.max_counts_per_sample
+        periods = 1.0
         if limit:
-            last = self.last_read_ns if self.last_read_ns is not None else now_ns
-            periods = (now_ns - last) / (self.p.sample_period_us * 1000.0)
-            allowed = limit * max(1.0, periods)
+            last = self.last_read_ns if self.last_read_ns is not None else t_start
+            periods = max(1.0, (t_end - last) / (self.p.sample_period_us * 1000.0))
+            allowed = limit * periods
         else:
             allowed = math.inf
-        raws = [self.latch_raw(c) for c in self.used]
         deltas = [wrap_delta24(raw, c.last_raw) for raw, c in zip(raws, self.used, strict=True)]
         for d, c in zip(deltas, self.used, strict=True):
             if abs(d) > allowed:
                 raise DriverFault(
                     f"{self.owner}: {c.role} encoder (channel {c.ch}) jumped {d} counts "
                     f"in one read (limit {allowed:.0f} = max_counts_per_sample "
-                    f"{limit} x {max(1.0, periods):.2f} samples): more than physically "
+                    f"{limit} x {periods:.2f} samples): more than physically "
                     "possible; check the encoder wiring and noise"
                 )
         for raw, d, c in zip(raws, deltas, self.used, strict=True):
@@ -244,7 +254,7 @@ class PC7166Card:
             c.counts += -d if c.invert else d
             if abs(d) > self.max_abs_delta:
                 self.max_abs_delta = abs(d)
-        self.last_read_ns = now_ns
+        self.last_read_ns = t_start
         return self.load.counts, (self.motor.counts if self.motor is not None else None)
 
     def probe(self) -> list[str]:
@@ -321,7 +331,7 @@ class PC7166Driver(PortIODriver):
 
     def _read(self) -> Reading:
         assert self.card is not None
-        load, motor = self.card.read(self.clock.now_ns())
+        load, motor = self.card.read(self.clock.now_ns)
         return Reading(load, motor if motor is not None else 0, math.nan)
 
     def _write(self, effort: float) -> None:

@@ -99,6 +99,7 @@ class SimulatedDrive:
         self.fault_code = 0
         self.emcy_sent: list[int] = []
         self.applied: list[tuple[int, int, int]] = []  # (t_rx_ns, t_applied_ns, permille)
+        self.received: list[tuple[int, int]] = []  # every 0x6071 write: (t_rx_ns, permille)
         self._pending: tuple[int, int] | None = None  # CST: (t_rx_ns, permille) for next SYNC
         self.syncs = 0
         self.garbage_tpdo = False
@@ -211,6 +212,7 @@ class SimulatedDrive:
                 self._on_controlword(int(value), t)
             elif index == 0x6071:
                 self.target_permille = int(value)
+                self.received.append((t, self.target_permille))
                 if self.state is State.OPERATION_ENABLED:
                     if self.mode == MODE_PT:
                         self._apply(self.target_permille, t, t)

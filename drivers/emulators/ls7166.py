@@ -24,8 +24,9 @@ Counting from the quadrature signal
     A edge into n = 1 mod 4), which equals edge-by-edge decoding of every A/B transition in
     between (tested against an explicit state-table decoder). CNTR wraps modulo 2^24; each
     wrap up toggles CYT and sets SIGN, each wrap down toggles BWT and clears SIGN; COMPT
-    toggles once per pass of CNTR through PR. The chip samples its input at every register
-    access (``t_ns`` from the emulated bus), so the count is exact at the moment of a latch.
+    toggles once per pass of CNTR through PR. The input is sampled at every control-port
+    access (``t_ns`` from the emulated bus), so the count is exact at the moment of a latch,
+    reset or transfer; data-port accesses touch only PR/OL and need no sample.
 """
 
 from __future__ import annotations
@@ -145,13 +146,11 @@ class LS7166:
                 self.up = 1
 
     def write_data(self, value: int, t_ns: int) -> None:
-        self.sync(t_ns)
         shift = 8 * self.ptr
         self.pr = (self.pr & ~(0xFF << shift) & MASK24) | ((value & 0xFF) << shift)
         self.ptr = (self.ptr + 1) % 3
 
     def read_data(self, t_ns: int) -> int:
-        self.sync(t_ns)
         value = (self.ol >> (8 * self.ptr)) & 0xFF
         self.ptr = (self.ptr + 1) % 3
         return value

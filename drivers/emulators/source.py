@@ -121,10 +121,12 @@ class PlantSource:
     """Adapter for ``drivers.sim.plant.Ecp220Plant`` (``advance(duration_s, effort)``,
     unquantised ``load_counts()``/``motor_counts()``, current in ``status()``)."""
 
-    def __init__(self, plant: Any) -> None:
+    def __init__(self, plant: Any, current_index: int) -> None:
         self.plant = plant
+        self.current_index = current_index  # index of the motor current in plant.state
         self.t_ns: int | None = None
         self.effort = 0.0
+        self._last: AxisSample | None = None
 
     def _advance(self, t_ns: int) -> None:
         if self.t_ns is None:
@@ -132,11 +134,15 @@ class PlantSource:
         elif t_ns > self.t_ns:
             self.plant.advance((t_ns - self.t_ns) * 1e-9, self.effort)
             self.t_ns = t_ns
+            self._last = None
 
     def sample(self, t_ns: int) -> AxisSample:
         self._advance(t_ns)
-        p = self.plant
-        return AxisSample(p.load_counts(), p.motor_counts(), float(p.status()["current_a"]))
+        if self._last is None:
+            p = self.plant
+            cur = float(p.state[self.current_index])
+            self._last = AxisSample(p.load_counts(), p.motor_counts(), cur)
+        return self._last
 
     def set_effort(self, t_ns: int, effort: float) -> None:
         self._advance(t_ns)
@@ -157,8 +163,7 @@ class SourceParams(DriverParams):
 def make_source(params: SourceParams) -> AxisSource:
     if params.plant == "simple":
         return SimpleAxis(start_counts=params.start_counts)
-    from drivers.sim.plant import Ecp220Plant  # numba: imported only when asked for
+    from drivers.sim.plant import S_I, Ecp220Plant  # numba: imported only when asked for
 
-    return PlantSource(
-        Ecp220Plant(params.preset, seed=params.seed, position_counts=params.start_counts)
-    )
+    plant = Ecp220Plant(params.preset, seed=params.seed, position_counts=params.start_counts)
+    return PlantSource(plant, S_I)

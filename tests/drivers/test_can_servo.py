@@ -277,3 +277,11 @@ def test_simulated_config_runs_with_the_ecp220_plant() -> None:
         d.write_effort(0.0)
     finally:
         d.close()
+
+
+def test_safe_stop_on_a_half_built_driver() -> None:
+    d = CanServoDriver.__new__(CanServoDriver)
+    d.safe_stop()  # __init__ never ran: nothing to stop, nothing raised
+    d2 = CanServoDriver(params("never-connected"), Mono())
+    d2.safe_stop()
+    d2.close()

@@ -152,3 +152,35 @@ def test_driver_from_config_builds_its_own_emulator(vclock):
 def test_bad_params_are_refused(bad, match):
     with pytest.raises(ValueError, match=match):
         PC7166Params.model_validate(bad)
+
+
+class StallingClock:
+    """Virtual time that jumps during a read (a preemption between two latches)."""
+
+    def __init__(self) -> None:
+        self.t_ns = 1_000_000
+        self.stall_at: int | None = None
+        self.calls = 0
+
+    def now_ns(self) -> int:
+        self.calls += 1
+        if self.stall_at is not None and self.calls == self.stall_at:
+            self.t_ns += 50_000_000  # 50 ms inside the read
+        return self.t_ns
+
+
+def test_a_stall_inside_a_read_is_not_an_impossible_jump():
+    clock = StallingClock()
+    p = PC7166Params.model_validate({"portio": {"backend": "emulated"}})
+    io = EmulatedPortIO(clock)
+    src = ScriptedSource(lambda t: (t / 1e4, t / 1e4))  # 100 counts/ms, always legal
+    attach_pc7166(io, p.base, p.offsets, src, 0, 1)
+    drv = PC7166Driver(p, clock, portio=io)
+    drv.configure()
+    clock.t_ns += 100_000
+    drv.read()
+    clock.stall_at = clock.calls + 3  # during the latch of the load channel
+    clock.t_ns += 100_000
+    r = drv.read()  # the motor latch sees 50 ms of motion: credited, no fault
+    assert r.load_counts < 100 < 4500 < r.motor_counts  # latched before / after the stall
+    assert drv.state is DriverState.INACTIVE
