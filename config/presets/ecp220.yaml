@@ -1,12 +1,14 @@
-# ECP Model 220, chapter-5 brake setting. SI units; load-side values in the load frame.
+# ECP Model 220 preset 'ecp220'. SI units; load-side values in the load frame.
+# Written by `aicbench fit --preset ecp220` (stages breakaway, seed 1); do not hand-edit the fitted values.
 name: ecp220
-description: ECP 220 with the chapter-5 brake (initial guess; written by aicbench fit)
+description: ECP 220 with the chapter-5 brake (initial guess; written by aicbench
+  fit)
 motor:
   kt_nm_per_a: 0.061
   ke_v_s_per_rad: 0.061
   r_ohm: 1.896
   l_h: 0.00266
-  jm_kgm2: 4.0e-5
+  jm_kgm2: 4.0e-05
 amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
@@ -27,30 +29,30 @@ belt:
   cb_n_s_per_m: 6.0
   pretension_std: 0.05
   pretension_friction_gain: 0.5
-jw_kgm2: 8.0e-4
+jw_kgm2: 0.0008
 motor_friction:
-  tc_nm: 0.010
+  tc_nm: 0.01
   ts_nm: 0.015
   ws_rad_per_s: 0.5
   sigma0_nm_per_rad: 100.0
   sigma1_nm_s_per_rad: 0.06
-  sigma2_nm_s_per_rad: 2.0e-5
+  sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.30
-  ts_nm: 0.50
+  tc_nm: 0.305967
+  ts_nm: 0.509945
   ws_rad_per_s: 0.05
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.5
   sigma2_nm_s_per_rad: 0.002
   negative_scale: 0.85
-  a1: 0.31
-  phi1_rad: 1.59
-  a2: -0.17
+  a1: 0.275594
+  phi1_rad: 1.77533
+  a2: -0.200687
   phi2_rad: 0.0
   texture_std: 0.02
   texture_bins: 64
   noise_std: 0.02
   noise_tau_s: 0.005
 integrator:
-  max_step_s: 1.0e-5
+  max_step_s: 1.0e-05

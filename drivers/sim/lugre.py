@@ -37,26 +37,45 @@ from numba import njit
 def stribeck(v: float, fc: float, fs: float, vs: float) -> float:
     """Stribeck curve ``g(v) = Fc + (Fs - Fc) exp(-(v/vs)^2)`` (force, > 0)."""
     q = v / vs
-    return fc + (fs - fc) * math.exp(-q * q)
+    q2 = q * q
+    if q2 > 50.0:  # exp(-50) < 2e-22: the Stribeck term is gone
+        return fc
+    if q2 < 1e-3:  # exp(-q2) to 3rd order: relative error < q2^4/24 < 5e-14
+        return fc + (fs - fc) * (1.0 - q2 * (1.0 - q2 * (0.5 - q2 * (1.0 / 6.0))))
+    return fc + (fs - fc) * math.exp(-q2)
 
 
 @njit(cache=True, inline="always")
 def lugre_update(
-    z: float, v: float, h: float, g: float, sigma0: float, sigma1: float, sigma2: float
+    z: float,
+    v: float,
+    h: float,
+    inv_h: float,
+    g: float,
+    sigma0: float,
+    sigma1: float,
+    sigma2: float,
 ) -> tuple[float, float]:
     """Advance the bristle state ``z`` by ``h`` s at velocity ``v``; return (z', F).
 
-    ``g`` is the Stribeck value g(v) (> 0). Exact in z for frozen v; see the module header.
+    ``g`` is the Stribeck value g(v) (> 0), ``inv_h`` = 1/h (a multiplication is cheaper
+    than a division on the critical path). Exact in z for frozen v; see the module header.
     """
     if v == 0.0:
         z_new = z
     else:
         av = v if v > 0.0 else -v
-        a = sigma0 * av / g
-        z_ss = g / sigma0 if v > 0.0 else -g / sigma0
-        x = a * h
-        z_new = z_ss if x > 40.0 else z_ss + (z - z_ss) * math.exp(-x)
-    zdot = (z_new - z) / h
+        inv_g = 1.0 / g
+        z_abs = g * (1.0 / sigma0)  # 1/sigma0 is loop-invariant: hoisted by the compiler
+        z_ss = z_abs if v > 0.0 else -z_abs
+        x = av * h * sigma0 * inv_g
+        if x > 40.0:
+            z_new = z_ss
+        elif x < 1e-4:  # exp(-x) to 4th order: error < x^4/24 < 5e-18
+            z_new = z_ss + (z - z_ss) * (1.0 - x * (1.0 - x * (0.5 - x * (1.0 / 6.0))))
+        else:
+            z_new = z_ss + (z - z_ss) * math.exp(-x)
+    zdot = (z_new - z) * inv_h
     f = sigma0 * z_new + sigma1 * zdot + sigma2 * v
     return z_new, f
 
@@ -99,7 +118,7 @@ def stick_slip_kernel(
     while row < n_samples and t < seconds - 1e-12:
         for _ in range(steps_per_sample):
             g = stribeck(v, fc, fs, vs)
-            z, f = lugre_update(z, v, hh, g, sigma0, sigma1, sigma2)
+            z, f = lugre_update(z, v, hh, 1.0 / hh, g, sigma0, sigma1, sigma2)
             spring = k * (v_pull * t - x)
             v = v + hh * (spring - f) / m
             x = x + hh * v

@@ -99,7 +99,8 @@ P_NOISE_RHO = 37
 P_HMAX = 38
 P_TAB_N = 39
 P_TAB0 = 40  # first of TAB_N + 1 table entries (the last repeats the first)
-TAB_N = 1024
+TAB_N = 1024  # a power of two (see _position_factor)
+TAB_OFFSET = float(2**20)
 N_PARAMS = P_TAB0 + TAB_N + 1
 
 TWO_PI = 2.0 * math.pi
@@ -116,11 +117,12 @@ def _lcg_uniform(state: np.ndarray) -> float:
 
 @njit(cache=True, inline="always")
 def _position_factor(params: np.ndarray, th_w: float) -> float:
-    n = params[P_TAB_N]
-    u = th_w * (n / TWO_PI)
-    fl = math.floor(u)
-    frac = u - fl
-    k = int(fl - n * math.floor(fl / n))
+    # offset by 2^20 bins (1024 revolutions, beyond the 24-bit counter's +-524) so that
+    # int() truncation is the floor; TAB_N is a power of two, so & is the modulo
+    u = th_w * (TAB_N / TWO_PI) + TAB_OFFSET
+    kk = int(u)
+    frac = u - kk
+    k = kk & (TAB_N - 1)
     a = params[P_TAB0 + k]
     return float(a + frac * (params[P_TAB0 + k + 1] - a))
 
@@ -144,7 +146,7 @@ def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
     return float(v)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"arcp", "contract"})
 def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
     """Advance ``state`` by ``duration_s`` s with constant ``effort`` (-1..1). No allocation."""
     if not duration_s > 0.0:
@@ -161,6 +163,8 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
     ke = params[P_KE]
     r = params[P_R]
     e_i = math.exp(-h * r / params[P_L])
+    inv_r = 1.0 / r
+    inv_h = 1.0 / h
     inv_jm = 1.0 / params[P_JM]
     inv_jw = 1.0 / params[P_JW]
     rm = params[P_RM]
@@ -203,7 +207,7 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
                 noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
                 noise_t += noise_dt
         # (1) R-L winding, exact for frozen back-EMF
-        i_ss = (v - ke * wm) / r
+        i_ss = (v - ke * wm) * inv_r
         cur = i_ss + (cur - i_ss) * e_i
         tau_a = kt * cur
         # belt differential tension
@@ -214,11 +218,11 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
         gm = stribeck(wm, m_tc, m_ts, m_ws)
         if wm < 0.0:
             gm *= m_neg
-        zm, fm = lugre_update(zm, wm, h, gm, m_s0, m_s1, m_s2)
+        zm, fm = lugre_update(zm, wm, h, inv_h, gm, m_s0, m_s1, m_s2)
         gw = stribeck(ww, w_tc, w_ts, w_ws) * _position_factor(params, thw) * (1.0 + noise)
         if ww < 0.0:
             gw *= w_neg
-        zw, fw = lugre_update(zw, ww, h, gw, w_s0, w_s1, w_s2)
+        zw, fw = lugre_update(zw, ww, h, inv_h, gw, w_s0, w_s1, w_s2)
         # (3) semi-implicit Euler
         wm = wm + h * (tau_a - fm + rm * tension) * inv_jm
         ww = ww + h * (-fw - rw * tension) * inv_jw
