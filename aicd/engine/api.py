@@ -14,22 +14,37 @@ posted (the engine re-checks ranges and answers ``error`` events, never crashes)
 =============  ================================================================
 move           id, reference (counts, int), tolerance (counts, >= 0), method (str|None)
 run            id, references (list of int counts), tolerance, method (str|None)
+pulses         id, pulses_us (list of signed µs)  -- open loop, one settle each
 stop           id                      -- zero output now, abort the queue
-method.set     id, method
-map.set        id, map (AICMap dict)   -- import / reset
-map.train      id                      -- run the open-loop training pulses
+method.set     id, method              -- refused while a move runs
+map.set        id, map (AICMap dict | None)   -- import / reset (None = cold start)
+map.train      id, method (str|None)   -- run the open-loop training pulses
+reset          id                      -- leave FAULT: re-activate the driver, idle
 shutdown       id                      -- zero output, deactivate, exit
 =============  ================================================================
 
-Events are dicts with ``ev`` one of:
+Events are dicts with ``ev`` one of (every event also has ``t``: engine time in s):
 
 * ``pulse``: cmd_id, r, y_i, e_i, p_us, delta, e_f, t_f_s, late (the source's per-pulse
-  record ``[r, y_i, e_i, p, δ, e_f, t_f]`` plus whether the pulse end came late)
-* ``done``: cmd_id, met (bool), reference, y, pulses, settling_s, reason
-* ``fault``: reason, detail -- the engine has zeroed the output and deactivated
+  record ``[r, y_i, e_i, p, δ, e_f, t_f]`` plus whether the pulse end came late), and
+  y_f, t_s, edge_error_us, settle_timeout, clamped, training, open_loop, method.
+  A pulse that came late or did not settle is reported but not learned from.
+* ``done``: cmd_id, met (bool), reference, tolerance, y, pulses, settling_s, reason
+  (met, n_max, pid_cap, stopped, fault, shutdown, trained, applied, controller error:
+  ...), method, index (position in a ``run``), last (the last reference of the command).
+  One ``done`` per reference; ``map.train`` also carries ``training`` (pulses, d).
+* ``fault``: reason (encoder_jump, watchdog, soft_limit, runaway, max_pulse, driver,
+  exception, start), detail, y -- the engine has zeroed the output and deactivated
 * ``error``: cmd_id, message -- a command was refused; nothing changed
+* ``ack``: cmd_id, cmd -- stop, method.set, map.set, reset, shutdown took effect
 * ``map``: map (AICMap dict) -- after an update (throttled by the engine)
-* ``state``: state -- engine state changes (starting, idle, moving, fault, stopped)
+* ``state``: state -- engine state changes (idle, moving, training, pulsing, fault,
+  stopped (with reason))
+
+Implementations (:mod:`aicd.engine.link`): ``ProcessEngineLink(loaded_config)`` -- the
+real-time engine process (what the daemon uses); ``LocalEngineLink(config)`` -- the same
+engine in-process in virtual time, with ``run(seconds=None, until_idle=True)`` and
+``move(reference, tolerance, method) -> done event`` for tests and the study.
 """
 
 from __future__ import annotations

@@ -252,6 +252,8 @@ class Engine:
 
     def zero_and_close(self) -> None:
         """Zero the actuator, deactivate and close the driver. Never raises."""
+        with contextlib.suppress(Exception):
+            self.flush_map()
         try:
             self.sf[K.F_OUT] = 0.0
             self.si[K.I_EDGE_T] = K.NEVER
@@ -342,6 +344,7 @@ class Engine:
                 self._loop_fast(t_stop, until_idle)
             else:
                 self._loop_python(t_stop, until_idle)
+            self.flush_map()
         except BaseException as exc:
             self.exit_reason = f"exception: {type(exc).__name__}: {exc}"
             K.trip(self.si, self.sf, K.F_EXCEPTION, 0)
@@ -891,7 +894,9 @@ class Engine:
         return None if m is None else dict(m.to_dict())
 
     def _publish_map(self, force: bool = False) -> None:
-        t = int(self.si[K.I_T_SAMPLE])
+        # throttled in wall time (the supervisor's pace), in real and in virtual time;
+        # run_virtual and shutdown flush the last update
+        t = time.monotonic_ns()
         interval = int(self.ecfg.map_publish_interval_s * 1e9)
         if not force and t - self._map_published_ns < interval:
             return

@@ -341,7 +341,10 @@ def tick(
         si[I_MAX_LATE] = late
     if late > period:
         si[I_LATE_SAMPLES] += 1
-    _hist_add(si, I_LAT_HIST, LAT_BINS, late)
+    if late == 0:
+        si[I_LAT_HIST] += 1  # virtual time: always on time (skips a division)
+    else:
+        _hist_add(si, I_LAT_HIST, LAT_BINS, late)
 
     first = si[I_FIRST] != 0
     si[I_FIRST] = 0
@@ -608,6 +611,12 @@ def make_virtual_runner(
     """
     cur_off, cur_scale = current_scale if current_scale is not None else (0.0, float("nan"))
 
+    # Calling a numba dispatcher with function-typed arguments re-derives their types on
+    # every call (~10 µs); once compiled for a set of arrays, call the compiled entry
+    # point directly (~0.5 µs). The arrays' identities key the shortcut, so any other
+    # array goes through the type-checking dispatcher again.
+    cache: dict[str, Any] = {"key": None, "entry": None}
+
     def run(
         si: IArray,
         sf: FArray,
@@ -620,24 +629,36 @@ def make_virtual_runner(
         t_stop: int,
         max_samples: int,
     ) -> int:
-        return int(
-            _virtual_loop(
-                si,
-                sf,
-                ring,
-                pid_s,
-                pid_p,
-                plant_advance,
-                plant_read,
-                pstate,
-                pparams,
-                rbuf,
-                cur_off,
-                cur_scale,
-                t_stop,
-                max_samples,
-            )
+        args = (
+            si,
+            sf,
+            ring,
+            pid_s,
+            pid_p,
+            plant_advance,
+            plant_read,
+            pstate,
+            pparams,
+            rbuf,
+            cur_off,
+            cur_scale,
+            int(t_stop),
+            int(max_samples),
         )
+        key = (id(si), id(sf), id(ring), id(pid_s), id(pid_p), id(pstate), id(pparams), id(rbuf))
+        if cache["key"] == key:
+            return int(cache["entry"](*args))
+        ev = int(_virtual_loop(*args))
+        sig = _virtual_loop.signatures[-1] if len(_virtual_loop.signatures) == 1 else None
+        if sig is None:
+            from numba import typeof
+
+            sig = tuple(typeof(a) for a in args)
+        ov = _virtual_loop.overloads.get(sig)
+        if ov is not None:
+            cache["key"] = key
+            cache["entry"] = ov.entry_point
+        return ev
 
     return run
 

@@ -7,6 +7,8 @@ Steps (each reported in the returned dict; a refused step is a warning, never fa
 3. ``sched_setscheduler(SCHED_FIFO, priority)``.
 4. hold ``/dev/cpu_dma_latency`` open with 0 written (no deep C-states while open).
 5. ``prctl(PR_SET_PDEATHSIG, SIGTERM)``: the engine gets SIGTERM when the supervisor dies.
+6. ``prctl(PR_SET_TIMERSLACK, 1 ns)``: without it a SCHED_OTHER sleep may overshoot by
+   the default 50 µs slack (SCHED_FIFO tasks have none); matters when degraded.
 
 The loop itself then runs with ``gc.freeze(); gc.disable()`` (see :func:`gc_quiet`).
 ``sched`` in the report is ``"SCHED_FIFO:80"`` or ``"SCHED_OTHER"`` (degraded).
@@ -14,6 +16,7 @@ The loop itself then runs with ``gc.freeze(); gc.disable()`` (see :func:`gc_quie
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
@@ -29,6 +32,7 @@ from aicd.engine.config import RealtimeConfig
 MCL_CURRENT = 1
 MCL_FUTURE = 2
 PR_SET_PDEATHSIG = 1
+PR_SET_TIMERSLACK = 29
 
 _dma_fd: int | None = None
 
@@ -51,11 +55,13 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
         "warnings": [],
     }
     warnings: list[str] = report["warnings"]
+    libc = _libc()
+    with contextlib.suppress(AttributeError, OSError):
+        libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)  # needs no privilege
     if not realtime:
         report["degraded"] = True
         warnings.append("real-time set-up not requested (virtual time or --no-realtime)")
         return report
-    libc = _libc()
     if cfg.cpu is not None:
         try:
             os.sched_setaffinity(0, {cfg.cpu})
