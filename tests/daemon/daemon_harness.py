@@ -48,10 +48,17 @@ class Harness:
         self.thread: threading.Thread | None = None
         self.exit_code: int | None = None
 
-    def start(self, wait_ready: bool = True) -> Supervisor:
-        loaded = make_loaded(self.daemon)
+    def start(
+        self,
+        wait_ready: bool = True,
+        loaded: LoadedConfig | None = None,
+        config_path: str | None = None,
+    ) -> Supervisor:
         self.sup = Supervisor(
-            loaded, lambda _cfg: self.link, notifier=Notifier(self.notify_addr or "")
+            loaded if loaded is not None else make_loaded(self.daemon),
+            lambda _cfg: self.link,
+            notifier=Notifier(self.notify_addr or ""),
+            config_path=config_path,
         )
         started = threading.Event()
 

@@ -184,6 +184,28 @@ def test_e2e_32_clients_while_a_trajectory_runs(daemon: Daemon) -> None:
     assert busy <= max(1.5 * quiet, 0.005), (quiet, busy)
 
 
+def test_e2e_sighup_with_a_bad_file_keeps_running(daemon: Daemon) -> None:
+    good = daemon.config.read_text()
+    assert daemon.proc is not None
+    try:
+        daemon.config.write_text(good + "\nengine:\n  bogus: 1\n")
+        daemon.proc.send_signal(signal.SIGHUP)
+        deadline = time.monotonic() + 30
+        while daemon.status()["config"]["reload"]["ok"] is not False:
+            assert time.monotonic() < deadline, "no reload reported"
+            time.sleep(0.1)
+        assert f"{daemon.config}:" in daemon.status()["config"]["reload"]["message"]
+        r = aicctl(daemon.socket, "move", "700")
+        assert r.returncode == 0, r.stderr
+    finally:
+        daemon.config.write_text(good)
+    daemon.proc.send_signal(signal.SIGHUP)
+    deadline = time.monotonic() + 30
+    while daemon.status()["config"]["reload"]["ok"] is not True:
+        assert time.monotonic() < deadline, "the good file was not reloaded"
+        time.sleep(0.1)
+
+
 def _shm_of(pid: int) -> str:
     maps = Path(f"/proc/{pid}/maps").read_text()
     m = re.search(r"/dev/shm/(aicd-[0-9a-f]+)", maps)

@@ -1,0 +1,154 @@
+"""aicctl against a live daemon on a real socket: output, --json, exit codes."""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from daemon_harness import Harness
+
+from aicd.client.cli import main, read_trajectory
+
+
+def ctl(h: Harness, *args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    rc = main(["--socket", h.socket, *args], out=out, err=err)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_status_human_and_json(daemon: Harness) -> None:
+    rc, out, _ = ctl(daemon, "status")
+    assert rc == 0 and "state      ready" in out
+    rc, out, _ = ctl(daemon, "--json", "status")
+    assert rc == 0 and json.loads(out)["state"] == "ready"
+
+
+def test_move_met_and_not_met(harness: Harness) -> None:
+    harness.start()
+    rc, out, _ = ctl(harness, "move", "2000", "--tol", "0")
+    assert rc == 0 and out.startswith("met: y=2000 r=2000")
+    harness.link.miss = True
+    rc, out, _ = ctl(harness, "move", "3000")
+    assert rc == 1 and "NOT met" in out
+    rc, out, _ = ctl(harness, "--json", "move", "-10", "--no-wait")
+    assert rc == 0 and json.loads(out)["accepted"] is True
+
+
+def test_run_file_with_comments(daemon: Harness, tmp_path: Path) -> None:
+    f = tmp_path / "traj.txt"
+    f.write_text("# the source's trajectory format\n2000\n0  # back\n\n-500\n")
+    rc, out, err = ctl(daemon, "run", "--tol", "0", str(f))
+    assert rc == 0, err
+    assert out.strip() == "3/3 met"
+    posted = [c for c in daemon.link.posted if c["cmd"] == "run"][-1]
+    assert posted["references"] == [2000, 0, -500] and posted["tolerance"] == 0
+
+
+def test_run_not_all_met_exits_1(harness: Harness, tmp_path: Path) -> None:
+    harness.link.miss = True
+    harness.start()
+    f = tmp_path / "t"
+    f.write_text("10\n20\n")
+    rc, out, _ = ctl(harness, "--json", "run", str(f))
+    assert rc == 1 and json.loads(out)["met"] is False
+
+
+def test_bad_trajectory_is_a_usage_error(daemon: Harness, tmp_path: Path) -> None:
+    f = tmp_path / "bad.txt"
+    f.write_text("100\n12.5\n")
+    before = list(daemon.link.posted)
+    rc, _, err = ctl(daemon, "run", str(f))
+    assert rc == 2 and f"{f}:2: expected one integer" in err
+    assert err.count("\n") == 1  # one line
+    assert daemon.link.posted == before
+
+
+def test_read_trajectory_stdin() -> None:
+    assert read_trajectory("-", io.StringIO("1\n# c\n-2\n")) == [1, -2]
+    with pytest.raises(Exception, match="no references"):
+        read_trajectory("-", io.StringIO("# nothing\n"))
+
+
+def test_connection_error_exits_2(short_dir: Path) -> None:
+    out, err = io.StringIO(), io.StringIO()
+    rc = main(["--socket", str(short_dir / "nope"), "status"], out=out, err=err)
+    assert rc == 2 and "no such socket" in err.getvalue()
+
+
+def test_daemon_refusal_exits_1_invalid_exits_2(harness: Harness) -> None:
+    harness.link.pulses_per_move = 500
+    harness.start()
+    ctl(harness, "move", "100", "--no-wait")
+    rc, _, err = ctl(harness, "move", "200")
+    assert rc == 1 and "busy" in err
+    ctl(harness, "stop")
+    rc, _, err = ctl(harness, "move", str(10**9))
+    assert rc == 2 and "reference" in err
+
+
+def test_map_show_export_import(daemon: Harness, tmp_path: Path) -> None:
+    rc, out, _ = ctl(daemon, "map", "show")
+    assert rc == 0 and "d [counts]" in out
+    f = tmp_path / "map.json"
+    rc, _, _ = ctl(daemon, "map", "export", str(f))
+    assert rc == 0 and json.loads(f.read_text())["schema"] == "aicd-map"
+    rc, out, _ = ctl(daemon, "map", "import", str(f))
+    assert rc == 0 and "imported" in out
+    f.write_text("{broken")
+    rc, _, err = ctl(daemon, "map", "import", str(f))
+    assert rc == 2 and "not JSON" in err
+
+
+def test_method_record_stop(daemon: Harness) -> None:
+    assert ctl(daemon, "method")[1].strip() == "aic"
+    rc, out, _ = ctl(daemon, "method", "yt-output")
+    assert rc == 0 and out.strip() == "method yt-output"
+    rc, out, _ = ctl(daemon, "record", "start", "--name", "r1")
+    assert rc == 0 and "r1.h5" in out
+    rc, out, _ = ctl(daemon, "record", "stop")
+    assert rc == 0 and "samples" in out
+    rc, out, _ = ctl(daemon, "stop")
+    assert rc == 0
+
+
+def test_usage_errors_exit_2(daemon: Harness) -> None:
+    assert ctl(daemon, "move")[0] == 2
+    assert ctl(daemon, "move", "abc")[0] == 2
+    assert ctl(daemon, "method", "bang-bang")[0] == 2
+    assert ctl(daemon)[0] == 2
+
+
+def test_installed_aicctl_binary(daemon: Harness) -> None:
+    exe = Path(sys.executable).parent / "aicctl"
+    r = subprocess.run(
+        [str(exe), "--socket", daemon.socket, "--json", "move", "42"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["y"] == 42
+
+
+def test_watch_prints_events(daemon: Harness) -> None:
+    exe = Path(sys.executable).parent / "aicctl"
+    p = subprocess.Popen(
+        [str(exe), "--socket", daemon.socket, "watch", "--events", "pulse,done"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert p.stdout is not None
+        import time
+
+        deadline = time.monotonic() + 10
+        while daemon.call("status")["server"]["subscribers"] < 1:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        daemon.call("move", {"reference": 55})
+        lines = [p.stdout.readline() for _ in range(2)]
+        assert lines[0].startswith("pulse  r=55")
+    finally:
+        p.terminate()
+        p.wait(10)
