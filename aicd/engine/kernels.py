@@ -649,12 +649,12 @@ def make_virtual_runner(
         if cache["key"] == key:
             return int(cache["entry"](*args))
         ev = int(_virtual_loop(*args))
-        sig = _virtual_loop.signatures[-1] if len(_virtual_loop.signatures) == 1 else None
-        if sig is None:
-            from numba import typeof
+        loop: Any = _virtual_loop
+        import numba
 
-            sig = tuple(typeof(a) for a in args)
-        ov = _virtual_loop.overloads.get(sig)
+        typeof: Any = numba.typeof
+        sig = tuple(typeof(a) for a in args)
+        ov = loop.overloads.get(sig)
         if ov is not None:
             cache["key"] = key
             cache["entry"] = ov.entry_point
