@@ -20,6 +20,9 @@ Backends (``PortIOParams.backend``)
                   error says how to install it. Note portio's argument order ``outb(value,
                   port)``. Without the permission the process would get SIGSEGV, so the
                   permission is checked (and the claim refused) before the first access.
+                  The permission is per thread: threads created afterwards inherit it,
+                  threads that already exist and forked children do not. Claim (configure)
+                  in the thread that does the I/O.
     ``emulated``  dispatches address ranges to register models (:class:`RegisterDevice`,
                   see ``drivers/emulators``). An unmapped port reads 0xFF, as a floating ISA
                   bus does, so an absent card looks absent. Each access advances an emulated

@@ -27,8 +27,9 @@ read       the last TPDO: counts = round(position * counts_per_position_unit) (n
            ``drive_heartbeat_timeout_ms`` or it reports a state other than OPERATIONAL, no
            TPDO for ``tpdo_timeout_ms``, the statusword shows FAULT, or (ACTIVE) the drive
            left OPERATION ENABLED by itself, or the bus refused a frame.
-safe_stop  RPDO1 = (quick stop 0x0002, torque 0) (or SDO 0x6071 = 0 and 0x6040 = 0x0002 if
-           the RPDO is not mapped yet); never raises.
+safe_stop  RPDO1 = (quick stop 0x0002, torque 0), written to the bus directly (not through
+           canopen's send lock, so a signal handler cannot deadlock on it); or SDO
+           0x6071 = 0 and 0x6040 = 0x0002 if the RPDO is not mapped yet; never raises.
 deactivate stepper to SWITCH ON DISABLED. close: SYNC off, 0x1016 consumer off, NMT
            pre-operational, host heartbeat off, disconnect.
 
@@ -48,6 +49,7 @@ import threading
 import time
 from typing import Any, Literal
 
+import can
 from pydantic import Field, model_validator
 
 from drivers.base import (
@@ -432,8 +434,18 @@ class CanServoDriver(Driver):
             return
         self._last_permille = 0
         if getattr(self, "_rpdo_ready", False):
-            self._send(CW_QUICK_STOP, 0)
+            # straight to the bus, not through canopen's send lock: safe_stop may run in a
+            # signal handler that interrupted a send holding that lock
+            frame = can.Message(
+                arbitration_id=node.rpdo[1].cob_id,
+                data=_RPDO.pack(CW_QUICK_STOP, 0),
+                is_extended_id=False,
+            )
+            self.network.bus.send(frame, timeout=0.01)
+            self.frames_sent += 1
             return
+        if getattr(self, "_hb_state", None) is None:
+            return  # nothing ever answered: no one to tell
         node.sdo[0x6071].raw = 0
         node.sdo[0x6040].raw = CW_QUICK_STOP
 
