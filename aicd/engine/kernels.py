@@ -534,68 +534,7 @@ def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
     return prev_unwrapped + d
 
 
-@njit(cache=True, inline="always")
-def _plant_to(
-    si: IArray, sf: FArray, advance: Any, pstate: FArray, pparams: FArray, t: int
-) -> None:
-    d = t - si[I_PLANT_T]
-    if d > 0:
-        advance(pstate, pparams, d * 1e-9, sf[F_PLANT_EFFORT])
-        si[I_PLANT_T] = t
-
-
-@njit(cache=True)
-def _virtual_loop(
-    si: IArray,
-    sf: FArray,
-    ring: FArray,
-    pid_s: FArray,
-    pid_p: FArray,
-    advance: Any,
-    read: Any,
-    pstate: FArray,
-    pparams: FArray,
-    rbuf: Any,
-    cur_off: float,
-    cur_scale: float,
-    t_stop: int,
-    max_samples: int,
-) -> int:
-    period = si[I_PERIOD]
-    n = 0
-    while True:
-        t_s = si[I_T_NEXT]
-        if t_s >= t_stop:
-            return EV_TIME
-        if n >= max_samples:
-            return EV_SAMPLES
-        n += 1
-        te = si[I_EDGE_T]
-        if te <= t_s:
-            _plant_to(si, sf, advance, pstate, pparams, te)
-            sf[F_PLANT_EFFORT] = 0.0
-            mark_edge(si, sf, te)
-        _plant_to(si, sf, advance, pstate, pparams, t_s)
-        read(pstate, pparams, rbuf)
-        raw_l = np.int64(rbuf[0])
-        raw_m = np.int64(rbuf[1])
-        y = unwrap24(si[I_RAW_L], raw_l, si[I_Y])  # type: ignore[arg-type]
-        ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
-        si[I_RAW_L] = raw_l
-        si[I_RAW_M] = raw_m
-        cur = (float(rbuf[2]) - cur_off) * cur_scale
-        ev = tick(si, sf, ring, pid_s, pid_p, t_s, y, ym, cur)
-        if sf[F_OUT] != sf[F_OUT_W]:
-            sf[F_PLANT_EFFORT] = sf[F_OUT]
-            mark_write(si, sf, t_s)
-        te = si[I_EDGE_T]
-        if te < t_s + period:
-            _plant_to(si, sf, advance, pstate, pparams, te)
-            sf[F_PLANT_EFFORT] = 0.0
-            mark_edge(si, sf, te)
-        schedule_next(si, t_s, t_s)
-        if ev != EV_NONE:
-            return ev
+_RUNNERS: dict[tuple[int, int, float, float], Callable[..., int]] = {}
 
 
 def make_virtual_runner(
@@ -603,19 +542,80 @@ def make_virtual_runner(
     plant_read: Callable[..., Any],
     current_scale: tuple[float, float] | None = None,
 ) -> Callable[..., int]:
-    """A ``run(si, sf, ring, pid_s, pid_p, pstate, pparams, rbuf, t_stop, max_samples)``.
+    """The compiled virtual-time loop for one plant: ``run(si, sf, ring, pid_s, pid_p,
+    pstate, pparams, rbuf, t_stop, max_samples) -> event``.
 
+    ``plant_advance(state, params, duration_s, effort)`` integrates the plant;
     ``plant_read(state, params, out)`` fills ``out`` with the raw 24-bit load counter,
     the raw 24-bit motor counter and the current code; the current in amperes is
     ``(code - offset) * scale`` with ``current_scale = (offset, scale)`` (None: NaN).
+    The plant functions are compile-time constants of the loop (a closure), so the
+    loop is compiled once per process and plant (about a second), not cached on disk.
     """
     cur_off, cur_scale = current_scale if current_scale is not None else (0.0, float("nan"))
+    key = (id(plant_advance), id(plant_read), cur_off, cur_scale)
+    if key in _RUNNERS:
+        return _RUNNERS[key]
+    advance = plant_advance
+    read = plant_read
 
-    # Calling a numba dispatcher with function-typed arguments re-derives their types on
-    # every call (~10 µs); once compiled for a set of arrays, call the compiled entry
-    # point directly (~0.5 µs). The arrays' identities key the shortcut, so any other
-    # array goes through the type-checking dispatcher again.
-    cache: dict[str, Any] = {"key": None, "entry": None}
+    def _plant_to(si: IArray, sf: FArray, pstate: FArray, pparams: FArray, t: int) -> None:
+        d = t - si[I_PLANT_T]
+        if d > 0:
+            advance(pstate, pparams, d * 1e-9, sf[F_PLANT_EFFORT])
+            si[I_PLANT_T] = t
+
+    plant_to: Any = njit(inline="always")(_plant_to)
+
+    def _loop(
+        si: IArray,
+        sf: FArray,
+        ring: FArray,
+        pid_s: FArray,
+        pid_p: FArray,
+        pstate: FArray,
+        pparams: FArray,
+        rbuf: FArray,
+        t_stop: int,
+        max_samples: int,
+    ) -> int:
+        period = si[I_PERIOD]
+        n = 0
+        while True:
+            t_s = si[I_T_NEXT]
+            if t_s >= t_stop:
+                return EV_TIME
+            if n >= max_samples:
+                return EV_SAMPLES
+            n += 1
+            te = si[I_EDGE_T]
+            if te <= t_s:
+                plant_to(si, sf, pstate, pparams, te)
+                sf[F_PLANT_EFFORT] = 0.0
+                mark_edge(si, sf, te)
+            plant_to(si, sf, pstate, pparams, t_s)
+            read(pstate, pparams, rbuf)
+            raw_l = np.int64(rbuf[0])
+            raw_m = np.int64(rbuf[1])
+            y = unwrap24(si[I_RAW_L], raw_l, si[I_Y])  # type: ignore[arg-type]
+            ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
+            si[I_RAW_L] = raw_l
+            si[I_RAW_M] = raw_m
+            cur = (float(rbuf[2]) - cur_off) * cur_scale
+            ev = tick(si, sf, ring, pid_s, pid_p, t_s, y, ym, cur)
+            if sf[F_OUT] != sf[F_OUT_W]:
+                sf[F_PLANT_EFFORT] = sf[F_OUT]
+                mark_write(si, sf, t_s)
+            te = si[I_EDGE_T]
+            if te < t_s + period:
+                plant_to(si, sf, pstate, pparams, te)
+                sf[F_PLANT_EFFORT] = 0.0
+                mark_edge(si, sf, te)
+            schedule_next(si, t_s, t_s)
+            if ev != EV_NONE:
+                return ev
+
+    loop: Any = njit(_loop)
 
     def run(
         si: IArray,
@@ -625,41 +625,13 @@ def make_virtual_runner(
         pid_p: FArray,
         pstate: FArray,
         pparams: FArray,
-        rbuf: Any,
+        rbuf: FArray,
         t_stop: int,
         max_samples: int,
     ) -> int:
-        args = (
-            si,
-            sf,
-            ring,
-            pid_s,
-            pid_p,
-            plant_advance,
-            plant_read,
-            pstate,
-            pparams,
-            rbuf,
-            cur_off,
-            cur_scale,
-            int(t_stop),
-            int(max_samples),
-        )
-        key = (id(si), id(sf), id(ring), id(pid_s), id(pid_p), id(pstate), id(pparams), id(rbuf))
-        if cache["key"] == key:
-            return int(cache["entry"](*args))
-        ev = int(_virtual_loop(*args))
-        loop: Any = _virtual_loop
-        import numba
+        return int(loop(si, sf, ring, pid_s, pid_p, pstate, pparams, rbuf, t_stop, max_samples))
 
-        typeof: Any = numba.typeof
-        sig = tuple(typeof(a) for a in args)
-        ov = loop.overloads.get(sig)
-        if ov is not None:
-            cache["key"] = key
-            cache["entry"] = ov.entry_point
-        return ev
-
+    _RUNNERS[key] = run
     return run
 
 
