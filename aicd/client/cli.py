@@ -130,7 +130,8 @@ def _fmt_status(s: dict[str, Any]) -> str:
         lines.append(f"FAULT      {f.get('reason')}: {f.get('detail', '')}")
     m = s.get("motion")
     lines.append(
-        "motion     " + ("idle" if not m else f"{m['kind']} #{m['id']} {m['done']}/{m['count']}")
+        "motion     "
+        + ("idle" if not m else f"{m['kind']} #{m['cmd_id']} {m['done']}/{m['count']}")
     )
     age = mp.get("last_save_age_s")
     age_txt = f", saved {age:.1f} s ago" if isinstance(age, int | float) else ""
@@ -240,7 +241,7 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
                 params["method"] = args.method
             r = c.call("move", params)
             if args.no_wait:
-                out.result(r, lambda v: f"accepted: move #{v['id']}")
+                out.result(r, lambda v: f"accepted: move #{v['cmd_id']}")
                 return EXIT_OK
             out.result(r, _fmt_done)
             return EXIT_OK if r.get("met") else EXIT_NOT_MET
@@ -331,7 +332,7 @@ def _map_command(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
         return EXIT_OK
     if args.action in ("reset", "train"):
         r = c.call(f"map.{args.action}")
-        out.result(r, lambda v: f"map {args.action}: done (#{v.get('id')})")
+        out.result(r, lambda v: f"map {args.action}: done (#{v.get('cmd_id')})")
         return EXIT_OK
     if args.action == "export":
         doc = c.call("map.export")

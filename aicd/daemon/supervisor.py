@@ -553,7 +553,7 @@ class Supervisor:
                 if op.kind == "reset":
                     self.fault = None
                 if not op.future.done():
-                    op.future.set_result({"id": op.cmd_id, "ack": ev.get("cmd")})
+                    op.future.set_result({"cmd_id": op.cmd_id, "ack": ev.get("cmd")})
         elif kind == "fault":
             self.fault = dict(ev)
             log.error("engine fault", reason=ev.get("reason"), detail=ev.get("detail"))
@@ -580,17 +580,17 @@ class Supervisor:
         if op.kind == "train":
             r = op.results[-1]
             return {
-                "id": op.cmd_id,
+                "cmd_id": op.cmd_id,
                 "met": bool(r.get("met")),
                 "reason": r.get("reason"),
                 "pulses": r.get("pulses"),
                 "training": r.get("training"),
             }
         if op.kind == "move":
-            return {"id": op.cmd_id, **{k: v for k, v in op.results[-1].items() if k != "ev"}}
+            return {"cmd_id": op.cmd_id, **{k: v for k, v in op.results[-1].items() if k != "ev"}}
         met = [bool(r.get("met")) for r in op.results]
         return {
-            "id": op.cmd_id,
+            "cmd_id": op.cmd_id,
             "met": all(met) and len(met) == op.expected,
             "count": op.expected,
             "done": len(op.results),
@@ -647,7 +647,7 @@ class Supervisor:
             "fault": self.fault,
             "motion": None
             if m is None
-            else {"kind": m.kind, "id": m.cmd_id, "done": len(m.results), "count": m.expected},
+            else {"kind": m.kind, "cmd_id": m.cmd_id, "done": len(m.results), "count": m.expected},
             "pulses": self.pulses,
         }
 
@@ -718,7 +718,7 @@ class Supervisor:
         self.motion = op
         op.future.add_done_callback(self._end_motion)
         if not wait:
-            return {"id": op.cmd_id, "accepted": True}
+            return {"cmd_id": op.cmd_id, "accepted": True}
         return await asyncio.shield(op.future)
 
     async def _m_stop(self, client: Client, p: rpc.Params) -> dict[str, Any]:
@@ -736,12 +736,12 @@ class Supervisor:
                 await asyncio.wait_for(asyncio.shield(op.future), _STOP_GRACE_S)
             if not op.future.done():
                 op.future.set_result({**self._op_result_stopped(op)})
-        return {"id": cid, "stopped": op.cmd_id if op is not None else None}
+        return {"cmd_id": cid, "stopped": op.cmd_id if op is not None else None}
 
     def _op_result_stopped(self, op: Op) -> dict[str, Any]:
         if op.kind == "move":
             return {
-                "id": op.cmd_id,
+                "cmd_id": op.cmd_id,
                 "met": False,
                 "reference": op.references[0],
                 "reason": "stopped",
@@ -750,7 +750,7 @@ class Supervisor:
             res = self._op_result(op)
             res["met"], res["reason"] = False, "stopped"
             return res
-        return {"id": op.cmd_id, "reason": "stopped"}
+        return {"cmd_id": op.cmd_id, "reason": "stopped"}
 
     async def _m_reset(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         """Clear an engine fault (the engine re-activates the driver, output still zero)."""
@@ -762,7 +762,7 @@ class Supervisor:
         if confirmed:
             self.fault = None
         log.warning("fault reset", client=client.id, uid=client.uid, confirmed=confirmed)
-        return {"id": op.cmd_id, "confirmed": confirmed, "fault": self.fault}
+        return {"cmd_id": op.cmd_id, "confirmed": confirmed, "fault": self.fault}
 
     async def _m_method_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         method = p.get_str("method", choices=METHODS)
@@ -771,7 +771,7 @@ class Supervisor:
         self._check_idle()
         op = self._post({"cmd": "method.set", "method": method}, "method.set")
         confirmed = await self._acked(op)
-        return {"id": op.cmd_id, "method": method, "confirmed": confirmed}
+        return {"cmd_id": op.cmd_id, "method": method, "confirmed": confirmed}
 
     async def _acked(self, op: Op) -> bool:
         """Wait for the engine's ``ack`` (True) or ``error`` (raised as RpcError); False if
@@ -826,7 +826,7 @@ class Supervisor:
         self.map_refused = None
         self.map_info["source"] = "imported"
         await asyncio.to_thread(self._save_map_now)
-        return {"id": op.cmd_id, "confirmed": confirmed, "saved": str(self.store.path)}
+        return {"cmd_id": op.cmd_id, "confirmed": confirmed, "saved": str(self.store.path)}
 
     async def _m_map_train(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         wait = p.get_bool("wait", True)

@@ -133,43 +133,61 @@ def test_save_refuses_an_invalid_map(tmp_path: Path) -> None:
     assert not (tmp_path / "map.json").exists()
 
 
-WRITER = r"""
-import sys
+#: a zygote: imports once, then forks one writer per line read; each writer saves as fast
+#: as it can until it is SIGKILLed. Forking keeps the 12 rounds cheap (an interpreter
+#: start with numpy and the control package costs seconds here).
+ZYGOTE = r"""
+import os, sys
 from aicd.daemon.mapstore import MapStore
 from aicd.control.aicmap import AICMap
 d = [-1e4, -1e3, -100.0, -10.0, -1.0, 0.0, 1.0, 10.0, 100.0, 1e3, 1e4]
-store = MapStore(sys.argv[1], {"k": 1}, backups=2, backup_interval_s=0.0)
-i = 1
-print("ready", flush=True)
-while True:
-    p = [x * (1.0 + i * 1e-6) * 100.0 for x in d]
-    store.save(AICMap(d, p).to_dict(), now_s=float(i))
-    i += 1
+AICMap(d, [x * 100.0 for x in d]).to_dict()
+for line in sys.stdin:
+    pid = os.fork()
+    if pid == 0:
+        store = MapStore(sys.argv[1], {"k": 1}, backups=2, backup_interval_s=0.0)
+        i = int(line)
+        while True:
+            p = [x * (1.0 + i * 1e-6) * 100.0 for x in d]
+            store.save(AICMap(d, p).to_dict(), now_s=float(i))
+            i += 1
+    print(pid, flush=True)
+    os.waitpid(pid, 0)
+    print("reaped", flush=True)
 """
 
 
 def test_kill_9_during_writes_leaves_a_valid_map(tmp_path: Path) -> None:
-    """A real process saving as fast as it can, SIGKILLed at random moments: after every
-    kill the map loads (from map.json, or a backup on the very first save)."""
+    """Real writer processes saving as fast as they can, SIGKILLed at random moments:
+    after every kill map.json loads, and nothing is ever set aside as bad."""
     rng = random.Random(5)
-    for round_ in range(12):
-        proc = subprocess.Popen(
-            [sys.executable, "-c", WRITER, str(tmp_path)],
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        assert proc.stdout is not None
-        assert proc.stdout.readline().strip() == "ready"
-        time.sleep(rng.uniform(0.0, 0.08))
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait()
-        if round_ == 0 and not (tmp_path / "map.json").exists():
-            continue  # killed before its first save completed: no map yet, also fine
-        res = MapStore(tmp_path, {"k": 1}).load()
-        assert res.status == "loaded", res.problems
-        assert res.path == str(tmp_path / "map.json"), res.problems
-        assert not res.set_aside
+    zygote = subprocess.Popen(
+        [sys.executable, "-c", ZYGOTE, str(tmp_path)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    assert zygote.stdin is not None and zygote.stdout is not None
+    try:
+        for round_ in range(20):
+            zygote.stdin.write(f"{round_ * 1000 + 1}\n")
+            zygote.stdin.flush()
+            pid = int(zygote.stdout.readline())
+            time.sleep(rng.uniform(0.0, 0.05))
+            os.kill(pid, signal.SIGKILL)
+            assert zygote.stdout.readline().strip() == "reaped"
+            if round_ == 0 and not (tmp_path / "map.json").exists():
+                continue  # killed before its first save completed: no map yet, also fine
+            res = MapStore(tmp_path, {"k": 1}).load()
+            assert res.status == "loaded", res.problems
+            assert res.path == str(tmp_path / "map.json"), res.problems
+            assert not res.set_aside
+    finally:
+        zygote.stdin.close()
+        zygote.wait(30)
     assert not list(tmp_path.glob("map.json.bad-*"))
+    final = MapStore(tmp_path, {"k": 1}).load().map
+    assert final is not None and final["p_us"][-1] > 1e6 * 1.001  # later rounds did write
 
 
 # --- the supervisor's use of the store ---------------------------------------------------

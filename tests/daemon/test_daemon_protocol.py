@@ -317,7 +317,7 @@ def test_engine_start_failure_exits_1(harness: Harness) -> None:
 
 def test_method_set(daemon: Harness) -> None:
     r = daemon.call("method.set", {"method": "pid"})
-    assert r == {"id": r["id"], "method": "pid", "confirmed": True}
+    assert r == {"cmd_id": r["cmd_id"], "method": "pid", "confirmed": True}
     assert daemon.call("status")["method"] == "pid"
 
 

@@ -3,6 +3,7 @@ bytes, parse_request returns a Request or raises RpcError -- nothing else escape
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import socket
@@ -93,10 +94,8 @@ def test_fuzz_bytes(data: bytes) -> None:
 @settings(max_examples=400, deadline=None)
 @given(JSON)
 def test_fuzz_any_json_value(value: Any) -> None:
-    try:
+    with contextlib.suppress(RpcError):
         parse_request(json.dumps(value))
-    except RpcError:
-        pass
 
 
 @settings(max_examples=300, deadline=None)
