@@ -538,6 +538,7 @@ class Engine:
                 self._emit({"ev": "state", "state": "moving"})
                 self._begin_reference()
         if self._job is None:
+            self.flush_map()  # the last update of the command is published now
             self._emit({"ev": "state", "state": "idle"})
             self._publish_info()
 

@@ -12,6 +12,7 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -180,3 +181,49 @@ def test_realtime_setup_not_requested_is_reported() -> None:
 
     rep = setup_realtime(RealtimeConfig(), realtime=False)
     assert rep["degraded"] is True and rep["sched"] == "SCHED_OTHER" and rep["warnings"]
+
+
+@pytest.mark.slow
+def test_engine_process_end_to_end_move_with_an_imported_map() -> None:
+    """Train in virtual time, import the map into a real-time engine process, move."""
+    from aicd.engine.link import LocalEngineLink
+
+    loaded: Any = _sim_loaded()
+    local = LocalEngineLink(loaded, samples=False)
+    local.start()
+    local.post({"cmd": "map.train", "id": "t"})
+    local.run()
+    trained = local.current_map()
+    local.stop()
+    assert trained is not None
+
+    link = ProcessEngineLink(loaded, realtime=False)
+    link.start(timeout_s=60)
+    try:
+        link.post({"cmd": "map.set", "id": "ms", "map": trained})
+        link.post({"cmd": "move", "id": "m", "reference": 400, "tolerance": 3})
+        link.post({"cmd": "bogus", "id": "b"})
+        events: list[dict[str, Any]] = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            link.heartbeat()
+            events += link.poll_events()
+            if any(e["ev"] == "done" for e in events):
+                break
+            time.sleep(0.005)
+        kinds = [e["ev"] for e in events]
+        assert "ack" in kinds and "pulse" in kinds, events
+        assert [e["cmd_id"] for e in events if e["ev"] == "error"] == ["b"]
+        done = next(e for e in events if e["ev"] == "done")
+        assert done["met"] is True, done
+        samples = link.read_samples(1_000_000)
+        assert samples.shape[1] == 6 and len(samples) > 100
+        assert (samples[1:, 0] > samples[:-1, 0]).all(), "real-time stamps only grow"
+        st = link.status()
+        assert st["state"] == "idle" and st["samples"] > 0 and st["engine_alive"]
+        assert abs(st["position_counts"] - 400) <= 3
+        m = link.current_map()
+        assert m is not None and m["d_counts"] == trained["d_counts"]
+    finally:
+        link.stop()
+    assert link.exitcode == 0
