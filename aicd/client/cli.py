@@ -67,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("watch", help="print live events until interrupted")
     p.add_argument("--events", default=None, help="comma-separated kinds (default all)")
     sub.add_parser("stop", help="emergency stop: zero output, abort the queue")
+    sub.add_parser("reset", help="leave an engine fault (after fixing its cause)")
     return parser
 
 
@@ -323,6 +324,12 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
             r = c.call("stop")
             out.result(r, lambda v: "stopped (output zero, queue aborted)")
             return EXIT_OK
+        if cmd == "reset":
+            r = c.call("reset")
+            out.result(
+                r, lambda v: "fault cleared" if v.get("confirmed") else "reset not confirmed"
+            )
+            return EXIT_OK if r.get("confirmed") else EXIT_NOT_MET
     raise UsageError(f"unknown command {cmd!r}")
 
 

@@ -293,6 +293,12 @@ def test_fault_fails_pending_and_refuses_motion(harness: Harness) -> None:
     assert exc.value.code == -32002
     assert harness.call("status")["fault"]["reason"] == "runaway"
     harness.call("stop")  # stop is always accepted
+    from aicd.client.cli import main
+
+    assert main(["--socket", harness.socket, "reset"]) == 0
+    assert harness.call("status")["fault"] is None
+    harness.link.pulses_per_move = 2
+    assert harness.call("move", {"reference": 3})["met"]
     c.close()
 
 
