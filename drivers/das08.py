@@ -132,6 +132,19 @@ class DAS08Card:
     def write_effort(self, effort: float) -> None:
         self.write_code(self.code_for(effort))
 
+    @classmethod
+    def emergency_zero(cls, io: PortIO | None, p: DAS08CardParams, owner: str) -> None:
+        """Zero the DAC through a backend opened just for that, then release it."""
+        if io is None:
+            return
+        try:
+            card = cls(io, p, owner)
+            card.claim = io.claim(p.base, DAS08_SPAN, owner)  # ioperm: the permission
+            card.zero()
+            card.close()
+        finally:
+            io.close()
+
     def zero(self) -> None:
         self.write_code(self.p.zero_code)
 
@@ -251,6 +264,8 @@ class DAS08Driver(PortIODriver):
         card = getattr(self, "card", None)
         if card is not None:
             card.zero()
+        elif getattr(self, "io", None) is None and hasattr(self, "params"):
+            DAS08Card.emergency_zero(self._emergency_io(), self.params, "das08 safe-stop")  # type: ignore[arg-type]
 
     def _read(self) -> Reading:
         assert self.card is not None

@@ -4,8 +4,10 @@ One port-I/O backend is shared by both cards (their ranges are claimed on it, so
 base addresses are refused). Per read: latch and read the load and motor channels
 (drivers/pc7166.py), then, if ``daq.read_current``, one current-sense conversion
 (drivers/das08.py). Per write: one DAC code (two port writes, plus a port-3 read in
-simultaneous-update mode). ``safe_stop`` writes the DAC zero code in any state once the DAQ
-card is open; configure writes it first of all, before the encoder card is touched.
+simultaneous-update mode). ``safe_stop`` writes the DAC zero code in any state: through the
+open card, or -- on a driver that is not open, as ``aicd safe-stop`` uses it after the
+daemon died -- through a backend opened just for that. configure writes the zero code first
+of all, before the encoder card is touched.
 
 With ``portio.backend: emulated`` the driver builds the register emulators (LS7166 board and
 DAS08/JR-AO) at the configured bases, with the driver's own (UNCONFIRMED) board map, DAC
@@ -94,6 +96,9 @@ class ECP220ISADriver(PortIODriver):
         daq = getattr(self, "daq", None)
         if daq is not None:
             daq.zero()
+        elif getattr(self, "io", None) is None and hasattr(self, "params"):
+            p: ECP220ISAParams = self.params  # type: ignore[assignment]
+            DAS08Card.emergency_zero(self._emergency_io(), p.daq, "ecp220-isa safe-stop")
 
     def _read(self) -> Reading:
         enc, daq = self.encoder, self.daq

@@ -465,6 +465,15 @@ class PortIODriver(Driver):
     def _map_emulators(self, io: EmulatedPortIO) -> None:
         """Attach this driver's register emulators (backend ``emulated`` from config)."""
 
+    def _emergency_io(self) -> PortIO | None:
+        """A backend opened only to zero the output of a driver that is not open (what
+        ``aicd safe-stop`` needs after the daemon died); None for ``emulated`` (its register
+        models lived in the process that died). No /proc/ioports check: zeroing wins."""
+        pio: PortIOParams | None = getattr(getattr(self, "params", None), "portio", None)
+        if pio is None or pio.backend == "emulated":
+            return None
+        return open_portio(pio.model_copy(update={"check_ioports": False}), self.clock)
+
     def _cards(self) -> list[PortIOCard]:
         return []
 

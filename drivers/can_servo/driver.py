@@ -29,7 +29,8 @@ read       the last TPDO: counts = round(position * counts_per_position_unit) (n
            left OPERATION ENABLED by itself, or the bus refused a frame.
 safe_stop  RPDO1 = (quick stop 0x0002, torque 0), written to the bus directly (not through
            canopen's send lock, so a signal handler cannot deadlock on it); or SDO
-           0x6071 = 0 and 0x6040 = 0x0002 if the RPDO is not mapped yet; never raises.
+           0x6071 = 0 and 0x6040 = 0x0002 if the RPDO is not mapped yet; on a driver never
+           configured (``aicd safe-stop``) the same SDOs on a bus of its own; never raises.
 deactivate stepper to SWITCH ON DISABLED. close: SYNC off, 0x1016 consumer off, NMT
            pre-operational, host heartbeat off, disconnect.
 
@@ -431,6 +432,8 @@ class CanServoDriver(Driver):
     def _zero_output(self) -> None:
         node = getattr(self, "node", None)
         if node is None:
+            if getattr(self, "network", None) is None and hasattr(self, "p"):
+                self._emergency_stop()
             return
         self._last_permille = 0
         if getattr(self, "_rpdo_ready", False):
@@ -448,6 +451,37 @@ class CanServoDriver(Driver):
             return  # nothing ever answered: no one to tell
         node.sdo[0x6071].raw = 0
         node.sdo[0x6040].raw = CW_QUICK_STOP
+
+    def _emergency_stop(self) -> None:
+        """Quick stop from a driver that never configured (``aicd safe-stop`` after the
+        daemon died): on a bus of its own, SDO 0x6071 = 0 and 0x6040 = 0x0002 (expedited,
+        any PDO mapping) and RPDO1 = (0x0002, 0); DriverError if no SDO answer arrives
+        within ``sdo_timeout_s`` (the drive's own 0x6007 reaction is then what is left)."""
+        p = self.p
+        if p.simulated_drive is not None:
+            return  # the simulated drive lived in the process that died
+        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
+        if p.bitrate is not None:
+            kwargs["bitrate"] = p.bitrate
+        nid = p.node_id
+        with can.Bus(**kwargs) as bus:
+            for index, value in ((0x6071, 0), (0x6040, CW_QUICK_STOP)):
+                req = struct.pack("<BHBH2x", 0x2B, index, 0, value & 0xFFFF)
+                bus.send(can.Message(arbitration_id=0x600 + nid, data=req, is_extended_id=False))
+            rpdo = _RPDO.pack(CW_QUICK_STOP, 0)
+            bus.send(can.Message(arbitration_id=0x200 + nid, data=rpdo, is_extended_id=False))
+            answers = 0
+            end = time.monotonic() + p.sdo_timeout_s
+            while answers < 2 and time.monotonic() < end:
+                msg = bus.recv(timeout=max(0.0, end - time.monotonic()))
+                if msg is not None and msg.arbitration_id == 0x580 + nid:
+                    answers += 1
+        if answers < 2:
+            raise DriverError(
+                f"can-servo: node {nid} did not answer the quick-stop SDOs on "
+                f"{p.interface}:{p.channel} (off the bus? it stops itself when the host's "
+                "heartbeat is lost, 0x6007)"
+            )
 
     def _on_close(self) -> None:
         net, node = self.network, self.node

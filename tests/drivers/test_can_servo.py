@@ -285,3 +285,28 @@ def test_safe_stop_on_a_half_built_driver() -> None:
     d2 = CanServoDriver(params("never-connected"), Mono())
     d2.safe_stop()
     d2.close()
+
+
+def test_standalone_safe_stop_stops_a_running_drive(channel: str) -> None:
+    sim = SimulatedDrive(channel, 1)
+    running = CanServoDriver(params(channel, simulated_drive=None), Mono())
+    try:
+        running.configure()
+        running.activate()
+        running.write_effort(0.3)
+        assert wait_until(lambda: sim.status()["applied_permille"] == 300)
+        # what `aicd safe-stop` does when the daemon is wedged: a fresh, unconfigured driver
+        rescuer = CanServoDriver(params(channel, simulated_drive=None), Mono())
+        rescuer.safe_stop()
+        assert rescuer.last_error is None
+        assert wait_until(lambda: stopped(sim) and sim.status()["target_permille"] == 0)
+        rescuer.close()
+    finally:
+        running.close()
+        sim.close()
+
+
+def test_standalone_safe_stop_reports_a_silent_bus(channel: str) -> None:
+    d = CanServoDriver(params(channel, simulated_drive=None, sdo_timeout_s=0.05), Mono())
+    d.safe_stop()
+    assert d.last_error is not None and "did not answer the quick-stop SDOs" in d.last_error

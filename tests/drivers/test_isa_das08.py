@@ -151,3 +151,28 @@ def test_safe_stop_on_a_half_built_driver_never_raises(vclock):
 def test_bad_params_are_refused(bad, match):
     with pytest.raises(ValueError, match=match):
         DAS08Params.model_validate(bad)
+
+
+@pytest.mark.parametrize("driver", ["das08", "ecp220-isa"])
+def test_standalone_safe_stop_zeroes_the_dac_without_configure(tmp_path, driver):
+    # a regular file stands in for /dev/port (offset = port): what `aicd safe-stop` does
+    from drivers.ecp220_isa import ECP220ISADriver
+
+    port = tmp_path / "port"
+    port.write_bytes(b"\xee" * 0x400)
+    pio = {"backend": "dev_port", "dev_port_path": str(port)}
+    if driver == "das08":
+        d = DAS08Driver({"portio": pio, "base": 0x310}, None)
+    else:
+        d = ECP220ISADriver({"portio": pio, "daq": {"base": 0x310}}, None)
+    d.safe_stop()
+    assert d.last_error is None
+    data = port.read_bytes()
+    assert (data[0x314], data[0x315]) == dac_bytes(2048, "right") == (0x00, 0x08)
+    assert data[0x300] == 0xEE  # nothing else was touched
+
+
+def test_standalone_safe_stop_reports_missing_dev_port(tmp_path):
+    d = DAS08Driver({"portio": {"backend": "dev_port", "dev_port_path": str(tmp_path / "x")}}, None)
+    d.safe_stop()
+    assert "does not exist" in (d.last_error or "")
