@@ -5,6 +5,8 @@ is the hybrid wait measured on this VM to give p50 ≈ 0 µs: sleep (``clock_nan
 through ``time.sleep``) until ``spin_ns`` before ``t``, then spin on the clock until
 ``t``. A pure sleep wakes ≈ 19 µs late (timer slack and wake-up); a pure spin at
 SCHED_FIFO is throttled by the kernel's RT bandwidth limit (950 ms per 1 s).
+``spin_until(t)`` spins only: the engine uses it for a pulse end inside the current
+period (at most 100 µs of spinning, only in periods where a pulse ends).
 
 ``VirtualClock`` (tests, the study): time only moves when the engine waits; ``wait_until(t)``
 jumps to ``t`` at once (never backwards). A simulated plant that reads this clock advances
@@ -35,6 +37,12 @@ class MonotonicClock:
         while mono() < t_ns:
             pass
 
+    def spin_until(self, t_ns: int) -> None:
+        """Spin (no sleep) until ``t_ns``: for pulse ends, at most one period away."""
+        mono = time.monotonic_ns
+        while mono() < t_ns:
+            pass
+
 
 class VirtualClock:
     virtual = True
@@ -50,6 +58,9 @@ class VirtualClock:
     def wait_until(self, t_ns: int) -> None:
         if t_ns > self._t:
             self._t = int(t_ns)
+
+    def spin_until(self, t_ns: int) -> None:
+        self.wait_until(t_ns)
 
     def set_ns(self, t_ns: int) -> None:
         """Move the clock forward to ``t_ns`` (a compiled loop ran the time elsewhere)."""

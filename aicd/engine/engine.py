@@ -394,6 +394,7 @@ class Engine:
         si, sf, ring = self.si, self.sf, self.ring
         clock = self.clock
         wait = clock.wait_until
+        spin = clock.spin_until
         now = clock.now_ns
         read = self.driver.read
         write = self.driver.write_effort
@@ -416,7 +417,8 @@ class Engine:
                 break
             te = int(si[K.I_EDGE_T])
             if te <= t_s + guard:
-                wait(te)
+                wait(te - guard)
+                spin(te)
                 tw = now()
                 write(0.0)
                 mark_edge(si, sf, tw)
@@ -430,7 +432,7 @@ class Engine:
                 mark_write(si, sf, tw)
             te = int(si[K.I_EDGE_T])
             if te < t_s + period:
-                wait(te)
+                spin(te)
                 tw = now()
                 write(0.0)
                 mark_edge(si, sf, tw)
