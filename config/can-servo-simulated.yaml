@@ -17,8 +17,8 @@ driver:
     host_heartbeat_ms: 20
     drive_consumer_timeout_ms: 200
     drive_heartbeat_ms: 20
-    drive_heartbeat_timeout_ms: 300
-    tpdo_timeout_ms: 300
+    drive_heartbeat_timeout_ms: 500
+    tpdo_timeout_ms: 500
     abort_connection_option: 3   # 0x6007: quick stop when the host's heartbeat stops
     quick_stop_option: 2
     effort_full_scale_permille: 1000

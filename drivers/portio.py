@@ -493,4 +493,9 @@ class PortIODriver(Driver):
         st = super().status()
         for card in self._cards():
             st[getattr(card, "role", type(card).__name__)] = card.status()
+        if self.emulators:
+            st["emulators"] = {
+                name: dev.status() if hasattr(dev, "status") else repr(dev)
+                for name, dev in self.emulators.items()
+            }
         return st

@@ -18,7 +18,9 @@ configure (outputs stay off; inputs flow)
     reception; a CST drive applies it on the next SYNC), disable the other PDOs; start the
     host heartbeat (0x700 + host_node_id, ``host_heartbeat_ms``) and SYNC (``sync_period_us``);
     NMT start; wait for the first TPDO.
-activate   stepper to OPERATION ENABLED, sending RPDO1 = (controlword, torque 0) each cycle.
+activate   stepper to OPERATION ENABLED, sending RPDO1 = (controlword, torque 0) each cycle;
+           a cycle ends with the next statusword TPDO, which must come within
+           ``tpdo_timeout_ms``; at most ``state_timeout_cycles`` cycles per walk.
 write      permille = round(effort * effort_full_scale_permille) (per-mille of 0x6076);
            RPDO1 = (0x000F, permille), sent only when the value changes (a pulse = 2 frames).
 read       the last TPDO: counts = round(position * counts_per_position_unit) (negated with
@@ -252,7 +254,7 @@ class CanServoDriver(Driver):
         )
         net.sync.start(p.sync_period_us / 1e6)
         node.nmt.state = "OPERATIONAL"  # a command only: canopen does not wait here
-        if not self._wait_tpdo(self._tpdo_seq, max(0.2, 20 * p.sync_period_us / 1e6)):
+        if not self._wait_tpdo(self._tpdo_seq, max(1.0, p.tpdo_timeout_ms / 1000)):
             raise DriverError(f"can-servo: no TPDO from node {nid} after NMT start")
         end = time.monotonic_ns() + p.drive_heartbeat_timeout_ms * 1_000_000
         while self._hb_state != NMT_OPERATIONAL:  # its heartbeat must say OPERATIONAL
@@ -358,7 +360,7 @@ class CanServoDriver(Driver):
     def _walk(self, target: State) -> None:
         st = self.stepper
         st.request(target)
-        cycle_s = max(0.05, 5 * self.p.sync_period_us / 1e6)
+        cycle_s = self.p.tpdo_timeout_ms / 1000  # one cycle = one fresh statusword TPDO
         while True:
             self._check_faults(active=False)
             seq = self._tpdo_seq

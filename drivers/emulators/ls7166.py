@@ -207,6 +207,9 @@ class PC7166Board:
                 self._by_offset[off] = (chip, is_ctrl)
         self.size = max(self._by_offset) + 1
 
+    def status(self) -> dict[str, Any]:
+        return {f"chip{i}": c.status() for i, c in enumerate(self.chips)}
+
     def read(self, offset: int, t_ns: int) -> int:
         hit = self._by_offset.get(offset)
         if hit is None:

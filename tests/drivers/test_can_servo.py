@@ -51,9 +51,9 @@ def params(channel: str, **over: object) -> dict[str, object]:
         "sync_period_us": 2000,
         "host_heartbeat_ms": 10,
         "drive_heartbeat_ms": 10,
-        "drive_consumer_timeout_ms": 150,
-        "drive_heartbeat_timeout_ms": 300,
-        "tpdo_timeout_ms": 300,
+        "drive_consumer_timeout_ms": 200,
+        "drive_heartbeat_timeout_ms": 500,
+        "tpdo_timeout_ms": 500,
     }
     base.update(over)
     return base
@@ -126,7 +126,7 @@ def test_profile_torque_where_the_drive_lacks_cst(channel: str) -> None:
 
 def test_drive_heartbeat_consumer_and_abort_option_are_set(drv: CanServoDriver) -> None:
     sim = active(drv)
-    assert sim.status()["heartbeat_consumer"] == (127, 150, False)
+    assert sim.status()["heartbeat_consumer"] == (127, 200, False)
     assert int(sim.node.sdo[0x6007].raw) == 3
     assert int(sim.node.sdo[0x1006].raw) == 2000
 
@@ -310,3 +310,13 @@ def test_standalone_safe_stop_reports_a_silent_bus(channel: str) -> None:
     d = CanServoDriver(params(channel, simulated_drive=None, sdo_timeout_s=0.05), Mono())
     d.safe_stop()
     assert d.last_error is not None and "did not answer the quick-stop SDOs" in d.last_error
+
+
+def test_a_drive_that_reboots_is_a_fault(drv: CanServoDriver) -> None:
+    sim = active(drv)
+    drv.write_effort(0.5)
+    assert wait_until(lambda: sim.status()["applied_permille"] == 500)
+    sim.boot()  # power glitch: boot-up frame, defaults, PRE-OPERATIONAL
+    exc = read_until_fault(drv)
+    assert "NMT state" in str(exc) or "no TPDO" in str(exc) or "left OPERATION" in str(exc)
+    assert stopped(sim)

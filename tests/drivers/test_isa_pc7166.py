@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drivers.base import DriverError, DriverFault, DriverState
 from drivers.emulators.isa import attach_pc7166
@@ -184,3 +186,15 @@ def test_a_stall_inside_a_read_is_not_an_impossible_jump():
     r = drv.read()  # the motor latch sees 50 ms of motion: credited, no fault
     assert r.load_counts < 100 < 4500 < r.motor_counts  # latched before / after the stall
     assert drv.state is DriverState.INACTIVE
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(-(2**23), 2**23 - 1), st.lists(st.integers(-4000, 4000), max_size=60))
+def test_unwrap_of_24_bit_readings_recovers_the_true_position(start, steps):
+    true, raw_last, counts = start, sign_extend24(start), 0
+    for s in steps:
+        true += s
+        raw = sign_extend24(true)  # what the 24-bit counter shows
+        counts += wrap_delta24(raw, raw_last)
+        raw_last = raw
+    assert counts == true - start
