@@ -485,11 +485,22 @@ class CanServoDriver(Driver):
                 "heartbeat is lost, 0x6007)"
             )
 
+    @staticmethod
+    def _stop_task(task: Any) -> None:
+        """Stop a canopen/python-can periodic task and wait for its thread (python-can's
+        stop() does not, and a last send on a shut-down bus raises in that thread)."""
+        if task is None:
+            return
+        task.stop()
+        thread = getattr(getattr(task, "_task", None), "thread", None)
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=1.0)
+
     def _on_close(self) -> None:
         net, node = self.network, self.node
         try:
             if net is not None:
-                net.sync.stop()
+                self._stop_task(net.sync._task)
             self._nmt_operational = False
             if node is not None and self._problem is None and self._hb_state is not None:
                 try:
@@ -498,9 +509,8 @@ class CanServoDriver(Driver):
                 except Exception as exc:
                     self.last_error = f"can-servo: close: {exc}"
         finally:
-            if self._hb_task is not None:
-                self._hb_task.stop()
-                self._hb_task = None
+            self._stop_task(self._hb_task)
+            self._hb_task = None
             if net is not None:
                 net.disconnect()
             if self.sim is not None:

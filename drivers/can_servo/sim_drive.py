@@ -59,7 +59,9 @@ class CableBus(VirtualBus):
     pulled = False
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if not self.pulled:
+        # a pulled cable sends nothing; neither does a drive whose bus was shut down (a
+        # python-can cyclic task may fire once more after its stop())
+        if not self.pulled and self._open:
             super().send(msg, timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
