@@ -55,6 +55,7 @@ class Heartbeat:
         self._mem = mmap.mmap(-1, mmap.PAGESIZE)
         self._cells = np.frombuffer(self._mem, dtype=np.int64, count=8)
         self.pid: int | None = None
+        self.restarts = 0
 
     def start(self) -> None:
         self._cells[_LOOP] = time.monotonic_ns()
@@ -71,6 +72,8 @@ class Heartbeat:
         self.pid = pid
 
     def _child(self, parent: int) -> None:
+        with contextlib.suppress(ValueError, OSError):
+            signal.set_wakeup_fd(-1)  # the parent's asyncio self-pipe is not ours
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
@@ -100,6 +103,20 @@ class Heartbeat:
                 continue
             self.link.heartbeat()
             cells[_BEATS] += 1
+
+    def restart_if_dead(self) -> bool:
+        """Reap a helper that died (OOM killer, a stray kill) and start a new one."""
+        if self.pid is None or self._cells[_STOP]:
+            return False
+        try:
+            done, _status = os.waitpid(self.pid, os.WNOHANG)
+        except ChildProcessError:
+            done = self.pid
+        if not done:
+            return False
+        self.restarts += 1
+        self.start()
+        return True
 
     def loop_alive(self, now_s: float | None = None) -> None:
         """The event loop iterated (called by the pump)."""
@@ -135,6 +152,7 @@ class Heartbeat:
             "sched_error": None if sched >= 0 else f"SCHED_FIFO refused: {os.strerror(-sched)}",
             "interval_s": self.interval_s,
             "beats": self.beats,
+            "restarts": self.restarts,
             "withheld": int(self._cells[_WITHHELD]),
             "max_gap_s": int(self._cells[_MAXGAP]) * 1e-9,
         }

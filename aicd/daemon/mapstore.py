@@ -35,6 +35,7 @@ import hashlib
 import json
 import math
 import os
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -177,6 +178,7 @@ class MapStore:
         self.saves = 0
         self.last_save_s: float | None = None
         self.last_error: str | None = None
+        self._write_lock = threading.Lock()  # saves come from worker threads
 
     def backup_path(self, n: int) -> Path:
         return self.dir / f"{MAP_FILE}.{n}"
@@ -253,6 +255,10 @@ class MapStore:
 
     def save(self, map_dict: Mapping[str, Any], now_s: float | None = None) -> Path:
         """Write the map atomically (see the module docstring). Raises OSError/MapFileError."""
+        with self._write_lock:
+            return self._save(map_dict, now_s)
+
+    def _save(self, map_dict: Mapping[str, Any], now_s: float | None) -> Path:
         now = time.monotonic() if now_s is None else now_s
         doc = make_document(map_dict, self.belongs, saves=self.saves + 1)
         self.dir.mkdir(parents=True, exist_ok=True)

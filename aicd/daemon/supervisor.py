@@ -104,6 +104,7 @@ RELOADABLE_DAEMON_KEYS = frozenset(
 )
 _CONFIRM_TIMEOUT_S = 2.0
 _STOP_GRACE_S = 1.0
+_STATUS_CACHE_S = 0.02
 
 
 @dataclass
@@ -180,6 +181,8 @@ class Supervisor:
         self._hb_last_value: int | None = None
         self._hb_last_change_s = time.monotonic()
         self.beat: Heartbeat | None = None
+        self._eng_cache: tuple[float, dict[str, Any]] | None = None
+        self._last_beat_check_s = 0.0
         self._last_status_text = ""
         self.reload_info: dict[str, Any] = {"count": 0, "ok": None, "message": None}
         self.pump_errors = 0
@@ -304,6 +307,8 @@ class Supervisor:
             self.beat.start()
             log.info("engine started", status=rpc.to_jsonable(self._engine_status()))
             pump = asyncio.create_task(self._pump())
+            if self._shutdown.is_set():  # SIGTERM while the engine was starting
+                return self.exit_code
             self._apply_initial_map()
             await self.server.start(
                 self.dcfg.socket_path, self.dcfg.socket_mode, self.dcfg.socket_group
@@ -413,7 +418,8 @@ class Supervisor:
     def _apply_initial_map(self) -> None:
         res = self._loaded
         if res.status == "loaded" and res.map is not None:
-            self._post({"cmd": "map.set", "map": res.map}, "map.set")
+            op = self._post({"cmd": "map.set", "map": res.map}, "map.set")
+            op.future.add_done_callback(self._initial_map_answer)
             self.engine_map = res.map
             self.map_info["source"] = "disk"
             log.info("map loaded", path=res.path)
@@ -432,6 +438,14 @@ class Supervisor:
             op.future.add_done_callback(self._end_motion)
             self.map_info["source"] = "training"
             log.info("cold start: training", reason="bad map" if bad else "no map on disk")
+
+    def _initial_map_answer(self, fut: asyncio.Future[dict[str, Any]]) -> None:
+        exc = None if fut.cancelled() else fut.exception()
+        if exc is not None:
+            problem = f"the engine refused the map from {self._loaded.path}: {exc}"
+            log.error("map refused by the engine", problem=problem)
+            self.map_info["problems"].append(problem)
+            self.map_info["source"] = "none"
 
     def _map_json(self) -> str:
         m = self.engine_map
@@ -466,6 +480,10 @@ class Supervisor:
             try:
                 if self.beat is not None:
                     self.beat.loop_alive(now)
+                    if now - self._last_beat_check_s >= 1.0:
+                        self._last_beat_check_s = now
+                        if self.beat.restart_if_dead():
+                            log.error("heartbeat helper died; restarted it")
                 for ev in link.poll_events():
                     self._on_event(ev)
                 samples = link.read_samples()
@@ -550,6 +568,7 @@ class Supervisor:
                     op.future.set_result(self._op_result(op))
         elif kind == "ack":
             if op is not None and op.kind in ("map.set", "method.set", "reset"):
+                self._eng_cache = None
                 if op.kind == "reset":
                     self.fault = None
                 if not op.future.done():
@@ -624,16 +643,23 @@ class Supervisor:
             )
         return await handler(client, req.params)
 
-    def _engine_status(self) -> dict[str, Any]:
+    def _engine_status(self, max_age_s: float = _STATUS_CACHE_S) -> dict[str, Any]:
+        """The engine's status block, at most ``max_age_s`` old (it costs ~1 ms to build,
+        and 32 clients asking in a loop must not turn that into the pump's main work)."""
         if self.link is None:
             return {}
+        now = time.monotonic()
+        if self._eng_cache is not None and now - self._eng_cache[0] <= max_age_s:
+            return self._eng_cache[1]
         try:
-            return dict(self.link.status())
+            st = dict(self.link.status())
         except Exception as exc:
-            return {"error": f"{type(exc).__name__}: {exc}"}
+            st = {"error": f"{type(exc).__name__}: {exc}"}
+        self._eng_cache = (now, st)
+        return st
 
     def _method(self) -> str:
-        eng = self._engine_status()
+        eng = self._engine_status(max_age_s=1.0)
         return str(eng.get("method") or self.loaded.config.controller.method)
 
     def status_brief(self) -> dict[str, Any]:
