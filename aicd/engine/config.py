@@ -17,11 +17,11 @@ class RealtimeConfig(BaseModel):
     spin_us: float = Field(60.0, ge=0, le=1000, description="spin this long before a deadline")
     dma_latency_zero: bool = Field(True, description="hold /dev/cpu_dma_latency at 0")
     edge_guard_us: float = Field(
-        10.0,
+        30.0,
         ge=0,
-        le=50,
+        le=90,
         description="a pulse end this close after a sample is written before that "
-        "sample's read (real time only; virtual time uses 0)",
+        "sample's read, which then follows at once (real time only; virtual time uses 0)",
     )
     gc_freeze: bool = Field(True, description="gc.freeze() + gc.disable() while the loop runs")
 
@@ -40,6 +40,12 @@ class EngineConfig(BaseModel):
     late_pulse_bound_us: float = Field(20.0, ge=0, description="pulse end later than this: 'late'")
     max_jump_counts: int = Field(
         4000, ge=0, description="load-count change in one sample that is impossible; 0 = off"
+    )
+    pulse_lead_samples: int = Field(
+        2,
+        ge=1,
+        le=100,
+        description="a decided pulse starts this many samples after the deciding sample",
     )
     pid_max_s: float = Field(2.0, gt=0, le=600, description="PID runs this long per reference")
     sample_ring_samples: int = Field(

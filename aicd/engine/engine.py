@@ -601,6 +601,7 @@ class Engine:
             p = math.copysign(cap, p)
         job.p_us = p
         si = self.si
+        si[K.I_ARM_T] = int(si[K.I_T_SAMPLE]) + self.ecfg.pulse_lead_samples * self.period_ns
         si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
         si[K.I_PULSES] += 1

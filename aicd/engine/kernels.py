@@ -35,7 +35,10 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
   IDLE: ``|y - y_hold| > runaway`` once the hold is armed (armed when the axis has been
   still for ``settle_samples`` samples or ``settle_timeout`` after the output went to 0);
   hard pulse cap: output on for longer than ``max_pulse + T``.
-* ARMED: output ``sgn(p)`` (effort ±1 = ±Vsat) — or, for ``|p| = 0``, straight to SETTLE.
+* ARMED: from the first sample at or after ``ARM_T`` (the decision's sample plus
+  ``pulse_lead_samples`` periods, so that the Python work of the decision never delays
+  the pulse's own samples), output ``sgn(p)`` (effort ±1 = ±Vsat) — or, for
+  ``|p| = 0``, straight to SETTLE.
 * PULSE: once the end edge was written: edge error ``t_write_off - t_edge``; late when
   it exceeds ``late_bound``; → SETTLE.
 * SETTLE: count identical load readings; ``settle_samples`` of them → SETTLED event;
@@ -173,7 +176,8 @@ I_RING_TAIL = 62
 I_RING_DROPS = 63
 I_RING_CAP = 64
 I_T_READ_PREV = 65
-SI_SCALARS = 66
+I_ARM_T = 66
+SI_SCALARS = 67
 SI_NAMES = (
     "MODE",
     "PERIOD",
@@ -241,6 +245,7 @@ SI_NAMES = (
     "RING_DROPS",
     "RING_CAP",
     "T_READ_PREV",
+    "ARM_T",
 )
 
 HIST_BIN_NS = 100
@@ -407,6 +412,8 @@ def tick(
         if fault != F_NONE:
             trip(si, sf, fault, value)
             ev = EV_FAULT
+        elif mode == M_ARMED and t_s < si[I_ARM_T]:
+            pass  # the pulse starts at the first sample at or after ARM_T
         elif mode == M_ARMED:
             if si[I_PULSE_NS] <= 0:
                 si[I_EDGE_ACT] = t_s

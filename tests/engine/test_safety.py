@@ -53,8 +53,8 @@ def test_watchdog_trips_without_heartbeat(fast: bool) -> None:
     f = _fault(link)
     assert f["reason"] == "watchdog"
     _assert_zeroed(link, drv)
-    t_on, t_off = drv.plant_log()[0][0], drv.plant_log()[1][0]
-    assert 100_000_000 < t_off - t_on <= 100_200_000
+    t_off = drv.plant_log()[1][0]
+    assert 100_000_000 < t_off <= 100_200_000, "zeroed within a sample of the deadline"
 
 
 def test_heartbeat_keeps_the_watchdog_quiet() -> None:
