@@ -254,7 +254,7 @@ class SimulatedDrive:
                 self._quick_stop()
             elif s in (State.READY_TO_SWITCH_ON, State.SWITCHED_ON):
                 self.state = State.SWITCH_ON_DISABLED
-        elif cw & 0x0F == 0x06:  # shutdown
+        elif cw & 0x07 == 0x06:  # shutdown (bit 3: either)
             if s in (State.SWITCH_ON_DISABLED, State.SWITCHED_ON, State.OPERATION_ENABLED):
                 self.state = State.READY_TO_SWITCH_ON
         elif cw & 0x0F == 0x07:  # switch on / disable operation
