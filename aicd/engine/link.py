@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import subprocess
 import sys
 import time
@@ -171,7 +172,7 @@ class LocalEngineLink(_SharedState):
 
 
 def engine_main(argv: list[str] | None = None) -> int:
-    """Entry point of the engine process: ``python -m aicd.engine.link SHM SIZES REALTIME``.
+    """The engine process: ``python -m aicd.engine.link SHM SIZES REALTIME PARENT_PID``.
 
     The config (the raw, already validated document) comes as JSON on stdin.
     """
@@ -194,6 +195,8 @@ def engine_main(argv: list[str] | None = None) -> int:
         loaded = load_config_text(json.dumps(raw_config), "<engine>")
         cfg = loaded.config
         report = setup_realtime(cfg.engine.realtime, realtime=realtime_flag == "1")
+        if len(args) > 3 and os.getppid() != int(args[3]):
+            raise RuntimeError("the supervisor died before the engine came up")
         for w in report["warnings"]:
             print(f"aicd engine: warning: {w}", file=sys.stderr, flush=True)
         clock = MonotonicClock(cfg.engine.realtime.spin_us)
@@ -255,6 +258,7 @@ class ProcessEngineLink(_SharedState):
             self._sc.name,
             json.dumps(self.sizes),
             "1" if self.realtime else "0",
+            str(os.getpid()),
         ]
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, close_fds=True)
         assert self._proc.stdin is not None

@@ -58,6 +58,9 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
     libc = _libc()
     with contextlib.suppress(AttributeError, OSError):
         libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)  # needs no privilege
+    with contextlib.suppress(AttributeError, OSError):
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0:
+            report["pdeathsig"] = True
     if not realtime:
         report["degraded"] = True
         warnings.append("real-time set-up not requested (virtual time or --no-realtime)")
@@ -87,11 +90,6 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
         )
     if cfg.dma_latency_zero:
         report["dma_latency_zero"] = hold_dma_latency_zero(warnings)
-    try:
-        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0:
-            report["pdeathsig"] = True
-    except (AttributeError, OSError):
-        pass
     if not report["sched"].startswith("SCHED_FIFO") or (cfg.lock_memory and not report["mlockall"]):
         report["degraded"] = True
     return report

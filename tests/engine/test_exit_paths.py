@@ -227,3 +227,57 @@ def test_engine_process_end_to_end_move_with_an_imported_map() -> None:
     finally:
         link.stop()
     assert link.exitcode == 0
+
+
+def _gone(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return any(line.startswith("State:") and "Z" in line for line in f)
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.slow
+def test_supervisor_death_zeroes_the_engine() -> None:
+    """kill -9 of the supervisor: the engine gets SIGTERM (parent-death signal), zeroes."""
+    from aicd.engine.channels import SharedChannels, sizes_from_config
+
+    sup = textwrap.dedent(
+        """
+        import json, os, sys, time
+        from aicd.config import load_config_text
+        from aicd.engine import kernels as K
+        from aicd.engine.link import ProcessEngineLink
+        loaded = load_config_text(sys.stdin.read())
+        link = ProcessEngineLink(loaded, realtime=False)
+        link.start(timeout_s=60)
+        link.post({"cmd": "pulses", "id": "p", "pulses_us": [1_500_000.0]})
+        while link.channels.sf[K.F_OUT_W] != 1.0:
+            link.heartbeat(); time.sleep(0.001)
+        print(link._sc.name, link.pid, flush=True)
+        time.sleep(60)
+        """
+    )
+    loaded: Any = _sim_loaded()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", sup], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write(json.dumps(loaded.raw))
+    proc.stdin.close()
+    name, pid_s = proc.stdout.readline().split()
+    sc = SharedChannels.attach(name, sizes_from_config(loaded.config.engine))
+    try:
+        ch = sc.channels
+        assert ch is not None and ch.sf[K.F_OUT_W] == 1.0
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 30
+        while not _gone(int(pid_s)) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert _gone(int(pid_s)), "the engine outlived its supervisor"
+        assert ch.sf[K.F_OUT_W] == 0.0
+        assert int(ch.si[K.I_MODE]) == K.M_STOPPED
+    finally:
+        sc.owner = True  # the dead supervisor cannot unlink it any more
+        sc.close()
