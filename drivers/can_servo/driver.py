@@ -229,17 +229,21 @@ class CanServoDriver(Driver):
                 supports_cst=sd.supports_cst,
                 full_scale_permille=sd.full_scale_permille,
             )
-        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
-        if p.bitrate is not None:
-            kwargs["bitrate"] = p.bitrate
-        net.connect(**kwargs)
         if p.eds is None:
             from drivers.can_servo.sim_drive import EDS_PATH
 
             eds = EDS_PATH
         else:
             eds = p.eds
-        node = canopen.RemoteNode(nid, eds)
+        try:
+            node = canopen.RemoteNode(nid, eds)
+        except Exception as exc:
+            raise DriverError(
+                f"can-servo: cannot load the drive's EDS {eds!r}: {exc} (expected the "
+                "vendor's EDS file; set 'eds')"
+            ) from exc
+        net.bus = self._open_bus()
+        net.connect()  # the bus is given: this starts canopen's notifier
         net.add_node(node)
         self.node = node
         node.sdo.RESPONSE_TIMEOUT = p.sdo_timeout_s
@@ -266,6 +270,25 @@ class CanServoDriver(Driver):
             time.sleep(0.001)
         self._nmt_operational = True
         self._check_faults(active=False)
+
+    def _open_bus(self) -> can.BusABC:
+        p = self.p
+        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
+        if p.bitrate is not None:
+            kwargs["bitrate"] = p.bitrate
+        try:
+            return can.Bus(**kwargs)
+        except (OSError, can.CanError, ValueError, ImportError) as exc:
+            hint = (
+                " (does this kernel have SocketCAN, and is the interface up: 'ip link set "
+                f"{p.channel} up type can bitrate 1000000'?)"
+                if p.interface == "socketcan"
+                else ""
+            )
+            raise DriverError(
+                f"can-servo: cannot open python-can interface {p.interface!r} channel "
+                f"{p.channel!r}: {exc}{hint}"
+            ) from exc
 
     def _boot(self) -> None:
         p, node = self.p, self.node
@@ -462,11 +485,8 @@ class CanServoDriver(Driver):
         p = self.p
         if p.simulated_drive is not None:
             return  # the simulated drive lived in the process that died
-        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
-        if p.bitrate is not None:
-            kwargs["bitrate"] = p.bitrate
         nid = p.node_id
-        with can.Bus(**kwargs) as bus:
+        with self._open_bus() as bus:
             for index, value in ((0x6071, 0), (0x6040, CW_QUICK_STOP)):
                 req = struct.pack("<BHBH2x", 0x2B, index, 0, value & 0xFFFF)
                 bus.send(can.Message(arbitration_id=0x600 + nid, data=req, is_extended_id=False))

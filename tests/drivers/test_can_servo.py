@@ -320,3 +320,14 @@ def test_a_drive_that_reboots_is_a_fault(drv: CanServoDriver) -> None:
     exc = read_until_fault(drv)
     assert "NMT state" in str(exc) or "no TPDO" in str(exc) or "left OPERATION" in str(exc)
     assert stopped(sim)
+
+
+def test_missing_eds_and_unknown_interface_are_clear_errors(tmp_path: Path) -> None:
+    d = CanServoDriver(params("x", simulated_drive=None, eds=str(tmp_path / "drive.eds")), Mono())
+    with pytest.raises(DriverError, match="cannot load the drive's EDS"):
+        d.configure()
+    d.close()
+    d2 = CanServoDriver(params("x", simulated_drive=None, interface="nosuchbus"), Mono())
+    with pytest.raises(DriverError, match="cannot open python-can interface 'nosuchbus'"):
+        d2.configure()
+    d2.close()
