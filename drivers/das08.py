@@ -80,6 +80,15 @@ class DAS08CardParams(DriverParams):
         return self
 
 
+def check_conversion_fits(p: DAS08CardParams, emu: EmulatorParams | None) -> None:
+    """The emulated conversion must end before the driver gives up on it."""
+    if emu is not None and p.read_current and emu.adc_conversion_us >= p.eoc_timeout_us:
+        raise ValueError(
+            f"emulator.adc_conversion_us {emu.adc_conversion_us:g} must be below the "
+            f"driver's eoc_timeout_us {p.eoc_timeout_us:g} (else every read is a stuck ADC)"
+        )
+
+
 def dac_bytes(code: int, justification: str) -> tuple[int, int]:
     """(low, high) register bytes for a 12-bit code."""
     if justification == "right":
@@ -203,6 +212,7 @@ class DAS08Params(DAS08CardParams):
     def _emu(self) -> DAS08Params:
         if self.emulator is not None and self.portio.backend != "emulated":
             raise ValueError("emulator: only with portio.backend: emulated")
+        check_conversion_fits(self, self.emulator)
         return self
 
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from drivers.base import DriverError, DriverParams, Reading
-from drivers.das08 import DAS08Card, DAS08CardParams, emulate_das08
+from drivers.das08 import DAS08Card, DAS08CardParams, check_conversion_fits, emulate_das08
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import AxisSource, make_source
 from drivers.pc7166 import PC7166Card, PC7166CardParams
@@ -44,6 +44,7 @@ class ECP220ISAParams(DriverParams):
     def _check(self) -> ECP220ISAParams:
         if self.emulator is not None and self.portio.backend != "emulated":
             raise ValueError("emulator: only with portio.backend: emulated")
+        check_conversion_fits(self.daq, self.emulator)
         if self.encoder.motor_channel is None:
             raise ValueError("encoder.motor_channel: the ECP 220 has a motor encoder; set 0..3")
         e0, e1 = self.encoder.base, self.encoder.base + self.encoder.span - 1

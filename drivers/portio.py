@@ -413,7 +413,7 @@ class PortIOParams(DriverParams):
     )
     dev_port_path: str = Field("/dev/port", min_length=1, description="for backend dev_port")
     check_ioports: bool = Field(True, description="refuse ranges /proc/ioports gives a driver")
-    io_cycle_ns: int = Field(1000, ge=0, le=100_000, description="emulated: ns per access")
+    io_cycle_ns: int = Field(1000, ge=1, le=100_000, description="emulated: ns per access")
 
 
 def open_portio(params: PortIOParams, clock: TimeSource | None = None) -> PortIO:

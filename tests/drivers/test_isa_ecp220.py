@@ -124,3 +124,10 @@ def test_emulated_config_runs_against_the_ecp220_plant(vclock):
     drv.write_effort(0.0)
     assert r.load_counts > 10
     drv.close()
+
+
+def test_emulated_conversion_longer_than_the_eoc_bound_is_refused():
+    with pytest.raises(ValueError, match="adc_conversion_us 200 must be below"):
+        ECP220ISAParams.model_validate(
+            {"portio": {"backend": "emulated"}, "emulator": {"adc_conversion_us": 200}}
+        )
