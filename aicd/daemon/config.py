@@ -72,6 +72,9 @@ class DaemonConfig(BaseModel):
     heartbeat_interval_ms: float = Field(
         20.0, gt=0, le=10_000, description="supervisor heartbeat to the engine"
     )
+    avoid_engine_cpu: bool = Field(
+        True, description="keep the supervisor off the CPU the engine is pinned to"
+    )
     heartbeat_priority: int = Field(
         10, ge=0, le=99, description="SCHED_FIFO priority of the heartbeat thread; 0 = none"
     )

@@ -181,6 +181,7 @@ class Supervisor:
         self._hb_last_value: int | None = None
         self._hb_last_change_s = time.monotonic()
         self.beat: Heartbeat | None = None
+        self.affinity: list[int] | None = None
         self._eng_cache: tuple[float, dict[str, Any]] | None = None
         self._last_beat_check_s = 0.0
         self._last_status_text = ""
@@ -298,6 +299,7 @@ class Supervisor:
             self._set_status("starting engine")
             self.link = self.link_factory(self.loaded)
             await asyncio.to_thread(self.link.start, self.dcfg.engine_start_timeout_s)
+            self.affinity = self._avoid_engine_cpu()
             self.beat = Heartbeat(
                 self.link,
                 self.dcfg.heartbeat_interval_ms / 1000,
@@ -375,6 +377,24 @@ class Supervisor:
         self._unlock_state_dir()
         self.notifier.close()
         log.info("exit", code=self.exit_code)
+
+    def _avoid_engine_cpu(self) -> list[int] | None:
+        """Move this process (and what it forks later) off the engine's CPU, so socket
+        clients and JSON work never run where the 10 kHz loop runs. None = unchanged."""
+        cpu = self.loaded.config.engine.realtime.cpu
+        if not self.dcfg.avoid_engine_cpu or cpu is None:
+            return None
+        try:
+            mine = os.sched_getaffinity(0)
+            rest = mine - {cpu}
+            if not rest or rest == mine:
+                return None
+            os.sched_setaffinity(0, rest)
+        except OSError as exc:
+            log.warning("cannot move off the engine's CPU", cpu=cpu, error=str(exc))
+            return None
+        log.info("supervisor kept off the engine's CPU", engine_cpu=cpu, cpus=sorted(rest))
+        return sorted(rest)
 
     def _lock_state_dir(self) -> None:
         d = Path(self.dcfg.state_dir)
@@ -705,6 +725,7 @@ class Supervisor:
             },
             "config": {"source": self.loaded.source, "reload": self.reload_info},
             "heartbeat": None if self.beat is None else self.beat.status(),
+            "cpus": self.affinity,
             "pump_errors": self.pump_errors,
         }
 

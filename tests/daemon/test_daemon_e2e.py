@@ -270,3 +270,50 @@ def _alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
     except OSError:
         return False
+
+
+def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> None:
+    from aicd.engine import kernels as K
+    from aicd.engine.channels import SharedChannels, sizes_from_config
+
+    loaded = load_config(daemon.config)
+    engine_pid = int(daemon.status()["engine"]["engine_pid"])
+    sc = SharedChannels.attach(_shm_of(engine_pid), sizes_from_config(loaded.config.engine))
+    ch = sc.channels
+    assert ch is not None and daemon.proc is not None
+    try:
+        c = AicdClient(daemon.socket, timeout_s=300)
+        c.send("run", {"references": [-40000, 40000], "tolerance": 0})
+        deadline = time.monotonic() + 60
+        while ch.sf[K.F_OUT_W] == 0.0:
+            assert time.monotonic() < deadline, "no pulse seen"
+        daemon.proc.send_signal(signal.SIGTERM)
+        assert daemon.proc.wait(30) == 0
+        c.close()
+        assert ch.sf[K.F_OUT_W] == 0.0
+    finally:
+        sc.close()
+    assert not _alive(engine_pid)
+    assert not Path(daemon.socket).exists()
+    doc = json.loads((daemon.state_dir / "map.json").read_text())
+    assert doc["saves"] >= 1 and doc["saved_at"]
+    assert MapStore(daemon.state_dir, belongs_to(loaded)).load().status == "loaded"
+
+
+def test_e2e_kill_9_of_the_engine(daemon: Daemon) -> None:
+    daemon.start()
+    engine_pid = int(daemon.status()["engine"]["engine_pid"])
+    assert daemon.proc is not None
+    os.kill(engine_pid, signal.SIGKILL)
+    # the supervisor notices the engine's counter stopped and exits 1 (systemd restarts
+    # the unit and ExecStopPost runs safe-stop); the map on disk stays valid
+    assert daemon.proc.wait(30) == 1
+    log = daemon.log.read_text()
+    assert "engine heartbeat stopped" in log
+    loaded = load_config(daemon.config)
+    assert MapStore(daemon.state_dir, belongs_to(loaded)).load().status == "loaded"
+    r = subprocess.run(
+        [*AICD, "safe-stop", "--config", str(daemon.config)], capture_output=True, text=True,
+        timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
