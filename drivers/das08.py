@@ -11,8 +11,10 @@ clamped at ``amp_clamp_v`` = 10 V; effort +1 is +clamp at the motor)::
     code  = clamp(round(zero_code + v_dac / 5 V * 2048), 0, 4095)   (offset binary, +-5 V)
     right-justified (default, current comedi):  low = code & 0xFF, high = code >> 8
     left-justified (1998 das08jr driver):       low = (code & 0xF) << 4, high = code >> 4
-    write low then high (individual update: the output changes on the high byte); in
-    ``dac_update: simultaneous`` read port 3 afterwards to update.
+    write low then high (individual update: the output changes on the high byte), then read
+    port 3 (simultaneous update), as comedi does: the output -- and the zero of safe_stop --
+    updates whichever way the UNCONFIRMED update jumper is set (``dac_update`` tells the
+    emulator and ``probe`` which one it is).
     ``safe_stop`` writes ``zero_code`` (2048 = 0 V mid-scale; comedi uses 2047, -2.4 mV).
 
 Current sense (ADC channel ``adc_channel``, through ``current_sense_ohms`` = 0.245 ohm)::
@@ -134,8 +136,7 @@ class DAS08Card:
         low, high = dac_bytes(code, self.p.dac_justification)
         self.io.outb(self._dac_lo, low)
         self.io.outb(self._dac_lo + 1, high)
-        if self.p.dac_update == "simultaneous":
-            self.io.inb(self.b + 3)
+        self.io.inb(self.b + 3)  # loads the DACs in simultaneous mode; harmless otherwise
         self.dac_code = code
 
     def write_effort(self, effort: float) -> None:

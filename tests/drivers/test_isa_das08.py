@@ -176,3 +176,19 @@ def test_standalone_safe_stop_reports_missing_dev_port(tmp_path):
     d = DAS08Driver({"portio": {"backend": "dev_port", "dev_port_path": str(tmp_path / "x")}}, None)
     d.safe_stop()
     assert "does not exist" in (d.last_error or "")
+
+
+def test_output_updates_whichever_way_the_update_jumper_is_set(vclock):
+    p = DAS08Params.model_validate({"portio": {"backend": "emulated"}})  # says individual
+    io = EmulatedPortIO(vclock)
+    jumpered = p.model_copy(update={"dac_update": "simultaneous"})  # the card is not
+    emulate_das08(io, jumpered, CurrentSource(0), EmulatorParams(dac_power_on_code=0))
+    drv = DAS08Driver(p, vclock, portio=io)
+    drv.configure()
+    board = io.devices()["das08"]
+    assert board.dac_codes[0] == 2048  # the zero reached the output anyway
+    drv.activate()
+    drv.write_effort(0.5)
+    assert board.dac_codes[0] == drv.card.code_for(0.5)
+    drv.safe_stop()
+    assert board.dac_codes[0] == 2048
