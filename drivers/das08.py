@@ -27,7 +27,10 @@ Current sense (ADC channel ``adc_channel``, through ``current_sense_ohms`` = 0.2
 UNCONFIRMED and therefore options, with the likeliest default: ``dac_justification``
 (right), ``dac_update`` (individual; a jumper), ``adc_range_v`` (5.0 = +-5 V; comedi says
 "unknown" for the JR-AO), ``current_sign`` (+1), the base address (0x310, set it to the
-jumpers). The emulator follows the same settings.
+jumpers). The emulator follows the same settings. A wrong ``dac_justification`` turns the
+zero code into nearly full output (2048 read left-justified is 128: -4.84 V at the DAC, the
++10 V clamp at the motor): check it with the motor disconnected before the first run
+(docs/hardware.md, bring-up).
 """
 
 from __future__ import annotations
