@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import os
 import signal
 import time
 from collections import deque
@@ -206,6 +207,8 @@ class Engine:
             self._vrun = K.make_virtual_runner(adv, rd, self._amps)
             self.fast = True
         self.started = False
+        #: the supervisor's pid: the real-time loop ends (output zero) when it changes
+        self.parent_pid = 0
 
     # ---- life cycle ------------------------------------------------------------------
     def start(self) -> None:
@@ -407,9 +410,17 @@ class Engine:
             K.schedule_next,
         )
         cmds = self._cmds
+        parent = self.parent_pid
+        getppid = os.getppid
+        n = 0
         while True:
             if cmds.pending():
                 self._poll_commands()
+            n += 1
+            if parent and n & 1023 == 0 and getppid() != parent:
+                # the supervisor died (we were re-parented): zero and end
+                self.exit_reason = "supervisor died"
+                break
             if self._stop_loop:
                 break
             t_s = int(si[K.I_T_NEXT])

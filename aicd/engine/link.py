@@ -104,6 +104,7 @@ class LocalEngineLink(_SharedState):
             rt_report={"sched": "virtual", "degraded": False, "virtual": True},
         )
         self._stopped = False
+        self._moves = 0
 
     @property
     def channels(self) -> Channels:
@@ -148,7 +149,8 @@ class LocalEngineLink(_SharedState):
         self, reference: int, tolerance: float = 0, method: str | None = None
     ) -> dict[str, Any]:
         """Post a move, run until idle, return its ``done`` event (other events stay queued)."""
-        cid = f"m{id(self)}-{self.engine.si[K.I_PULSES]}-{reference}"
+        self._moves += 1
+        cid = f"move-{self._moves}"
         self.post(
             {
                 "cmd": "move",
@@ -210,6 +212,8 @@ def engine_main(argv: list[str] | None = None) -> int:
             events=events,
             rt_report=report,
         )
+        if len(args) > 3:
+            engine.parent_pid = int(args[3])
     except BaseException as exc:
         events.push({"ev": "fault", "reason": "start", "detail": f"{type(exc).__name__}: {exc}"})
         ch.si[K.I_MODE] = K.M_FAULT

@@ -6,7 +6,10 @@ Steps (each reported in the returned dict; a refused step is a warning, never fa
 2. ``mlockall(MCL_CURRENT | MCL_FUTURE)`` (no page faults in the loop).
 3. ``sched_setscheduler(SCHED_FIFO, priority)``.
 4. hold ``/dev/cpu_dma_latency`` open with 0 written (no deep C-states while open).
-5. ``prctl(PR_SET_PDEATHSIG, SIGTERM)``: the engine gets SIGTERM when the supervisor dies.
+5. (no ``PR_SET_PDEATHSIG``: it fires when the *thread* that started the engine ends,
+   and a supervisor may start it from a worker thread. Instead the loop polls
+   ``getppid()`` every 1024 samples and ends, output zero, when the supervisor is gone;
+   the heartbeat watchdog zeroes sooner.)
 6. ``prctl(PR_SET_TIMERSLACK, 1 ns)``: without it a SCHED_OTHER sleep may overshoot by
    the default 50 µs slack (SCHED_FIFO tasks have none); matters when degraded.
 
@@ -21,7 +24,6 @@ import ctypes
 import ctypes.util
 import gc
 import os
-import signal
 import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -31,7 +33,6 @@ from aicd.engine.config import RealtimeConfig
 
 MCL_CURRENT = 1
 MCL_FUTURE = 2
-PR_SET_PDEATHSIG = 1
 PR_SET_TIMERSLACK = 29
 
 _dma_fd: int | None = None
@@ -50,7 +51,6 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
         "sched": "SCHED_OTHER",
         "priority": 0,
         "dma_latency_zero": False,
-        "pdeathsig": False,
         "degraded": False,
         "warnings": [],
     }
@@ -58,9 +58,6 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
     libc = _libc()
     with contextlib.suppress(AttributeError, OSError):
         libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)  # needs no privilege
-    with contextlib.suppress(AttributeError, OSError):
-        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0:
-            report["pdeathsig"] = True
     if not realtime:
         report["degraded"] = True
         warnings.append("real-time set-up not requested (virtual time or --no-realtime)")

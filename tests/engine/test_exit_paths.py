@@ -239,7 +239,7 @@ def _gone(pid: int) -> bool:
 
 @pytest.mark.slow
 def test_supervisor_death_zeroes_the_engine() -> None:
-    """kill -9 of the supervisor: the engine gets SIGTERM (parent-death signal), zeroes."""
+    """kill -9 of the supervisor: the engine notices it was re-parented, zeroes, ends."""
     from aicd.engine.channels import SharedChannels, sizes_from_config
 
     sup = textwrap.dedent(
