@@ -323,6 +323,9 @@ class Supervisor:
         except (OSError, RuntimeError, MapFileError) as exc:
             log.error("start-up failed", error=str(exc))
             self.exit_code = 1
+        except Exception as exc:  # a bug or an unexpected driver error: still shut down
+            log.exception("start-up failed", error=f"{type(exc).__name__}: {exc}")
+            self.exit_code = 1
         finally:
             await self._shutdown_sequence(pump)
         return self.exit_code
@@ -348,6 +351,15 @@ class Supervisor:
         await self.server.close()
         final_map: dict[str, Any] | None = None
         if self.link is not None:
+            motion = self.motion
+            if motion is not None and pump is not None and not pump.done():
+                # zero now and let the engine finish the job (it flushes the map); the
+                # pump is still running and collects the events
+                with contextlib.suppress(Exception):
+                    self.link.post({"cmd": "stop", "id": self._new_id()})
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(asyncio.shield(motion.future), _STOP_GRACE_S)
+                await asyncio.sleep(2 * self.dcfg.poll_interval_ms / 1000)
             with contextlib.suppress(Exception):
                 final_map = self.link.current_map()
         if pump is not None:
