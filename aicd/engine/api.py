@@ -18,7 +18,7 @@ pulses         id, pulses_us (list of signed µs)  -- open loop, one settle each
 stop           id                      -- zero output now, abort the queue
 method.set     id, method              -- refused while a move runs
 map.set        id, map (AICMap dict | None)   -- import / reset (None = cold start)
-map.train      id, method (str|None)   -- run the open-loop training pulses
+map.train      id, method (default aic)  -- run the open-loop training pulses
 reset          id                      -- leave FAULT: re-activate the driver, idle
 shutdown       id                      -- zero output, deactivate, exit
 =============  ================================================================

@@ -809,7 +809,7 @@ class Engine:
                 self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
                 return
             if name == "map.train":
-                self._queue.append(_Job("train", cmd.get("id"), [], method=method))
+                self._queue.append(_Job("train", cmd.get("id"), [], method=method or "aic"))
             else:
                 tol = cmd.get("tolerance", 0)
                 if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:

@@ -48,3 +48,18 @@ def test_python_and_compiled_paths_agree() -> None:
     assert s_py.shape == s_c.shape
     assert np.array_equal(s_py, s_c, equal_nan=True)
     assert np.array_equal(st_py, st_c)
+
+
+def test_map_train_trains_aic_whatever_the_current_method() -> None:
+    link = LocalEngineLink(_sim_config(), samples=False)
+    link.start()
+    link.post({"cmd": "method.set", "id": 1, "method": "pid"})
+    link.post({"cmd": "map.train", "id": 2})
+    link.run()
+    evs = link.poll_events(10_000)
+    done = next(e for e in evs if e["ev"] == "done")
+    assert done["reason"] == "trained" and done["met"] is True
+    assert len(done["training"]["pulses_us"]) == 10
+    m = link.current_map()
+    assert m is not None and len(m["d_counts"]) == len(m["p_us"]) == 13
+    assert link.engine.method == "pid"
