@@ -487,11 +487,13 @@ class Supervisor:
         return json.dumps(rpc.to_jsonable(m))
 
     def _save_map_now(self) -> None:
-        if self.engine_map is None:
+        m = self.engine_map
+        if m is None:
             return
         try:
-            self.store.save(self.engine_map)
-            self.map_dirty = False
+            self.store.save(m)
+            if self.engine_map is m:  # a newer map that came during the write stays dirty
+                self.map_dirty = False
             log.info("map saved", path=str(self.store.path), saves=self.store.saves)
         except (OSError, MapFileError) as exc:
             self.store.last_error = str(exc)
@@ -564,7 +566,7 @@ class Supervisor:
                 return f"running trajectory #{m.cmd_id}: {len(m.results)}/{m.expected}"
             if m.kind == "move":
                 return f"moving to {m.references[0] if m.references else '?'}"
-            return m.kind
+            return "training the map"
         return f"{self.state}, method {self._method()}, map {self.map_info.get('source')}"
 
     def _status_notifications(self, now: float) -> None:
@@ -623,6 +625,9 @@ class Supervisor:
                 self.engine_map = m
                 if self.map_refused is None:
                     self.map_dirty = True
+            elif m is None:  # the engine's map was cleared (map.reset): nothing to save
+                self.engine_map = None
+                self.map_dirty = False
         elif kind == "state":
             self.engine_state = str(ev.get("state"))
         self.server.broadcast(kind if kind in EVENT_KINDS else "other", dict(ev))
@@ -880,12 +885,13 @@ class Supervisor:
         self._check_can_command()
         self._check_idle()
         op = self._post({"cmd": "map.set", "map": m}, "map.set")
-        confirmed = await self._acked(op)
+        if not await self._acked(op):
+            return {"cmd_id": op.cmd_id, "confirmed": False, "saved": None}
         self.engine_map = self._link().current_map() or m
         self.map_refused = None
         self.map_info["source"] = "imported"
         await asyncio.to_thread(self._save_map_now)
-        return {"cmd_id": op.cmd_id, "confirmed": confirmed, "saved": str(self.store.path)}
+        return {"cmd_id": op.cmd_id, "confirmed": True, "saved": str(self.store.path)}
 
     async def _m_map_train(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         wait = p.get_bool("wait", True)
