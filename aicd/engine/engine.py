@@ -1005,4 +1005,14 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
         "rt_degraded": bool(rt.get("degraded", True)),
         "rt": rt,
         "exit_reason": info.get("exit_reason", ""),
+        # every kernel cell, for debugging (times in engine ns, positions in counts)
+        "kernel": {name.lower(): int(si[i]) for i, name in enumerate(K.SI_NAMES)},
+        "kernel_f": {
+            "out": float(sf[K.F_OUT]),
+            "out_written": float(sf[K.F_OUT_W]),
+            "current_a": float(sf[K.F_CUR]),
+            "tolerance": float(sf[K.F_TOL]),
+            "error": float(sf[K.F_ERR]),
+            "pid_effort": float(sf[K.F_PID_EFFORT]),
+        },
     }

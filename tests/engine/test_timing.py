@@ -92,3 +92,10 @@ def test_lateness_statistics() -> None:
     assert si[K.I_LATE_SAMPLES] == 1  # only the one more than a period late
     assert si[K.I_MAX_LATE] == 250_000
     assert K.percentile_from_hist(K.lateness_hist(si), 0.5) == pytest.approx(1.1)
+
+
+def test_state_layout_is_consistent() -> None:
+    assert len(K.SI_NAMES) == K.SI_SCALARS <= K.I_LAT_HIST
+    for i, name in enumerate(K.SI_NAMES):
+        assert getattr(K, "I_" + name) == i
+    assert K.I_EDGE_HIST + K.EDGE_BINS == K.SI_SIZE
