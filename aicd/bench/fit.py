@@ -18,14 +18,20 @@ Knobs (each a physical parameter; ``exp`` = log-scaled, ``sig`` = logistic in a 
 
 ecp220 (chapter-5 brake)
     stage ``breakaway``: load ts_nm (exp), position factor a1, phi1_rad, a2
-    stage ``dynamics``: total motor-referred inertia (exp; split 45 % motor, 55 % load
-    as J_w / n^2), load tc/ts (sig 0.3..1), load ws (exp), load sigma2 (exp), load
-    negative_scale (exp), motor ts (exp), motor tc/ts (sig 0.3..1), belt kb (exp);
-    the load ts is rescaled so that the mean break-away stays what stage 1 fitted.
+    stage ``open`` (open-loop fingerprints only): total motor-referred inertia (exp;
+    split 45 % motor, 55 % load as J_w / n^2), load tc/ts (sig 0.3..1), load sigma2
+    (exp), load negative_scale (exp), motor ts (exp, tc/ts kept), belt kb (exp);
+    stage ``closed`` (all fingerprints): load ws (exp), load tc/ts, motor tc/ts (sig
+    0.3..1), load sigma1 (exp), total inertia: the knobs that set the Stribeck drop
+    and the damping that decide whether and how far ZN PID hunts.
+    In both, the load ts is rescaled so that the mean break-away stays where stage
+    ``breakaway`` put it.
 ecp220-light (chapter-4 brake): the same rig with a lighter brake, so the motor, belt,
     inertias and motor friction are copied from the fitted ``ecp220`` preset (``--shared``)
-    and only the brake is fitted: load ts (exp), tc/ts (sig 0.3..1), ws, sigma2,
-    negative_scale (exp).
+    and the brake is fitted: load ts (exp), tc/ts (sig 0.3..1), ws, sigma2,
+    negative_scale (exp); plus the motor's (brush) friction level ts (exp, tc/ts kept),
+    which the chapter-5 data cannot separate from the brake and which a different day
+    of experiments may change.
 
 Run long fits with ``nice`` (2 shared cores): ``nice -n 10 aicbench fit --preset ecp220``.
 """
@@ -124,15 +130,20 @@ STAGES: dict[str, list[Knob]] = {
         _lin_knob("load_friction", "phi1_rad"),
         _lin_knob("load_friction", "a2"),
     ],
-    "dynamics": [
+    "open": [
         J_KNOB,
         _ratio_knob("load_friction", 0.3, 1.0),
-        _exp_knob("load_friction", "ws_rad_per_s"),
         _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
         _exp_knob("load_friction", "negative_scale"),
         _exp_knob("motor_friction", "ts_nm", keep_ratio=True),
-        _ratio_knob("motor_friction", 0.3, 1.0),
         _exp_knob("belt", "kb_n_per_m"),
+    ],
+    "closed": [
+        _exp_knob("load_friction", "ws_rad_per_s"),
+        _ratio_knob("load_friction", 0.3, 1.0),
+        _ratio_knob("motor_friction", 0.3, 1.0),
+        _exp_knob("load_friction", "sigma1_nm_s_per_rad"),
+        J_KNOB,
     ],
     "light": [
         _exp_knob("load_friction", "ts_nm", keep_ratio=True),
@@ -140,6 +151,7 @@ STAGES: dict[str, list[Knob]] = {
         _exp_knob("load_friction", "ws_rad_per_s"),
         _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
         _exp_knob("load_friction", "negative_scale"),
+        _exp_knob("motor_friction", "ts_nm", keep_ratio=True),
     ],
 }
 #: what the two brake settings share (the same rig, motor, belt and wheel)
@@ -155,7 +167,8 @@ SHARED_KEYS = (
 )
 STAGE_PARTS = {
     "breakaway": ("breakaway",),
-    "dynamics": ("breakaway", "pulses", "closed", "belt"),
+    "open": ("breakaway", "pulses", "belt"),
+    "closed": ("breakaway", "pulses", "closed", "belt"),
 }
 
 
@@ -212,7 +225,7 @@ def fit_stage(
     parts = STAGE_PARTS.get(stage, ())
     x0 = np.array([get(base) for _n, _s, get in knobs])
     mean_break = None
-    if stage == "dynamics":
+    if stage in ("open", "closed"):
         m0 = cal.measure_ecp220(Preset.model_validate(base), seed, res, parts=("breakaway",))
         mean_break = 0.5 * (m0["breakaway_at_10"] + m0["breakaway_at_2000"])
     best: dict[str, Any] = {"loss": math.inf, "d": base, "terms": {}}
@@ -315,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
     d = yaml.safe_load(path.read_text())
     load_preset(path)  # validate the start
     name = str(d["name"])
-    default = ["light"] if name == "ecp220-light" else ["breakaway", "dynamics"]
+    default = ["light"] if name == "ecp220-light" else ["breakaway", "open", "closed"]
     if name == "ecp220-light" and args.shared:
         shared = yaml.safe_load(preset_path(args.shared).read_text())
         for key in SHARED_KEYS:

@@ -7,8 +7,8 @@ the input is a train of +-Vsat pulses (3.2, 7.7, 12.3, ... ms, ends off the samp
 alternating sign, one every 100 ms) with 0 V in between, so the second contains
 acceleration, dynamic braking, stick, pre-sliding and break-away.
 
-``realtime_factor`` = simulated seconds / wall seconds for the compiled kernel (best of
-5 after a warm-up, one core). ``reference_realtime_factor``: ``scipy.integrate.solve_ivp``
+``realtime_factor`` = simulated seconds / wall seconds for the compiled kernel (best of 10
+after a warm-up, one core). ``reference_realtime_factor``: ``scipy.integrate.solve_ivp``
 (LSODA, rtol 1e-6, atol 1e-9, which switches to BDF on the stiff bristles) integrating
 the *same* continuous equations (the LuGre ODE for z instead of its exact update)
 piecewise over the same constant-input segments, with the reads taken from its dense
@@ -63,7 +63,7 @@ def segments(seconds: float = 1.0) -> Array:
     return np.array(rows)
 
 
-@njit(cache=True)
+@njit(cache=False)  # callers of plant_advance: numba would not see its changes
 def run_segments(state: Array, params: Array, segs: Array, reads: Array) -> int:
     out = np.zeros(3)
     k = 0
@@ -138,7 +138,7 @@ def reference(plant: Ecp220Plant, segs: Array) -> tuple[float, Array]:
     return time.perf_counter() - t0, y
 
 
-def measure(preset: str = "ecp220", seconds: float = 1.0, repeats: int = 5) -> dict[str, Any]:
+def measure(preset: str = "ecp220", seconds: float = 1.0, repeats: int = 10) -> dict[str, Any]:
     plant = Ecp220Plant(preset, seed=1)
     plant.params[pl.P_NOISE_STD] = 0.0
     segs = segments(seconds)

@@ -1,12 +1,17 @@
-# ECP Model 220, chapter-5 brake setting. SI units; load-side values in the load frame.
+# ECP Model 220, chapter-4 (lighter) brake setting. SI units; load-side values in the load
+# frame, motor-side values in the motor frame (pulleys rm, rw: n = rw/rm = 4).
+# Fitted by `aicbench fit --preset ecp220-light --shared ecp220` (stage light, maxfev 200,
+# seed 1; no hand-edited values): motor, amplifier, converters, encoders, belt, jw and
+# integrator copied from ecp220; brake and motor brush-friction level fitted. See
+# docs/plant.md.
 name: ecp220-light
-description: ECP 220 with the chapter-4 (lighter) brake (initial guess; written by aicbench fit)
+description: ECP 220 with the chapter-4 (lighter) brake, fitted to the training table
 motor:
   kt_nm_per_a: 0.061
   ke_v_s_per_rad: 0.061
   r_ohm: 1.896
   l_h: 0.00266
-  jm_kgm2: 4.0e-5
+  jm_kgm2: 5.762e-05
 amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
@@ -23,27 +28,27 @@ encoders:
 belt:
   rm_m: 0.01
   rw_m: 0.04
-  kb_n_per_m: 40000.0
+  kb_n_per_m: 31734.3
   cb_n_s_per_m: 6.0
   pretension_std: 0.05
   pretension_friction_gain: 0.5
-jw_kgm2: 8.0e-4
+jw_kgm2: 0.00112679
 motor_friction:
-  tc_nm: 0.010
-  ts_nm: 0.015
+  tc_nm: 0.00313709
+  ts_nm: 0.00480608
   ws_rad_per_s: 0.5
   sigma0_nm_per_rad: 100.0
   sigma1_nm_s_per_rad: 0.06
-  sigma2_nm_s_per_rad: 2.0e-5
+  sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.06
-  ts_nm: 0.10
-  ws_rad_per_s: 0.05
+  tc_nm: 0.000188189
+  ts_nm: 0.000196359
+  ws_rad_per_s: 0.698062
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.5
-  sigma2_nm_s_per_rad: 0.002
-  negative_scale: 0.85
+  sigma2_nm_s_per_rad: 0.00286824
+  negative_scale: 0.462552
   a1: 0.31
   phi1_rad: 1.59
   a2: -0.17
@@ -53,4 +58,4 @@ load_friction:
   noise_std: 0.02
   noise_tau_s: 0.005
 integrator:
-  max_step_s: 1.0e-5
+  max_step_s: 1.0e-05

@@ -1,14 +1,16 @@
-# ECP Model 220 preset 'ecp220'. SI units; load-side values in the load frame.
-# Written by `aicbench fit --preset ecp220` (stages breakaway, seed 1); do not hand-edit the fitted values.
+# ECP Model 220, chapter-5 brake setting. SI units; load-side values in the load frame,
+# motor-side values in the motor frame (pulleys rm, rw: n = rw/rm = 4).
+# Fitted by `aicbench fit` (no hand-edited values), stages in order, seed 1:
+#   breakaway (maxfev 80) -> open (best checkpoint after 123 evaluations) -> closed (150),
+# starting from the first guess of commit 233e894. See docs/plant.md.
 name: ecp220
-description: ECP 220 with the chapter-5 brake (initial guess; written by aicbench
-  fit)
+description: ECP 220 with the chapter-5 brake, fitted to the source's fingerprints
 motor:
   kt_nm_per_a: 0.061
   ke_v_s_per_rad: 0.061
   r_ohm: 1.896
   l_h: 0.00266
-  jm_kgm2: 4.0e-05
+  jm_kgm2: 5.762e-05
 amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
@@ -25,27 +27,27 @@ encoders:
 belt:
   rm_m: 0.01
   rw_m: 0.04
-  kb_n_per_m: 40000.0
+  kb_n_per_m: 31734.3
   cb_n_s_per_m: 6.0
   pretension_std: 0.05
   pretension_friction_gain: 0.5
-jw_kgm2: 0.0008
+jw_kgm2: 0.00112679
 motor_friction:
-  tc_nm: 0.01
-  ts_nm: 0.015
+  tc_nm: 0.00525303
+  ts_nm: 0.00804774
   ws_rad_per_s: 0.5
   sigma0_nm_per_rad: 100.0
   sigma1_nm_s_per_rad: 0.06
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.305967
-  ts_nm: 0.509945
-  ws_rad_per_s: 0.05
+  tc_nm: 0.401083
+  ts_nm: 0.538311
+  ws_rad_per_s: 0.0631134
   sigma0_nm_per_rad: 3000.0
-  sigma1_nm_s_per_rad: 1.5
-  sigma2_nm_s_per_rad: 0.002
-  negative_scale: 0.85
+  sigma1_nm_s_per_rad: 1.45375
+  sigma2_nm_s_per_rad: 0.0049437
+  negative_scale: 0.794357
   a1: 0.275594
   phi1_rad: 1.77533
   a2: -0.200687

@@ -201,6 +201,7 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
     noise = state[S_NOISE]
     noise_t = state[S_NOISE_T]
 
+    fac = _position_factor(params, thw)
     for _ in range(nsteps):
         if noise_std > 0.0 and t >= noise_t:
             while t >= noise_t:
@@ -219,7 +220,7 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
         if wm < 0.0:
             gm *= m_neg
         zm, fm = lugre_update(zm, wm, h, inv_h, gm, m_s0, m_s1, m_s2)
-        gw = stribeck(ww, w_tc, w_ts, w_ws) * _position_factor(params, thw) * (1.0 + noise)
+        gw = stribeck(ww, w_tc, w_ts, w_ws) * fac * (1.0 + noise)
         if ww < 0.0:
             gw *= w_neg
         zw, fw = lugre_update(zw, ww, h, inv_h, gw, w_s0, w_s1, w_s2)
@@ -227,6 +228,9 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
         wm = wm + h * (tau_a - fm + rm * tension) * inv_jm
         ww = ww + h * (-fw - rw * tension) * inv_jw
         thm = thm + h * wm
+        # the factor for the next substep, from this substep's start position: off the
+        # critical path (it changes by < 1e-3 of a table bin per substep)
+        fac = _position_factor(params, thw)
         thw = thw + h * ww
         t += h
 
