@@ -906,8 +906,6 @@ class Supervisor:
     async def _train(self, client: Client, wait: bool, why: str) -> dict[str, Any]:
         self._check_can_command()
         self._check_idle()
-        if self._method() != "aic":
-            raise rpc.RpcError(rpc.NO_MAP, f"map.{why}: the method is {self._method()}, not aic")
         if why == "reset":
             self._post({"cmd": "map.set", "map": None}, "map.set")
             aside = await asyncio.to_thread(self.store.set_aside, "reset")

@@ -152,3 +152,26 @@ def test_watch_prints_events(daemon: Harness) -> None:
     finally:
         p.terminate()
         p.wait(10)
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_on_a_terminal_only() -> None:
+    from aicd.client.cli import Progress
+
+    tty = _Tty()
+    bar = Progress(4, tty, enabled=True)
+    for i, met in enumerate([True, True, False, True]):
+        bar.update({"kind": "done", "met": met, "y": i})
+        bar.update({"kind": "pulse"})
+    bar.finish()
+    text = tty.getvalue()
+    assert "\r[" + "#" * 30 + "] 4/4 met 3 (y=3)" in text and text.endswith("\n")
+    plain = io.StringIO()
+    bar = Progress(4, plain, enabled=True)
+    bar.update({"kind": "done", "met": True})
+    bar.finish()
+    assert plain.getvalue() == ""  # not a terminal: no bar in logs or pipes
