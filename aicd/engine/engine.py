@@ -428,12 +428,14 @@ class Engine:
                 break
             te = int(si[K.I_EDGE_T])
             if te <= t_s + guard:
-                wait(te - guard)
                 spin(te)
                 tw = now()
                 write(0.0)
                 mark_edge(si, sf, tw)
-            wait(t_s)
+            if te < t_s + period:
+                spin(t_s)  # a pulse ends in this period: no sleep, no wake-up latency
+            else:
+                wait(t_s)
             t_r = now()
             rd = read()
             ev = tick(si, sf, ring, self._pid_s, self._pid_p, t_r, rd[0], rd[1], rd[2])
