@@ -98,6 +98,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-cyclictest", action="store_true", help="skip the reference run")
     parser.add_argument(
+        "--spin-us", type=float, default=None, help="override engine.realtime.spin_us"
+    )
+    parser.add_argument(
         "--watchdog-ms",
         type=float,
         default=1000.0,
@@ -137,6 +140,8 @@ def _load(args: argparse.Namespace) -> Any:
     loaded = load_config_text(text, args.config)
     raw = json.loads(json.dumps(loaded.raw))
     raw.setdefault("engine", {})["watchdog_ms"] = args.watchdog_ms
+    if args.spin_us is not None:
+        raw["engine"].setdefault("realtime", {})["spin_us"] = args.spin_us
     return load_config_text(json.dumps(raw), args.config)
 
 
