@@ -3,8 +3,9 @@
 # python-can's in-process `virtual` bus, the drive running the simulated ECP 220 plant.
 #   aicd check --config config/can-servo-simulated.yaml
 #   aicd probe --config config/can-servo-simulated.yaml
-# Timeouts are more generous than on a real bus: here the drive is Python threads sharing
-# the CPU with everything else.
+# Timeouts are far more generous than on a real bus: here the simulated drive is Python
+# threads inside the engine process, sharing its GIL with the 10 kHz loop (heartbeats and
+# TPDOs can be late by hundreds of ms on a loaded machine). See docs/hardware.md.
 driver:
   name: can-servo
   params:
@@ -15,10 +16,10 @@ driver:
     mode: auto                   # CST (10) if 0x6502 has it, else profile torque (4)
     sync_period_us: 1000
     host_heartbeat_ms: 20
-    drive_consumer_timeout_ms: 200
+    drive_consumer_timeout_ms: 1000
     drive_heartbeat_ms: 20
-    drive_heartbeat_timeout_ms: 500
-    tpdo_timeout_ms: 500
+    drive_heartbeat_timeout_ms: 2000
+    tpdo_timeout_ms: 2000
     abort_connection_option: 3   # 0x6007: quick stop when the host's heartbeat stops
     quick_stop_option: 2
     effort_full_scale_permille: 1000
