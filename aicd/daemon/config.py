@@ -16,7 +16,9 @@ class DaemonConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     # --- socket and access -------------------------------------------------------------
-    socket_path: str = Field("/run/aicd/aicd.sock", min_length=1, max_length=107)
+    socket_path: str = Field(
+        "/run/aicd/aicd.sock", min_length=1, max_length=107, description="the Unix socket"
+    )
     socket_mode: int = Field(0o660, ge=0, le=0o777, description="octal file mode of the socket")
     socket_group: str | None = Field(
         "aicd", description="group owning the socket; null = the daemon's own group"
@@ -32,7 +34,9 @@ class DaemonConfig(BaseModel):
     )
 
     # --- state and map persistence -----------------------------------------------------
-    state_dir: str = Field("/var/lib/aicd", min_length=1)
+    state_dir: str = Field(
+        "/var/lib/aicd", min_length=1, description="map, backups, recordings, lock"
+    )
     map_save_interval_s: float = Field(5.0, gt=0, le=3600, description="throttle of map saves")
     map_backups: int = Field(3, ge=0, le=100, description="rotated backups kept beside the map")
     on_bad_map: Literal["train", "refuse"] = Field(
@@ -54,16 +58,20 @@ class DaemonConfig(BaseModel):
 
     # --- protocol limits ---------------------------------------------------------------
     max_line_bytes: int = Field(1 << 20, ge=1024, le=64 << 20, description="longest request")
-    max_clients: int = Field(64, ge=1, le=4096)
+    max_clients: int = Field(64, ge=1, le=4096, description="connections at once")
     client_queue_max: int = Field(
         1000, ge=10, le=1_000_000, description="messages queued to one client before it is dropped"
     )
-    max_inflight_per_client: int = Field(16, ge=1, le=1024)
+    max_inflight_per_client: int = Field(
+        16, ge=1, le=1024, description="requests one connection may have running"
+    )
     max_references: int = Field(100_000, ge=1, le=10_000_000, description="longest run")
     reference_limit_counts: int = Field(
         8_000_000, ge=1, le=2**31 - 1, description="|reference| above this is refused"
     )
-    max_tolerance_counts: int = Field(100_000, ge=0, le=2**31 - 1)
+    max_tolerance_counts: int = Field(
+        100_000, ge=0, le=2**31 - 1, description="largest tolerance accepted"
+    )
 
     # --- timing ------------------------------------------------------------------------
     poll_interval_ms: float = Field(
@@ -76,16 +84,20 @@ class DaemonConfig(BaseModel):
         True, description="keep the supervisor off the CPU the engine is pinned to"
     )
     heartbeat_priority: int = Field(
-        10, ge=0, le=99, description="SCHED_FIFO priority of the heartbeat thread; 0 = none"
+        10, ge=0, le=99, description="SCHED_FIFO priority of the heartbeat helper; 0 = none"
     )
     loop_stall_s: float = Field(
         2.0, gt=0, le=60, description="event loop silent this long: stop the heartbeat"
     )
-    engine_start_timeout_s: float = Field(15.0, gt=0, le=600)
+    engine_start_timeout_s: float = Field(
+        15.0, gt=0, le=600, description="driver ACTIVE and a first good cycle within this"
+    )
     engine_stall_s: float = Field(
         2.0, gt=0, le=600, description="engine heartbeat not advancing this long = engine dead"
     )
 
     # --- logging -----------------------------------------------------------------------
-    log_format: Literal["auto", "json", "console"] = "auto"
+    log_format: Literal["auto", "json", "console"] = Field(
+        "auto", description="auto: JSON lines unless stdout is a terminal"
+    )
     log_level: Literal["debug", "info", "warning", "error"] = "info"
