@@ -331,3 +331,15 @@ def test_missing_eds_and_unknown_interface_are_clear_errors(tmp_path: Path) -> N
     with pytest.raises(DriverError, match="cannot open python-can interface 'nosuchbus'"):
         d2.configure()
     d2.close()
+
+
+# the receive thread dies with the bus (as python-can's does when an adapter goes away)
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_a_bus_that_refuses_frames_is_a_fault(drv: CanServoDriver) -> None:
+    sim = active(drv)
+    drv.network.bus.shutdown()  # the adapter went away (USB unplugged, bus-off)
+    with pytest.raises(DriverFault, match="bus refused the RPDO"):
+        drv.write_effort(0.2)
+    assert drv.state is DriverState.FAULT
+    assert drv.last_error is not None  # safe_stop could not reach the bus: recorded, no raise
+    assert wait_until(lambda: stopped(sim))  # the drive stops itself (host heartbeat lost)
