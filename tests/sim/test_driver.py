@@ -149,3 +149,23 @@ def test_clock_backwards_faults_and_zeroes() -> None:
         drv.read()
     assert drv.state is DriverState.FAULT
     assert drv.effort == 0.0
+
+
+def test_close_zeroes_and_half_built_safe_stop() -> None:
+    drv, clock = make()
+    drv.configure()
+    drv.activate()
+    drv.write_effort(1.0)
+    clock.t_ns += 2_000_000
+    drv.close()
+    assert drv.effort == 0.0
+    half = SimDriver.__new__(SimDriver)  # __init__ never ran
+    half.safe_stop()  # must not raise
+    assert half.state is DriverState.UNCONFIGURED
+
+
+def test_status_shows_plant_state() -> None:
+    drv, _clock = make()
+    st = drv.status()
+    assert st["preset"] == "ecp220"
+    assert {"current_a", "load_bristle_rad", "motor_volts"} <= set(st["plant"])

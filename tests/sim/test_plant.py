@@ -209,3 +209,8 @@ def test_lugre_stick_slip_canudas() -> None:
     slips = int(np.count_nonzero(~moving[:-1] & moving[1:]))
     assert slips >= 2
     assert np.mean(~moving) > 0.3  # it sticks most of the time
+
+
+def test_lugre_rejects_bad_seconds() -> None:
+    with pytest.raises(ValueError, match="seconds"):
+        stick_slip(0.0)
