@@ -82,7 +82,7 @@ def test_pulse_moves_and_safe_stop_zeroes() -> None:
     with pytest.raises(DriverInactiveError):
         drv.write_effort(0.5)
     drv.close()
-    assert drv.state is DriverState.CLOSED
+    assert drv.status()["state"] == DriverState.CLOSED.value
 
 
 def test_deactivate_zeroes_effort() -> None:
