@@ -53,7 +53,7 @@ class DaemonConfig(BaseModel):
         None, description="where recordings go; null = <state_dir>/recordings"
     )
     record_queue_chunks: int = Field(
-        256, ge=1, le=100_000, description="chunks queued to the writer thread before drops"
+        2048, ge=1, le=100_000, description="sample blocks queued to the writer before drops"
     )
 
     # --- protocol limits ---------------------------------------------------------------

@@ -13,10 +13,13 @@ One recording = two files in the record directory, named after the recording:
 Nothing the caller does can block on the disk: :meth:`Recorder.add_samples` and
 :meth:`Recorder.add_event` only ``put_nowait`` onto a bounded queue drained by one writer
 thread; when the queue is full the data is dropped and counted (reported in ``status``).
+The writer gathers sample blocks and appends them in blocks of ``BLOCK_ROWS`` rows (or
+every ``FLUSH_S``), flushing both files as often.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import queue
 import re
@@ -32,7 +35,10 @@ from aicd.engine.api import SAMPLE_COLUMNS
 
 NAME_PATTERN: Final = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
 _NAME_RE = re.compile(NAME_PATTERN)
-_STOP: Final = object()
+#: samples are appended to the HDF5 file in blocks of at least this many rows ...
+BLOCK_ROWS: Final = 8192
+#: ... or at least this often (s); files are flushed as often
+FLUSH_S: Final = 0.5
 
 
 class RecordError(RuntimeError):
@@ -60,7 +66,7 @@ class _Recording:
                 shape=(0, ncol),
                 maxshape=(None, ncol),
                 dtype="f8",
-                chunks=(4096, ncol),
+                chunks=(BLOCK_ROWS, ncol),
             )
             self.h5.attrs["columns"] = json.dumps(list(SAMPLE_COLUMNS))
             self.h5.attrs["config"] = config_json
@@ -208,27 +214,44 @@ class Recorder:
         return summary
 
     def _writer(self) -> None:
+        """Drain the queue; samples are gathered and appended in blocks of at least
+        ``BLOCK_ROWS`` rows (or every ``FLUSH_S``), so HDF5 sees few large writes."""
         rec = self._rec
         assert rec is not None
+        pending: list[np.ndarray] = []
+        rows = 0
         last_flush = time.monotonic()
         while True:
-            item = self._q.get()
+            try:
+                item = self._q.get(timeout=FLUSH_S)
+            except queue.Empty:
+                item = ("tick",)
             kind = item[0]
             try:
+                if kind == "s":
+                    pending.append(item[1])
+                    rows += item[1].shape[0]
+                elif kind == "e" and self.error is None:
+                    rec.write_event(item[1])
+                due = time.monotonic() - last_flush >= FLUSH_S
+                if pending and (rows >= BLOCK_ROWS or due or kind == "stop"):
+                    block = np.concatenate(pending)
+                    pending, rows = [], 0
+                    if self.error is None:
+                        rec.write_samples(block)
+                if due:
+                    rec.flush()
+                    last_flush = time.monotonic()
                 if kind == "stop":
                     rec.close(item[1], (self.samples_dropped, self.events_dropped))
                     return
-                if kind == "s" and self.error is None:
-                    rec.write_samples(item[1])
-                elif kind == "e" and self.error is None:
-                    rec.write_event(item[1])
-                if time.monotonic() - last_flush > 1.0:
-                    rec.flush()
-                    last_flush = time.monotonic()
             except Exception as exc:  # disk full, ...: keep draining, report, never stall
+                pending, rows = [], 0
                 if self.error is None:
                     self.error = f"{type(exc).__name__}: {exc}"
                 if kind == "stop":
+                    with contextlib.suppress(Exception):
+                        rec.close(item[1], (self.samples_dropped, self.events_dropped))
                     return
 
     def status(self) -> dict[str, Any]:

@@ -13,7 +13,7 @@ import pytest
 from daemon_harness import Harness
 
 from aicd.client import RemoteError
-from aicd.daemon.recorder import Recorder, RecordError, _Recording
+from aicd.daemon.recorder import Recorder, RecordError
 from aicd.engine.api import SAMPLE_COLUMNS
 
 
@@ -41,22 +41,24 @@ def test_recorder_writes_samples_and_events(tmp_path: Path) -> None:
 
 def test_full_queue_drops_and_counts(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     gate = threading.Event()
-    real = _Recording.write_samples
+    real = Recorder._writer
 
-    def stuck(self: _Recording, arr: np.ndarray) -> None:
+    def stuck(self: Recorder) -> None:
         gate.wait(30)  # a disk that does not keep up
-        real(self, arr)
+        real(self)
 
-    monkeypatch.setattr(_Recording, "write_samples", stuck)
+    monkeypatch.setattr(Recorder, "_writer", stuck)
     rec = Recorder(tmp_path, queue_chunks=4)
     rec.start(None, "{}", "null", events=False)
     for _ in range(50):
         rec.add_samples(np.zeros((100, len(SAMPLE_COLUMNS))))  # returns at once
-    assert rec.samples_dropped >= 100 * (50 - 5)
+    assert rec.samples_dropped == 100 * (50 - 4)
     assert rec.status()["samples_dropped"] == rec.samples_dropped
     gate.set()
     summary = rec.stop("null")
-    assert summary["samples_written"] + summary["samples_dropped"] == 5000
+    assert summary["samples_written"] == 400 and summary["samples_dropped"] == 4600
+    with h5py.File(summary["samples_file"]) as f:
+        assert f.attrs["samples_dropped"] == 4600
 
 
 def test_recorder_refusals(tmp_path: Path) -> None:
