@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
@@ -135,6 +136,29 @@ def test_e2e_trajectory_tol_0_all_met(daemon: Daemon) -> None:
     assert res["count"] == 20 and res["met_count"] == 20
     assert [x["reference"] for x in res["results"]] == TRAJECTORY
     assert all(x["y"] == x["reference"] for x in res["results"])
+
+
+def test_e2e_recording_at_10_ks(daemon: Daemon) -> None:
+    import h5py
+
+    r = aicctl(daemon.socket, "--json", "record", "start", "--name", "e2e")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert aicctl(daemon.socket, "move", "1500", "--tol", "1").returncode == 0
+    r = aicctl(daemon.socket, "--json", "record", "stop")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["samples_dropped"] == 0 and summary["events_dropped"] == 0
+    with h5py.File(info["samples_file"]) as f:
+        t = f["samples"][:, 0]
+        assert len(t) == summary["samples_written"] > 1000
+        dt = np.diff(t)
+        assert abs(float(np.median(dt)) - 1e-4) < 1e-6  # the 10 kS/s stream ...
+        assert bool(np.all(dt > 0))  # ... in order, no block written twice
+        assert json.loads(f.attrs["config"])["driver"]["name"] == "sim"
+        assert json.loads(f.attrs["map_end"])["format"] == "aicd.aicmap"
+    kinds = [json.loads(x)["ev"] for x in Path(info["events_file"]).read_text().splitlines()]
+    assert "pulse" in kinds and "done" in kinds
 
 
 def _late(st: dict[str, Any]) -> tuple[int, int]:
