@@ -432,6 +432,8 @@ class Engine:
                 tw = now()
                 write(0.0)
                 mark_edge(si, sf, tw)
+            if now() > t_s:
+                si[K.I_OVERRUN_FLAG] = 1  # our own work ran past this deadline
             if te < t_s + period:
                 spin(t_s)  # a pulse ends in this period: no sleep, no wake-up latency
             else:
@@ -988,6 +990,8 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
         "samples": samples,
         "engine_heartbeat": int(si[K.I_ENGINE_HB]),
         "missed": int(si[K.I_MISSED]),
+        "overruns": int(si[K.I_OVERRUNS]),
+        "overrun_late_samples": int(si[K.I_OVERRUN_LATE_SAMPLES]),
         "late_samples": int(si[K.I_LATE_SAMPLES]),
         "late_fraction": (int(si[K.I_LATE_SAMPLES]) / samples) if samples else 0.0,
         "lateness_us": {

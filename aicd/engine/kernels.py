@@ -27,7 +27,11 @@ One sample, in order (the loop's part, then :func:`tick`)::
 
 tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
 
-* statistics: lateness ``t_r - t_s`` into a 100 ns histogram; late if > T.
+* statistics: wake-up lateness ``t_r - t_s`` into a 100 ns histogram; late if > T.
+  A sample whose deadline had already passed when the loop began to wait for it (the
+  loop sets ``OVERRUN_FLAG``) is also an *overrun* (``OVERRUNS``; those more than T
+  late: ``OVERRUN_LATE_SAMPLES``): the engine's own work, not a late wake-up, made it
+  late.
 * safety (any mode but FAULT), last check that trips wins, output forced to 0 at once:
   encoder jump ``|y - y_prev| > max_jump·(n+1)`` after ``n`` whole periods since the
   previous read (0 = off); watchdog: supervisor heartbeat
@@ -177,7 +181,10 @@ I_RING_DROPS = 63
 I_RING_CAP = 64
 I_T_READ_PREV = 65
 I_ARM_T = 66
-SI_SCALARS = 67
+I_OVERRUNS = 67
+I_OVERRUN_FLAG = 68
+I_OVERRUN_LATE_SAMPLES = 69
+SI_SCALARS = 70
 SI_NAMES = (
     "MODE",
     "PERIOD",
@@ -246,6 +253,9 @@ SI_NAMES = (
     "RING_CAP",
     "T_READ_PREV",
     "ARM_T",
+    "OVERRUNS",
+    "OVERRUN_FLAG",
+    "OVERRUN_LATE_SAMPLES",
 )
 
 HIST_BIN_NS = 100
@@ -350,6 +360,13 @@ def tick(
         si[I_LAT_HIST] += 1  # virtual time: always on time (skips a division)
     else:
         _hist_add(si, I_LAT_HIST, LAT_BINS, late)
+    if si[I_OVERRUN_FLAG] != 0:
+        # the deadline had passed before the loop began to wait: the engine's own work
+        # (an event's Python, a slow read) overran it; counted as well as lateness
+        si[I_OVERRUN_FLAG] = 0
+        si[I_OVERRUNS] += 1
+        if late > period:
+            si[I_OVERRUN_LATE_SAMPLES] += 1
 
     first = si[I_FIRST] != 0
     si[I_FIRST] = 0

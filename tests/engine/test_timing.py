@@ -99,3 +99,33 @@ def test_state_layout_is_consistent() -> None:
     for i, name in enumerate(K.SI_NAMES):
         assert getattr(K, "I_" + name) == i
     assert K.I_EDGE_HIST + K.EDGE_BINS == K.SI_SIZE
+
+
+def test_slow_decision_is_an_overrun_and_the_pulse_still_starts_on_time() -> None:
+    """A law that takes 250 µs to decide (virtual clock moved inside next_pulse): the
+    deadlines it eats are counted (overruns, missed, never caught up), and the pulse
+    still lasts exactly |p| from the moment it could be written."""
+    from conftest import FixedLaw
+
+    link, drv = toy_link(fast=False)
+
+    class SlowLaw(FixedLaw):
+        def next_pulse(self, e_i: float) -> float:
+            clock = link.engine.clock
+            clock.wait_until(clock.now_ns() + 250_000)
+            return super().next_pulse(e_i)
+
+    law = SlowLaw([500.0])
+    link.engine.set_law("aic", law)
+    link.post({"cmd": "move", "id": "m", "reference": 10_000, "tolerance": 0})
+    link.run(seconds=0.01, until_idle=False)
+    st = link.status()
+    assert st["overruns"] >= 1 and st["missed"] >= 1
+    assert st["overrun_late_samples"] <= st["late_samples"]
+    (t_on, u_on), (t_off, u_off) = drv.plant_log()[:2]
+    assert (u_on, u_off) == (1.0, 0.0)
+    assert t_on == 250_000, "written as soon as the decision returned"
+    assert t_off - t_on == 500_000
+    s = link.read_samples(10_000)
+    t_ns = np.round(s[:, 0] * 1e9).astype(np.int64)
+    assert np.all(np.diff(t_ns) >= 0) and t_ns[-1] % PERIOD_NS == 0, "back on the grid"
