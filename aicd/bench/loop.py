@@ -196,6 +196,8 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
             "p99": K.percentile_from_hist(edge, 0.99),
             "max": int(si[K.I_EDGE_MAX_ERR]) / 1000.0,
         },
+        "_overruns": int(si[K.I_OVERRUNS]),
+        "_overrun_late": int(si[K.I_OVERRUN_LATE_SAMPLES]),
         "_pulses": pulses,
         "_late_pulses": late,
         "_rt": st.get("rt"),
@@ -288,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(public, indent=2))
         print(
             f"pulses {res['_pulses']} (late {res['_late_pulses']}), "
+            f"overruns {res['_overruns']} ({res['_overrun_late']} of them > 1 period late), "
             f"sample drops {res['_sample_drops']}, load {args.load}, "
             f"rt {json.dumps(res['_rt'])}"
         )
