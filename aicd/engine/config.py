@@ -54,7 +54,7 @@ class EngineConfig(BaseModel):
     command_ring_bytes: int = Field(1 << 20, ge=4096, le=1 << 28, description="power of two")
     event_ring_bytes: int = Field(1 << 22, ge=4096, le=1 << 28, description="power of two")
     map_publish_interval_s: float = Field(
-        0.1, ge=0, le=60, description="least wall time between map publications; 0 = every update"
+        1.0, ge=0, le=60, description="least wall time between map publications; 0 = every update"
     )
 
     @model_validator(mode="after")
