@@ -117,6 +117,7 @@ class Client:
         self.status_interval_s = 0.0
         self.last_status_s = 0.0
         self.inflight: set[asyncio.Task[None]] = set()
+        self.writer_task: asyncio.Task[None] | None = None
         self.closed = False
         self.close_reason: str | None = None
         self.sent = 0
@@ -147,6 +148,8 @@ class Client:
         log.info("client dropped", client=self.id, uid=self.uid, reason=reason)
         for task in list(self.inflight):
             task.cancel()
+        if self.writer_task is not None:
+            self.writer_task.cancel()
         with contextlib.suppress(Exception):
             self.writer.transport.abort()
 
@@ -273,6 +276,7 @@ class RpcServer:
         if self.on_connect is not None:
             self.on_connect(client)
         wtask = asyncio.create_task(client.writer_loop())
+        client.writer_task = wtask
         try:
             await self._read_loop(client)
         finally:
@@ -283,9 +287,11 @@ class RpcServer:
                 client.close_after_flush(client.close_reason or "client closed")
             try:
                 await asyncio.wait_for(wtask, 2.0)
-            except (TimeoutError, asyncio.CancelledError):
+            except TimeoutError:
                 client.abort("could not flush on close")
-                wtask.cancel()
+            except asyncio.CancelledError:
+                if not client.closed:  # we were cancelled, not the writer
+                    raise
 
     async def _read_loop(self, client: Client) -> None:
         reader = client.reader

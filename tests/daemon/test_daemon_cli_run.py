@@ -6,8 +6,10 @@ import io
 import json
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
 import structlog
 
 from aicd.config import DEFAULT_CONFIG
@@ -39,6 +41,13 @@ def test_unusable_state_dir_exits_1_with_reason(tmp_path: Path) -> None:
     assert failed and "--state-dir" in failed[0]["error"]
 
 
+@pytest.fixture(autouse=True)
+def _keep_logging() -> Iterator[None]:
+    saved = structlog.get_config()
+    yield
+    structlog.configure(**saved)
+
+
 def test_json_logs_when_not_a_terminal() -> None:
     out = io.StringIO()
     configure_logging("auto", "info", stream=out)
@@ -48,7 +57,6 @@ def test_json_logs_when_not_a_terminal() -> None:
     rec = json.loads(line)
     assert rec["event"] == "hello" and rec["level"] == "info" and rec["x"] is None
     assert rec["timestamp"].endswith("Z")
-    structlog.reset_defaults()
 
 
 def test_console_logs_in_a_terminal() -> None:
@@ -61,4 +69,3 @@ def test_console_logs_in_a_terminal() -> None:
     structlog.get_logger("t").info("hello", n=1)
     text = out.getvalue()
     assert "hello" in text and not text.lstrip().startswith("{")
-    structlog.reset_defaults()

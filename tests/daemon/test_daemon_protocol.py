@@ -23,8 +23,11 @@ def raw_exchange(path: str, data: bytes, timeout_s: float = 5.0) -> list[dict[st
     s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     s.settimeout(timeout_s)
     s.connect(path)
-    s.sendall(data)
-    s.shutdown(socket.SHUT_WR)
+    try:
+        s.sendall(data)
+        s.shutdown(socket.SHUT_WR)
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # the daemon answered and closed first (refusals do): read what it sent
     buf = b""
     while True:
         try:
