@@ -37,7 +37,8 @@ def _series(result: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 def _plot(ax: Any, result: dict[str, Any], label: str) -> None:
     x, y, h = _series(result)
     (line,) = ax.plot(x, y, marker=".", label=label)
-    ok = np.isfinite(h)
+    n = np.array([b["n"] for b in result["bins"]])
+    ok = np.isfinite(h) & (n >= 5)  # a t-band on fewer samples is mostly width
     ax.fill_between(x[ok], (y - h)[ok], (y + h)[ok], color=line.get_color(), alpha=0.2, lw=0)
 
 

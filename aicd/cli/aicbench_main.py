@@ -15,6 +15,7 @@ from collections.abc import Sequence
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("calibrate", "measure the plant's calibration fingerprints against the source"),
     "fit": ("fit", "fit the plant parameters to the fingerprints (writes a preset)"),
+    "tune-yt": ("tune_yt", "choose the Yang & Tomizuka laws' free parameters on the model"),
     "sim-speed": ("sim_speed", "simulated plant speed against scipy solve_ivp"),
     "lugre": ("lugre", "the LuGre element on the classic Canudas de Wit experiments"),
     "loop": ("loop", "real-time sampling loop latency against cyclictest"),

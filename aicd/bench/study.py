@@ -1,0 +1,98 @@
+"""``aicbench study``: the settling-time study of chapter 5.4 on the simulated plant.
+
+Every method runs through the same engine and controller code the daemon runs, in
+virtual time. Per method x tolerance: a cold start (AIC trains itself; Y&T from
+b = 1e-7 counts/µs²; the fixed law from 1000 output-STR iterations; PID with ZN gains
+from the P-only boundary found on the model), then ``--settles`` random references
+``r ∈ [-8000, 8000]``. Output in ``--out``: ``summary.json``, ``raw/*.csv`` (one per job),
+figures (PNG + SVG) and ``report.html``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from aicd.bench.jobs import plan_jobs, run_jobs
+from aicd.bench.plots import plot_study
+from aicd.bench.report import headline, write_report
+from aicd.bench.settling import summarise
+
+ALL_METHODS = ("pid", "yt-output", "yt-input", "yt-mrac", "fixed", "aic")
+ALL_TOLS = (10, 5, 2, 1, 0)
+
+
+def _csv_list(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", default="ecp220", help="plant preset (default ecp220)")
+    parser.add_argument("--methods", default=",".join(ALL_METHODS), help="comma list")
+    parser.add_argument("--tolerances", default="10,5,2,1,0", help="comma list of counts")
+    parser.add_argument("--settles", type=int, default=1000, help="measurements per job")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes")
+    parser.add_argument("--out", default="out/study", help="output directory")
+    parser.add_argument("--json", action="store_true", help="print the summary JSON")
+    parser.add_argument("--no-plots", action="store_true", help="skip figures and report")
+
+
+def _nan_to_none(obj: Any) -> Any:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _nan_to_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_nan_to_none(v) for v in obj]
+    return obj
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = _csv_list(args.methods)
+    unknown = [m for m in methods if m not in ALL_METHODS]
+    if unknown or not methods:
+        raise SystemExit(f"aicbench study: unknown method(s) {unknown}; expected {ALL_METHODS}")
+    try:
+        tols = [int(t) for t in _csv_list(args.tolerances)]
+    except ValueError:
+        raise SystemExit(
+            f"aicbench study: --tolerances {args.tolerances!r}: expected integers"
+        ) from None
+    if not tols or any(t < 0 for t in tols):
+        raise SystemExit("aicbench study: tolerances must be integers >= 0")
+    if args.settles < 1:
+        raise SystemExit("aicbench study: --settles must be >= 1")
+    from aicd.bench.study_job import run_job  # imports the engine and plant
+
+    out = Path(args.out)
+    t0 = time.monotonic()
+    jobs = plan_jobs(args.preset, methods, tols, args.settles, args.seed)
+    records = run_jobs(jobs, out / "raw", run_job, max(1, args.jobs))
+    wall_s = time.monotonic() - t0
+    results = [summarise(m, t, records[(m, t)]) for m in methods for t in tols]
+    summary = {"preset": args.preset, "seed": args.seed, "wall_s": wall_s, "results": results}
+    out.mkdir(parents=True, exist_ok=True)
+    rows = headline(records, tols)
+    (out / "summary.json").write_text(
+        json.dumps(_nan_to_none({**summary, "headline": rows}), indent=1) + "\n"
+    )
+    if not args.no_plots:
+        figures = plot_study(results, out)
+        write_report(out, summary, rows, figures)
+    if args.json:
+        print(json.dumps(_nan_to_none(summary)))
+    else:
+        for r in results:
+            print(
+                f"{r['method']:>10} tol {r['tol']:>2}: {r['settles']:>5} settles, "
+                f"{r['unsettled']:>4} unsettled, mean {r['mean_settling_s']:.3f} s, "
+                f"{r['mean_pulses']:.2f} pulses"
+            )
+        print(f"wall time {wall_s:.0f} s; output in {out}")
+    return 0

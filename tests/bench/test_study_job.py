@@ -1,0 +1,29 @@
+"""Study jobs through the real engine and plant in virtual time (small, deterministic)."""
+
+from __future__ import annotations
+
+import math
+
+from aicd.bench.jobs import JobSpec
+from aicd.bench.study_job import run_job
+
+
+def test_aic_job_settles_every_reference_and_is_deterministic() -> None:
+    spec = JobSpec("ecp220", "aic", 1, 6, seed=42)
+    a = run_job(spec, lambda n: None)
+    b = run_job(spec, lambda n: None)
+    assert a == b
+    assert len(a) == 6
+    assert all(r.met and 0.0 <= r.settling_s <= r.duration_s for r in a)
+    assert all(abs(r.step_counts) <= 16000 for r in a)
+    assert all(r.pulses >= 1 for r in a if abs(r.step_counts) > 1)
+
+
+def test_pid_job_is_capped_and_counts_unsettled_honestly() -> None:
+    spec = JobSpec("ecp220", "pid", 0, 3, seed=7, pid_cap_s=0.5)
+    recs = run_job(spec, lambda n: None)
+    assert len(recs) == 3
+    for r in recs:
+        assert r.pulses == 0
+        assert r.duration_s <= 0.5 + 1e-3
+        assert r.met == math.isfinite(r.settling_s)
