@@ -1,0 +1,154 @@
+"""``aicbench evolution``: the repetitive trajectory of chapter 5.3 (figures 38-42).
+
+``r = [2000, 0] x 6`` at tolerance 1 from a cold start, on the simulated plant through
+the engine in virtual time: AIC with the ten-point map
+``d = [-1e4, -1e3, -100, -10, -1, 1, 10, 100, 1e3, 1e4]`` (trained open loop first; the
+training pulses are reported apart) against the output-error STR (from b = 1e-7, with
+the study's tuned λ1 and Kc) and the fixed law (b from the STR's initialisation). After
+every pulse the parameters are recorded as ``d/p²`` [counts/µs²]: one curve per map
+point for AIC, the single ``b`` for the STR. Plots as PNG and SVG in ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from aicd.bench.jobs import JobSpec
+from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config
+from aicd.control.factory import make_controller
+from aicd.engine.link import LocalEngineLink
+
+TEN_POINT_GRID = (-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4)
+TRAJECTORY = [2000, 0] * 6
+
+
+class _Recorder:
+    """Forwards to a law and records its parameters as d/p² after every observe."""
+
+    def __init__(self, law: Any, kind: str) -> None:
+        self._law = law
+        self._kind = kind
+        self.history: list[list[float]] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._law, name)
+
+    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
+        self._law.observe(e_i, p_us, e_f)
+        self.history.append(self.snapshot())
+
+    def snapshot(self) -> list[float]:
+        if self._kind == "aic":
+            m = self._law.map
+            return [
+                float(d / (p * p)) if p else math.nan
+                for d, p in zip(m.d, m.p, strict=True)
+                if d != 0
+            ]
+        if self._kind == "yt-output":
+            return [float(self._law.b)]
+        return [float(self._law.b)]
+
+
+def run_method(method: str, preset: str, seed: int) -> dict[str, Any]:
+    if method == "aic":
+        law: Any = make_controller("aic", d_grid=TEN_POINT_GRID)
+    elif method == "yt-output":
+        law = make_controller("yt-output", **YT_TUNED["yt-output"])
+    else:
+        law = make_controller("fixed", b=fixed_law_b(JobSpec(preset, "fixed", 1, 0, seed)))
+    rec = _Recorder(law, method)
+    link = LocalEngineLink(study_config(preset, method, seed), laws={method: rec}, samples=False)
+    link.start()
+    out: dict[str, Any] = {"method": method}
+    try:
+        if method == "aic":
+            link.post({"cmd": "map.train", "id": "train"})
+            link.run()
+            train = [e for e in link.poll_events(1_000_000) if e.get("ev") == "done"]
+            out["training_pulses"] = int(train[-1]["pulses"]) if train else 0
+            rec.history.clear()
+            out["initial"] = rec.snapshot()
+        else:
+            out["initial"] = rec.snapshot()
+        per_ref = []
+        for r in TRAJECTORY:
+            done = link.move(r, 1, method)
+            link.poll_events(1_000_000)
+            per_ref.append(
+                {
+                    "reference": r,
+                    "met": bool(done["met"]),
+                    "pulses": int(done["pulses"]),
+                    "settling_s": done["settling_s"],
+                }
+            )
+    finally:
+        link.stop()
+    out["pulses"] = sum(p["pulses"] for p in per_ref)
+    out["met"] = sum(p["met"] for p in per_ref)
+    out["references"] = per_ref
+    out["history_d_over_p2"] = rec.history
+    if method == "aic":
+        out["grid"] = list(TEN_POINT_GRID)
+    return out
+
+
+def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    for method, res in results.items():
+        hist = [res["initial"], *res["history_d_over_p2"]]
+        fig, ax = plt.subplots(figsize=(7, 4))
+        cols = list(zip(*hist, strict=True))
+        labels = [f"d = {d:g}" for d in res.get("grid", [])] or ["b"]
+        for col, label in zip(cols, labels, strict=True):
+            ax.plot(range(len(col)), [abs(v) for v in col], marker=".", label=label)
+        ax.set_yscale("log")
+        ax.set_xlabel("pulse iteration")
+        ax.set_ylabel("|d / p²| [counts/µs²]")
+        ax.set_title(
+            f"{method}: parameter evolution, r = [2000, 0] x 6, tol 1 ({res['pulses']} pulses)"
+        )
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        for ext in ("png", "svg"):
+            p = out_dir / f"evolution-{method}.{ext}"
+            fig.savefig(p, dpi=110, bbox_inches="tight")
+            paths.append(p)
+        plt.close(fig)
+    return paths
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--methods", default="aic,yt-output,fixed")
+    parser.add_argument("--out", default="out/evolution")
+    parser.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    bad = [m for m in methods if m not in ("aic", "yt-output", "fixed")]
+    if bad or not methods:
+        raise SystemExit(f"aicbench evolution: methods {bad} unknown; expected aic,yt-output,fixed")
+    results = {m: run_method(m, args.preset, args.seed) for m in methods}
+    plot(results, Path(args.out))
+    if args.json:
+        print(json.dumps(results))
+    else:
+        for m, r in results.items():
+            extra = f" (+{r['training_pulses']} training)" if "training_pulses" in r else ""
+            print(f"{m:>10}: {r['pulses']} pulses{extra}, {r['met']}/{len(TRAJECTORY)} met")
+        print(f"figures in {args.out}")
+    return 0
