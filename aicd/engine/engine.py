@@ -209,6 +209,12 @@ class Engine:
         self.started = False
         #: the supervisor's pid: the real-time loop ends (output zero) when it changes
         self.parent_pid = 0
+        #: in real time, events wait here and are pushed one per sample with time to spare,
+        #: so that encoding them never makes a deadline late (order is kept)
+        self._deferred: deque[dict[str, Any]] = deque()
+        self._defer_events = False
+        self._decide_pending = False
+        self._arm_base = -1
 
     # ---- life cycle ------------------------------------------------------------------
     def start(self) -> None:
@@ -255,8 +261,10 @@ class Engine:
 
     def zero_and_close(self) -> None:
         """Zero the actuator, deactivate and close the driver. Never raises."""
+        self._defer_events = False
         with contextlib.suppress(Exception):
             self.flush_map()
+            self.flush_events()
         try:
             self.sf[K.F_OUT] = 0.0
             self.si[K.I_EDGE_T] = K.NEVER
@@ -309,6 +317,7 @@ class Engine:
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
         rc = 0
+        self._defer_events = True
         try:
             with gc_quiet(self.ecfg.realtime.gc_freeze):
                 # the schedule starts now: compilation, imports and gc are behind us
@@ -329,6 +338,7 @@ class Engine:
             self._emit({"ev": "fault", "reason": "exception", "detail": self.exit_reason})
             raise
         finally:
+            self._defer_events = False
             self.zero_and_close()
             for s, h in old.items():
                 signal.signal(s, h)
@@ -410,12 +420,16 @@ class Engine:
             K.schedule_next,
         )
         cmds = self._cmds
+        deferred = self._deferred
+        slack = 40_000  # ns left before the next deadline to push one deferred event
         parent = self.parent_pid
         getppid = os.getppid
         n = 0
         while True:
             if cmds.pending():
                 self._poll_commands()
+                if now() > si[K.I_T_NEXT]:
+                    si[K.I_OVERRUN_FLAG] = 1
             n += 1
             if parent and n & 1023 == 0 and getppid() != parent:
                 # the supervisor died (we were re-parented): zero and end
@@ -432,8 +446,6 @@ class Engine:
                 tw = now()
                 write(0.0)
                 mark_edge(si, sf, tw)
-            if now() > t_s:
-                si[K.I_OVERRUN_FLAG] = 1  # our own work ran past this deadline
             if te < t_s + period:
                 spin(t_s)  # a pulse ends in this period: no sleep, no wake-up latency
             else:
@@ -454,6 +466,14 @@ class Engine:
             schedule_next(si, t_s, now())
             if ev:
                 self._on_event(ev)
+                if now() > si[K.I_T_NEXT]:
+                    si[K.I_OVERRUN_FLAG] = 1  # our own event work ran past the deadline
+            elif self._decide_pending:
+                self.run_pending_decision()
+                if now() > si[K.I_T_NEXT]:
+                    si[K.I_OVERRUN_FLAG] = 1
+            elif deferred and now() < si[K.I_T_NEXT] - slack:
+                self._events.push(deferred.popleft())
 
     # ---- events from the kernel ----------------------------------------------------------
     def _on_event(self, ev: int) -> None:
@@ -539,7 +559,19 @@ class Engine:
                 self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"observe: {exc}"})
             self._map_dirty = True
             self._publish_map()
-        self._decide()
+        self._arm_base = int(self.si[K.I_T_SAMPLE])
+        if self._defer_events:
+            # real time: the next pulse is decided in the next sample's spare time, so that
+            # observe and next_pulse never run in one sample (the pulse still starts at
+            # the settle sample + pulse_lead_samples, as in virtual time)
+            self._decide_pending = True
+        else:
+            self._decide()
+
+    def run_pending_decision(self) -> None:
+        self._decide_pending = False
+        if self._job is not None and self._job.kind == "move":
+            self._decide()
 
     # ---- figure 17 -----------------------------------------------------------------------
     def _start_next_job(self) -> None:
@@ -616,7 +648,9 @@ class Engine:
             p = math.copysign(cap, p)
         job.p_us = p
         si = self.si
-        si[K.I_ARM_T] = int(si[K.I_T_SAMPLE]) + self.ecfg.pulse_lead_samples * self.period_ns
+        base = self._arm_base if self._arm_base >= 0 else int(si[K.I_T_SAMPLE])
+        self._arm_base = -1
+        si[K.I_ARM_T] = base + self.ecfg.pulse_lead_samples * self.period_ns
         si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
         si[K.I_PULSES] += 1
@@ -708,6 +742,8 @@ class Engine:
         self._finish(True, "trained")
 
     def _abort(self, reason: str) -> None:
+        self._decide_pending = False
+        self._arm_base = -1
         job = self._job
         if job is not None:
             self._finish_abort(job, reason)
@@ -905,7 +941,16 @@ class Engine:
     # ---- publication -------------------------------------------------------------------
     def _emit(self, ev: dict[str, Any]) -> None:
         ev.setdefault("t", int(self.si[K.I_T_SAMPLE]) * 1e-9)
-        self._events.push(ev)
+        if self._defer_events and ev["ev"] != "fault":
+            # real time: encoded and pushed later, one per quiet sample (see _loop_python)
+            self._deferred.append(ev)
+        else:
+            self.flush_events()
+            self._events.push(ev)
+
+    def flush_events(self) -> None:
+        while self._deferred:
+            self._events.push(self._deferred.popleft())
 
     def current_map(self) -> dict[str, Any] | None:
         law = self._laws.get("aic")

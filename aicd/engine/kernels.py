@@ -28,10 +28,10 @@ One sample, in order (the loop's part, then :func:`tick`)::
 tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
 
 * statistics: wake-up lateness ``t_r - t_s`` into a 100 ns histogram; late if > T.
-  A sample whose deadline had already passed when the loop began to wait for it (the
+  A sample whose deadline passed while the loop handled an event or a command (the
   loop sets ``OVERRUN_FLAG``) is also an *overrun* (``OVERRUNS``; those more than T
-  late: ``OVERRUN_LATE_SAMPLES``): the engine's own work, not a late wake-up, made it
-  late.
+  late: ``OVERRUN_LATE_SAMPLES``): the engine's own Python work, not a late wake-up,
+  made it late.
 * safety (any mode but FAULT), last check that trips wins, output forced to 0 at once:
   encoder jump ``|y - y_prev| > max_jump·(n+1)`` after ``n`` whole periods since the
   previous read (0 = off); watchdog: supervisor heartbeat
