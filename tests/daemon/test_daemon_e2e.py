@@ -177,7 +177,14 @@ def test_e2e_32_clients_while_a_trajectory_runs(daemon: Daemon) -> None:
     counts = [0] * 32
     errors: list[str] = []
 
+    engine_cpu = load_config(daemon.config).config.engine.realtime.cpu
+    others = os.sched_getaffinity(0) - {engine_cpu}
+
     def hammer(i: int) -> None:
+        # as isolcpus would on a lab PC: the clients stay off the engine's CPU (the
+        # daemon keeps itself off it); what is measured is what the daemon adds
+        if others:
+            os.sched_setaffinity(0, others)
         try:
             with AicdClient(daemon.socket, timeout_s=30) as c:
                 while not stop.is_set():
