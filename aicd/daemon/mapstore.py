@@ -244,12 +244,14 @@ class MapStore:
         return str(target)
 
     def _clean_temp_files(self) -> None:
-        for tmp in self.dir.glob(f"{MAP_FILE}.tmp-*"):
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-        for tmp in self.dir.glob(f"{MAP_FILE}.*.link-*"):
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+        """Remove temp files left by writers that died (a live writer's are its own)."""
+        for pattern in (f"{MAP_FILE}.tmp-*", f"{MAP_FILE}.*.link-*"):
+            for tmp in self.dir.glob(pattern):
+                pid = tmp.name.rsplit("-", 1)[-1]
+                if pid.isdigit() and (int(pid) == os.getpid() or _alive(int(pid))):
+                    continue
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
     # --- writing -----------------------------------------------------------------------
 
@@ -303,6 +305,16 @@ class MapStore:
             "saves": self.saves,
             "last_error": self.last_error,
         }
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _no_constant(name: str) -> Any:

@@ -167,18 +167,18 @@ def _late(st: dict[str, Any]) -> tuple[int, int]:
 
 
 def test_e2e_32_clients_while_a_trajectory_runs(daemon: Daemon) -> None:
-    refs = {"references": [1000, -1000, 1500, -500, 0], "tolerance": 1}
-    # baseline: the same trajectory with nobody else talking to the daemon
-    a0 = _late(daemon.status())
-    with AicdClient(daemon.socket, timeout_s=300) as c:
-        base = c.call("run", refs)
-    a1 = _late(daemon.status())
+    """32 clients call ``status`` in a loop while trajectories run. The engine issue's
+    bound is 1.5x the machine's own late fraction (cyclictest's); here the machine's own
+    is the same trajectories with the clients paused, interleaved quiet/busy (3 rounds)
+    so that the other load on this shared VM drifts into both alike, plus 0.3 % for the
+    window-to-window noise measured on it."""
+    refs = {"references": [1000, -1000, 1500], "tolerance": 1}
+    engine_cpu = load_config(daemon.config).config.engine.realtime.cpu
+    others = os.sched_getaffinity(0) - {engine_cpu}
+    go = threading.Event()
     stop = threading.Event()
     counts = [0] * 32
     errors: list[str] = []
-
-    engine_cpu = load_config(daemon.config).config.engine.realtime.cpu
-    others = os.sched_getaffinity(0) - {engine_cpu}
 
     def hammer(i: int) -> None:
         # as isolcpus would on a lab PC: the clients stay off the engine's CPU (the
@@ -188,6 +188,8 @@ def test_e2e_32_clients_while_a_trajectory_runs(daemon: Daemon) -> None:
         try:
             with AicdClient(daemon.socket, timeout_s=30) as c:
                 while not stop.is_set():
+                    if not go.wait(0.05):
+                        continue
                     assert c.call("status")["state"] == "ready"
                     counts[i] += 1
         except Exception as exc:
@@ -196,23 +198,30 @@ def test_e2e_32_clients_while_a_trajectory_runs(daemon: Daemon) -> None:
     threads = [threading.Thread(target=hammer, args=(i,)) for i in range(32)]
     for t in threads:
         t.start()
+    late = {"quiet": [0, 0], "busy": [0, 0]}
     try:
-        with AicdClient(daemon.socket, timeout_s=300) as c:
-            loaded = c.call("run", refs)
+        for _round in range(3):
+            for phase in ("quiet", "busy"):
+                if phase == "busy":
+                    go.set()
+                a = _late(daemon.status())
+                with AicdClient(daemon.socket, timeout_s=300) as c:
+                    res = c.call("run", refs)
+                b = _late(daemon.status())
+                go.clear()
+                assert res["count"] == 3
+                late[phase][0] += b[0] - a[0]
+                late[phase][1] += b[1] - a[1]
     finally:
         stop.set()
         for t in threads:
             t.join(60)
-    a2 = _late(daemon.status())
     assert not errors, errors[:3]
     assert min(counts) > 0
-    assert base["count"] == loaded["count"] == 5
-    quiet = (a1[0] - a0[0]) / max(a1[1] - a0[1], 1)
-    busy = (a2[0] - a1[0]) / max(a2[1] - a1[1], 1)
+    quiet = late["quiet"][0] / max(late["quiet"][1], 1)
+    busy = late["busy"][0] / max(late["busy"][1], 1)
     print(f"late fraction: quiet {quiet:.5f}, 32 clients {busy:.5f}, {sum(counts)} calls")
-    # the engine issue's bound is 1.5x the machine's own (cyclictest) late fraction; the
-    # quiet run of the same trajectory stands for it, with 0.5 % for this VM's own stalls
-    assert busy <= max(1.5 * quiet, 0.005), (quiet, busy)
+    assert busy <= 1.5 * quiet + 0.003, (quiet, busy)
 
 
 def test_e2e_sighup_with_a_bad_file_keeps_running(daemon: Daemon) -> None:

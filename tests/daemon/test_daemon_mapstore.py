@@ -280,3 +280,17 @@ def test_map_reset_forgets_and_retrains(daemon: Harness) -> None:
     assert daemon.link.trainings == 2
     assert list(daemon.state_dir.glob("map.json.reset-*"))
     assert daemon.link.map == default_map()
+
+
+def test_stale_temp_files_are_removed_live_ones_kept(tmp_path: Path) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        live = tmp_path / f"map.json.tmp-{proc.pid}"
+        live.write_text("in flight")
+        dead = tmp_path / "map.json.tmp-999999999"
+        dead.write_text("left by a killed writer")
+        MapStore(tmp_path, BELONGS).load()
+        assert live.exists() and not dead.exists()
+    finally:
+        proc.kill()
+        proc.wait()

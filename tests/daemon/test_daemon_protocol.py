@@ -4,6 +4,7 @@ posted to the engine, the daemon still serving."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -347,7 +348,8 @@ def test_unknown_uid_is_refused(harness: Harness) -> None:
             s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
             s.settimeout(5)
             s.connect(harness.socket)
-            s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"stop"}\n')
+            with contextlib.suppress(OSError):  # the refusal may close the socket first
+                s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"stop"}\n')
             data = s.recv(4096)
             os.write(w, data)
         finally:
