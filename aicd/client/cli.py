@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -31,7 +32,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Command client for aicd.",
         epilog="exit codes: 0 met/done, 1 not met/fault/refused, 2 usage or connection error",
     )
-    parser.add_argument("--socket", default=DEFAULT_SOCKET, help="daemon socket path")
+    parser.add_argument(
+        "--socket",
+        default=os.environ.get("AICD_SOCKET") or DEFAULT_SOCKET,
+        help=f"daemon socket path (default: $AICD_SOCKET or {DEFAULT_SOCKET})",
+    )
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.add_parser("status", help="show the daemon's status")

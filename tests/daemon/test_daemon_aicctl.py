@@ -175,3 +175,9 @@ def test_progress_bar_on_a_terminal_only() -> None:
     bar.update({"kind": "done", "met": True})
     bar.finish()
     assert plain.getvalue() == ""  # not a terminal: no bar in logs or pipes
+
+
+def test_socket_from_environment(daemon: Harness, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("AICD_SOCKET", daemon.socket)
+    out, err = io.StringIO(), io.StringIO()
+    assert main(["status"], out=out, err=err) == 0, err.getvalue()
