@@ -387,6 +387,8 @@ class Engine:
             if ev == K.EV_TIME or ev == K.EV_SAMPLES:
                 continue
             self._on_event(ev)
+            if self._decide_pending:  # (only the real-time loop defers; never left waiting)
+                self.run_pending_decision()
 
     def _sync_driver(self) -> None:
         """After the compiled loop moved the plant, tell the driver where it is."""
@@ -567,11 +569,13 @@ class Engine:
             self._decide_pending = True
         else:
             self._decide()
+            self._arm_base = -1
 
     def run_pending_decision(self) -> None:
         self._decide_pending = False
         if self._job is not None and self._job.kind == "move":
             self._decide()
+        self._arm_base = -1
 
     # ---- figure 17 -----------------------------------------------------------------------
     def _start_next_job(self) -> None:
@@ -601,7 +605,10 @@ class Engine:
         job.ticked = False
         si[K.I_REF] = job.r
         sf[K.F_TOL] = job.tol
-        si[K.I_T_REF] = si[K.I_T_NEXT]
+        # applied at the sample after the deciding one (after a settle: the settle's next
+        # sample, whether the decision ran at once or, in real time, one sample later)
+        base = self._arm_base
+        si[K.I_T_REF] = base + self.period_ns if base >= 0 else si[K.I_T_NEXT]
         si[K.I_T_IN] = -1
         si[K.I_MOVE_ACTIVE] = 1
         method = job.method or self.method
@@ -649,7 +656,6 @@ class Engine:
         job.p_us = p
         si = self.si
         base = self._arm_base if self._arm_base >= 0 else int(si[K.I_T_SAMPLE])
-        self._arm_base = -1
         si[K.I_ARM_T] = base + self.ecfg.pulse_lead_samples * self.period_ns
         si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
