@@ -262,6 +262,23 @@ def parse_cyclictest_histogram(text: str, interval_us: int) -> dict[str, Any] | 
     }
 
 
+def _cpu_times() -> list[int]:
+    try:
+        with open("/proc/stat") as f:
+            return [int(v) for v in f.readline().split()[1:]]
+    except OSError:
+        return []
+
+
+def _steal_fraction(a: list[int], b: list[int]) -> float | None:
+    """Share of CPU time the hypervisor gave to others (``steal``) between two samples."""
+    if len(a) < 8 or len(b) < 8:
+        return None
+    d = [y - x for x, y in zip(a, b, strict=False)]
+    total = sum(d[:8])
+    return d[7] / total if total > 0 else None
+
+
 def run(args: argparse.Namespace) -> int:
     if not args.seconds > 0:
         print("aicbench loop: --seconds must be > 0", file=sys.stderr)
@@ -270,8 +287,12 @@ def run(args: argparse.Namespace) -> int:
     ecfg = loaded.config.engine
     load = _Load(args.load)
     load.start()
+    cpu0 = _cpu_times()
+    load0 = os.getloadavg()[0]
     try:
         res = run_engine(args)
+        res["_steal"] = _steal_fraction(cpu0, _cpu_times())
+        res["_loadavg"] = load0
         cyc = None
         if not args.no_cyclictest:
             cyc = run_cyclictest(
@@ -292,6 +313,8 @@ def run(args: argparse.Namespace) -> int:
             f"pulses {res['_pulses']} (late {res['_late_pulses']}), "
             f"overruns {res['_overruns']} ({res['_overrun_late']} of them > 1 period late), "
             f"sample drops {res['_sample_drops']}, load {args.load}, "
+            f"1-min load average {res['_loadavg']:.2f}, CPU steal during the engine run "
+            f"{'n/a' if res['_steal'] is None else format(res['_steal'], '.1%')}, "
             f"rt {json.dumps(res['_rt'])}"
         )
     return 0
