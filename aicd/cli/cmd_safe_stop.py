@@ -1,9 +1,11 @@
 """``aicd safe-stop --config PATH``: zero the actuator now, with or without the daemon.
 
-What systemd's ``ExecStopPost=`` runs after the daemon (or its engine) died: it loads the
-config, builds the configured driver and calls its ``safe_stop()`` -- which zeroes the
-output in any driver state, even UNCONFIGURED -- then ``close()``. It imports only the
-config loader and that one driver (no engine, no numba kernels of its own, no daemon).
+What systemd's ``ExecStopPost=`` runs after the daemon (or its engine) died: it reads
+the config's ``driver`` section only (the rest of the file is not validated: a zeroing
+tool must not refuse because of an unrelated key), builds that driver and calls its
+``safe_stop()`` -- which zeroes the output in any driver state, even UNCONFIGURED --
+then ``close()``. It imports the YAML reader, the driver registry and that one driver:
+no engine, no control laws, no daemon.
 
 Exit status: 0 the output was zeroed; 1 the driver reported a failure while zeroing;
 2 the config could not be loaded or the driver could not be built.
@@ -26,22 +28,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aicd.config import load_config
-    from aicd.configfile import ConfigError
+    from aicd.configfile import ConfigError, load_yaml_file, validate
     from drivers.registry import DriverLoadError, load
 
     try:
-        loaded = load_config(args.config)
-        cls = load(loaded.config.driver.name)
+        data, smap = load_yaml_file(args.config)
+        section = data.get("driver") if isinstance(data, dict) else None
+        if not isinstance(section, dict) or not isinstance(section.get("name"), str):
+            raise ConfigError([f"{smap.where(('driver',))}: driver.name: missing"])
+        name = section["name"]
+        cls = load(name)
+        params = validate(
+            cls.params_model, dict(section.get("params") or {}), smap, prefix=("driver", "params")
+        )
     except (ConfigError, DriverLoadError, OSError) as exc:
         print(f"aicd safe-stop: {args.config}: {exc}", file=sys.stderr)
         return 2
-    name = loaded.config.driver.name
     # build in two steps so that a constructor that fails half-way still gets safe_stop()
     driver = cls.__new__(cls)
     built = True
     try:
-        driver.__init__(loaded.driver_params, _Clock())  # type: ignore[misc]
+        driver.__init__(params, _Clock())  # type: ignore[misc]
     except Exception as exc:
         built = False
         print(f"aicd safe-stop: {name}: driver constructor failed: {exc}", file=sys.stderr)
