@@ -259,6 +259,7 @@ def parse_cyclictest_histogram(text: str, interval_us: int) -> dict[str, Any] | 
         "p999": q(0.999),
         "max": max_us if max_us is not None else float(max(hist)),
         "late_fraction": late / total,
+        "_wakeups": total,
     }
 
 
@@ -303,6 +304,9 @@ def run(args: argparse.Namespace) -> int:
             )
     finally:
         load.stop()
+    wakeups = None
+    if cyc is not None:
+        wakeups = cyc.pop("_wakeups")
     res["cyclictest_us"] = cyc
     public = {k: v for k, v in res.items() if not k.startswith("_")}
     if args.json:
@@ -315,6 +319,8 @@ def run(args: argparse.Namespace) -> int:
             f"sample drops {res['_sample_drops']}, load {args.load}, "
             f"1-min load average {res['_loadavg']:.2f}, CPU steal during the engine run "
             f"{'n/a' if res['_steal'] is None else format(res['_steal'], '.1%')}, "
+            f"cyclictest wake-ups {wakeups} of {int(args.seconds * ecfg.sample_rate_hz)} "
+            f"(the rest it skipped, like the engine's 'missed'), "
             f"rt {json.dumps(res['_rt'])}"
         )
     return 0
