@@ -665,6 +665,13 @@ class Supervisor:
             if self.map_info.get("source") == "training":
                 ok = not fut.cancelled() and fut.exception() is None and fut.result().get("met")
                 self.map_info["source"] = "trained" if ok else "none"
+                if not ok:
+                    why = (
+                        "cancelled" if fut.cancelled()
+                        else str(fut.exception() or fut.result().get("reason"))
+                    )  # fmt: skip
+                    self.map_info["problems"].append(f"training failed: {why}")
+                    log.error("training failed", reason=why)
                 if ok:
                     self.map_refused = None
                     self.map_dirty = True
@@ -770,6 +777,12 @@ class Supervisor:
         wait = p.get_bool("wait", True)
         p.finish()
         self._check_can_move()
+        if (method or self._method()) == "aic" and self._link().current_map() is None:
+            why = self.map_info.get("problems") or [f"map source: {self.map_info.get('source')}"]
+            raise rpc.RpcError(
+                rpc.NO_MAP,
+                f"{kind}: the AIC method has no map ({why[-1]}); map.train or map.import first",
+            )
         command: Command = {"cmd": kind, "tolerance": tol, "method": method}
         if kind == "move":
             command["reference"] = refs[0]

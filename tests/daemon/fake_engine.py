@@ -59,6 +59,7 @@ class FakeEngineLink:
         self.frozen = False  # engine heartbeat stops advancing
         self.fault: str | None = None
         self.trainings = 0
+        self.train_hook: Any = None  # replaces the training's outcome in a test
         self.miss = False  # moves end one count short (not met at tol 0)
         self._hb_mem = mmap.mmap(-1, mmap.PAGESIZE)  # shared: the helper process beats
         self._hb_cells = np.frombuffer(self._hb_mem, dtype=np.int64, count=1)
@@ -110,6 +111,9 @@ class FakeEngineLink:
                     self.map = None if m is None else dict(m)
                     self._ack(cid, cmd)
                     self.events.append({"ev": "map", "map": self.map})
+            elif cmd == "map.train" and self.train_hook is not None:
+                self.trainings += 1
+                self.train_hook(command)
             elif cmd == "map.train":
                 self.trainings += 1
                 self.map = default_map()

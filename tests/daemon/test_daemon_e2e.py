@@ -14,6 +14,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -54,6 +55,26 @@ class Daemon:
         self.config.write_text(yaml.safe_dump(raw))
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = root / "aicd.log"
+        # systemd's side of sd_notify: a datagram socket the daemon reports to
+        self.notify_path = str(root / "notify")
+        self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.notify.bind(self.notify_path)
+        self.notify.settimeout(0.2)
+        self.notes: list[dict[str, str]] = []
+        self._listening = True
+        # read it continuously, as systemd does (a full datagram queue drops messages)
+        self._listener = threading.Thread(target=self._listen, daemon=True)
+        self._listener.start()
+
+    def _listen(self) -> None:
+        while self._listening:
+            try:
+                data = self.notify.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            self.notes.append(dict(x.split("=", 1) for x in data.decode().splitlines()))
 
     def start(self) -> None:
         self.proc = subprocess.Popen(
@@ -69,6 +90,7 @@ class Daemon:
             ],
             stdout=open(self.log, "ab"),  # noqa: SIM115
             stderr=subprocess.STDOUT,
+            env={**os.environ, "NOTIFY_SOCKET": self.notify_path, "WATCHDOG_USEC": "1000000"},
         )
         deadline = time.monotonic() + 120
         while True:
@@ -78,10 +100,19 @@ class Daemon:
                 with AicdClient(self.socket, timeout_s=5) as c:
                     st = c.call("status")
                 if st["state"] == "ready" and st["motion"] is None:
+                    # a cold start trains first; it must have worked
+                    assert st["map"]["source"] in ("disk", "trained"), (
+                        f"no map after start-up: map {st['map']}, fault {st['fault']}, "
+                        f"last done {st['last_done']}"
+                    )
                     return
             except ConnectionFailed:
                 pass
             time.sleep(0.2)
+
+    def notifications(self) -> list[dict[str, str]]:
+        time.sleep(0.3)  # let the listener catch up
+        return list(self.notes)
 
     def status(self) -> dict[str, Any]:
         with AicdClient(self.socket, timeout_s=10) as c:
@@ -89,6 +120,7 @@ class Daemon:
             return result
 
     def stop(self) -> None:
+        self._listening = False
         if self.proc is not None and self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
@@ -128,6 +160,24 @@ def test_e2e_move(daemon: Daemon) -> None:
     assert json.loads(r.stdout)["y"] == -300
 
 
+def test_e2e_sd_notify(daemon: Daemon) -> None:
+    """READY once, after the engine came up; STATUS follows the motion; WATCHDOG pings
+    (WATCHDOG_USEC=1 s: every 0.5 s) because the real engine's counter advances."""
+    r = aicctl(daemon.socket, "move", "-1000")
+    assert r.returncode == 0, r.stderr
+    deadline = time.monotonic() + 10
+    while sum(1 for n in daemon.notifications() if n.get("WATCHDOG") == "1") < 2:
+        assert time.monotonic() < deadline, daemon.notes
+    notes = daemon.notifications()
+    ready = [i for i, n in enumerate(notes) if n.get("READY") == "1"]
+    assert len(ready) == 1
+    first_ping = next(i for i, n in enumerate(notes) if n.get("WATCHDOG"))
+    assert first_ping > ready[0]
+    log = daemon.log.read_text()
+    assert log.index('"engine started"') < log.index('"ready"')
+    assert any(n.get("STATUS", "").startswith("moving to -1000") for n in notes), notes
+
+
 def test_e2e_trajectory_tol_0_all_met(daemon: Daemon) -> None:
     text = "# a 20-reference trajectory\n" + "\n".join(map(str, TRAJECTORY)) + "\n"
     r = aicctl(daemon.socket, "--json", "run", "--tol", "0", "-", stdin=text)
@@ -153,7 +203,10 @@ def test_e2e_recording_at_10_ks(daemon: Daemon) -> None:
         t = f["samples"][:, 0]
         assert len(t) == summary["samples_written"] > 1000
         dt = np.diff(t)
-        assert abs(float(np.median(dt)) - 1e-4) < 1e-6  # the 10 kS/s stream ...
+        # t_s is each sample's real read time; the engine skips (and counts) periods it
+        # missed in a stall, so the stream is 10 kS/s less those, never more
+        rate = (len(t) - 1) / float(t[-1] - t[0])
+        assert 8_000 < rate < 10_050  # the 10 kS/s stream ...
         assert bool(np.all(dt > 0))  # ... in order, no block written twice
         assert json.loads(f.attrs["config"])["driver"]["name"] == "sim"
         assert json.loads(f.attrs["map_end"])["format"] == "aicd.aicmap"
@@ -329,6 +382,7 @@ def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> 
             assert time.monotonic() < deadline, "no pulse seen"
         daemon.proc.send_signal(signal.SIGTERM)
         assert daemon.proc.wait(30) == 0
+        assert daemon.notifications()[-1].get("STOPPING") == "1"
         c.close()
         assert ch.sf[K.F_OUT_W] == 0.0
     finally:

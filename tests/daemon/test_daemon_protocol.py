@@ -384,3 +384,25 @@ def test_second_daemon_on_same_state_dir_is_refused(daemon: Harness, short_dir: 
     other.thread.join(10)
     assert other.exit_code == 1
     assert daemon.call("status")["state"] == "ready"
+
+
+def test_failed_training_refuses_aic_moves_with_the_reason(harness: Harness) -> None:
+    def failing_train(command: dict[str, Any]) -> None:
+        harness.link.events.append(
+            {"ev": "done", "cmd_id": command["id"], "met": False, "reason": "fault",
+             "pulses": 3}
+        )  # fmt: skip
+
+    harness.link.train_hook = failing_train
+    harness.start()
+    wait_for(lambda: harness.call("status")["motion"] is None)
+    st = harness.call("status")
+    assert st["map"]["source"] == "none"
+    assert st["map"]["problems"] == ["training failed: fault"]
+    before = list(harness.link.posted)
+    with pytest.raises(RemoteError) as exc:
+        harness.call("move", {"reference": 5})
+    assert exc.value.code == -32007 and "training failed: fault" in exc.value.message
+    assert harness.link.posted == before
+    r = harness.call("move", {"reference": 5, "method": "pid"})  # needs no map
+    assert r["met"]
