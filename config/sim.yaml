@@ -12,7 +12,9 @@ engine:
   settle_samples: 200
   settle_timeout_s: 2.0
   max_pulse_us: 2000000
-  watchdog_ms: 100
+  # supervisor heartbeat watchdog: this VM's host stalls reach ~95 ms, so 100 ms trips by
+  # itself here; on a PREEMPT_RT lab PC 100 ms is comfortable.
+  watchdog_ms: 500
   realtime:
     sched_fifo_priority: 80
     cpu: 1

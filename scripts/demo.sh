@@ -1,6 +1,45 @@
 #!/usr/bin/env bash
-# Set up, then run the main job on the simulated default.
+# Set up, then the main job on the simulated default: start the daemon (aicd run) on the
+# simulated ECP 220 in real time, move it with aicctl at tolerance 0 from a cold start
+# (the daemon trains the AIC map first), run a short trajectory from stdin, show the
+# learned map and the status, then stop the daemon (SIGTERM: output zeroed, map saved).
+# The state directory persists in out/demo-state: run it twice and the second run loads
+# the map instead of training.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
-exec .venv/bin/aicd demo --config config/sim.yaml "$@"
+mkdir -p out/demo-state
+sock=out/demo.sock
+log=out/demo-daemon.log
+export AICD_SOCKET="$sock"
+.venv/bin/aicd run --config config/sim.yaml --socket "$sock" --state-dir out/demo-state >"$log" 2>&1 &
+daemon=$!
+cleanup() { kill -TERM "$daemon" 2>/dev/null || true; wait "$daemon" 2>/dev/null || true; }
+trap cleanup EXIT
+for _ in $(seq 1 300); do
+  if .venv/bin/aicctl status >/dev/null 2>&1; then break; fi
+  if ! kill -0 "$daemon" 2>/dev/null; then echo "aicd exited; its log:" >&2; cat "$log" >&2; exit 1; fi
+  sleep 0.1
+done
+# a cold start trains the AIC map first (open-loop pulses); wait until the engine is idle
+for _ in $(seq 1 600); do
+  state=$(.venv/bin/aicctl --json status | .venv/bin/python -c \
+    'import json,sys; s=json.load(sys.stdin); print(s["engine_state"], s["map"]["source"])')
+  case "$state" in
+    "idle disk" | "idle trained") break ;;
+    fault\ *) echo "engine fault at start-up:" >&2; .venv/bin/aicctl status >&2; exit 1 ;;
+  esac
+  sleep 0.1
+done
+set -x
+.venv/bin/aicctl status
+.venv/bin/aicctl move 2000 --tol 0
+.venv/bin/aicctl move -1234 --tol 0
+printf '%s\n' '# a short trajectory, one reference per line' 500 -500 3000 0 \
+  | .venv/bin/aicctl run --tol 1 -
+.venv/bin/aicctl map show
+.venv/bin/aicctl status
+set +x
+cleanup
+trap - EXIT
+echo "daemon stopped; its log is in $log, its map in out/demo-state"
