@@ -309,6 +309,7 @@ class Supervisor:
             self.beat.start()
             log.info("engine started", status=rpc.to_jsonable(self._engine_status()))
             pump = asyncio.create_task(self._pump())
+            pump.add_done_callback(self._pump_ended)
             if self._shutdown.is_set():  # SIGTERM while the engine was starting
                 return self.exit_code
             self._apply_initial_map()
@@ -329,6 +330,12 @@ class Supervisor:
         finally:
             await self._shutdown_sequence(pump)
         return self.exit_code
+
+    def _pump_ended(self, task: asyncio.Task[None]) -> None:
+        if task.cancelled() or self._shutdown.is_set():
+            return
+        log.error("the pump ended unexpectedly", error=repr(task.exception()))
+        self.request_shutdown("pump ended", code=1)
 
     def _bg(self, coro: Coroutine[Any, Any, None]) -> None:
         task = asyncio.ensure_future(coro)
