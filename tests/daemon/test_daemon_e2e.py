@@ -36,9 +36,10 @@ pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent
 AICD = [sys.executable, "-m", "aicd.cli.aicd_main"]
 AICCTL = [sys.executable, "-m", "aicd.cli.aicctl_main"]
-#: config/sim.yaml's 100 ms watchdog trips on this VM by itself: the engine's own sample
-#: lateness reaches 95 ms in host stalls (measured, engine status lateness_us.max), and the
-#: engine then counts its own stall as a missing heartbeat. The tests use 500 ms.
+#: A 100 ms engine watchdog trips on this VM by itself: the engine's own sample lateness
+#: reaches 95 ms (once 1 s) in host stalls (engine status lateness_us.max), and the engine
+#: then counts its own stall as a missing heartbeat. config/sim.yaml now says 500 ms too;
+#: the tests pin it here so that a change there does not change what they measure.
 WATCHDOG_MS = 500
 TRAJECTORY = [2000, 0, 500, -1500, 3000, 2900, 100, -4000, -3990, 0,
               1200, 1210, 6000, 5000, -800, 1, 0, 2500, -2500, 0]  # fmt: skip
