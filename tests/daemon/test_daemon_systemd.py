@@ -9,6 +9,7 @@ replaced by this checkout's venv binary -- the only change -- and fails on any w
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
@@ -78,6 +79,7 @@ def _scratch_root(tmp_path: Path) -> Path:
 
 
 @pytest.mark.skipif(shutil.which("systemd-sysusers") is None, reason="no systemd-sysusers")
+@pytest.mark.skipif(os.geteuid() != 0, reason="tmpfiles must chown to aicd: needs root")
 def test_sysusers_and_tmpfiles(tmp_path: Path) -> None:
     root = _scratch_root(tmp_path)
     r = subprocess.run(
