@@ -54,10 +54,13 @@ def _nan_to_none(obj: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from aicd.bench.study_job import AIC_VARIANTS
+
     methods = _csv_list(args.methods)
-    unknown = [m for m in methods if m not in ALL_METHODS]
+    known = (*ALL_METHODS, *AIC_VARIANTS)
+    unknown = [m for m in methods if m not in known]
     if unknown or not methods:
-        raise SystemExit(f"aicbench study: unknown method(s) {unknown}; expected {ALL_METHODS}")
+        raise SystemExit(f"aicbench study: unknown method(s) {unknown}; expected {known}")
     try:
         tols = [int(t) for t in _csv_list(args.tolerances)]
     except ValueError:

@@ -34,6 +34,15 @@ from aicd.control.fixed_law import fixed_b_from_output_str
 from aicd.engine.config import EngineConfig
 from aicd.engine.link import LocalEngineLink
 
+#: Beyond the source: AIC variants the study can run beside the six methods (``--methods
+#: aic,aic-log``). Each is the engine's ``aic`` law with other settings; its records
+#: carry the variant's name.
+AIC_VARIANTS: dict[str, dict[str, Any]] = {
+    "aic-log": {"distribution": "enhanced-log"},  # exact pass-through under log-log
+    "aic-pchip": {"interp": "pchip"},
+    "aic-fast": {"lam": 0.3},
+}
+
 FIXED_INIT_PULSES = 1000
 FIXED_INIT_LAST = 100
 STUDY_N_MAX = 50
@@ -84,7 +93,14 @@ def _laws_for(spec: JobSpec) -> dict[str, Any]:
         return {"pid": PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)}
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
+    if spec.method in AIC_VARIANTS:
+        return {"aic": make_controller("aic", **AIC_VARIANTS[spec.method])}
     return {}
+
+
+def engine_method(method: str) -> str:
+    """The engine law a study method runs (a variant runs ``aic``)."""
+    return "aic" if method in AIC_VARIANTS else method
 
 
 def fixed_law_b(spec: JobSpec) -> float:
@@ -122,13 +138,14 @@ def measure(
     progress: Callable[[int], None] = lambda n: None,
 ) -> list[SettleRecord]:
     """Move to ``refs[0]`` (unmeasured), then measure one settle per later reference."""
-    first = link.move(int(refs[0]), tol, method)
+    law = engine_method(method)
+    first = link.move(int(refs[0]), tol, law)
     link.poll_events(1_000_000)
     y = int(first["y"])
     records: list[SettleRecord] = []
     for i, r in enumerate(refs[1:]):
         t0 = link.now_s
-        done = link.move(int(r), tol, method)
+        done = link.move(int(r), tol, law)
         link.poll_events(1_000_000)
         settling = done.get("settling_s")
         met = bool(done["met"]) and isinstance(settling, int | float)
@@ -152,11 +169,12 @@ def measure(
 
 
 def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord]:
-    cfg = study_config(spec.preset, spec.method, spec.seed, pid_cap_s=spec.pid_cap_s)
+    law = engine_method(spec.method)
+    cfg = study_config(spec.preset, law, spec.seed, pid_cap_s=spec.pid_cap_s)
     link = LocalEngineLink(cfg, laws=_laws_for(spec), samples=False)
     link.start()
     try:
-        if spec.method == "aic":
+        if law == "aic":
             link.post({"cmd": "map.train", "id": "train"})
             link.run()
             trained = [e for e in link.poll_events(1_000_000) if e.get("cmd_id") == "train"]

@@ -27,3 +27,21 @@ def test_pid_job_is_capped_and_counts_unsettled_honestly() -> None:
         assert r.pulses == 0
         assert r.duration_s <= 0.5 + 1e-3
         assert r.met == math.isfinite(r.settling_s)
+
+
+def test_aic_variant_runs_the_aic_law_with_its_settings() -> None:
+    recs = run_job(JobSpec("ecp220", "aic-log", 2, 3, seed=5), lambda n: None)
+    assert [r.method for r in recs] == ["aic-log"] * 3
+    assert all(r.met for r in recs)
+
+
+def test_study_cli_refuses_unknown_methods_and_bad_tolerances(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import subprocess
+    import sys
+
+    base = [sys.executable, "-m", "aicd.cli.aicbench_main", "study", "--out", str(tmp_path)]
+    proc = subprocess.run([*base, "--methods", "aic,magic"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "unknown method(s) ['magic']" in proc.stderr
+    proc = subprocess.run([*base, "--tolerances", "1,x"], capture_output=True, text=True)
+    assert proc.returncode != 0 and "expected integers" in proc.stderr
+    assert not any(tmp_path.iterdir())  # nothing was written
