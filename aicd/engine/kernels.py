@@ -566,7 +566,7 @@ def make_virtual_runner(
     plant_read: Callable[..., Any],
     current_scale: tuple[float, float] | None = None,
 ) -> Callable[..., int]:
-    """The compiled virtual-time loop for one plant: ``run(si, sf, ring, pid_s, pid_p,
+    """The compiled virtual-time loop for one plant: ``loop(si, sf, ring, pid_s, pid_p,
     pstate, pparams, rbuf, t_stop, max_samples) -> event``.
 
     ``plant_advance(state, params, duration_s, effort)`` integrates the plant;
@@ -639,24 +639,9 @@ def make_virtual_runner(
             if ev != EV_NONE:
                 return ev
 
-    loop: Any = njit(_loop)
-
-    def run(
-        si: IArray,
-        sf: FArray,
-        ring: FArray,
-        pid_s: FArray,
-        pid_p: FArray,
-        pstate: FArray,
-        pparams: FArray,
-        rbuf: FArray,
-        t_stop: int,
-        max_samples: int,
-    ) -> int:
-        return int(loop(si, sf, ring, pid_s, pid_p, pstate, pparams, rbuf, t_stop, max_samples))
-
-    _RUNNERS[key] = run
-    return run
+    loop: Any = njit(_loop)  # returns the event code as a Python int
+    _RUNNERS[key] = loop
+    return loop
 
 
 def percentile_from_hist(hist: IArray, q: float) -> float:
