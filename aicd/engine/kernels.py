@@ -641,7 +641,7 @@ def make_virtual_runner(
 
     loop: Any = njit(_loop)  # returns the event code as a Python int
     _RUNNERS[key] = loop
-    return loop
+    return _RUNNERS[key]
 
 
 def percentile_from_hist(hist: IArray, q: float) -> float:
