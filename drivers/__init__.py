@@ -1,4 +1,5 @@
 """Drivers for aicd: hardware, emulators and the simulated plant, behind one interface."""
+
 from drivers.base import (
     Driver,
     DriverError,
