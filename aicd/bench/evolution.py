@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from aicd.bench.jobs import JobSpec
+from aicd.bench.plots import save_figure
 from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config
 from aicd.control.factory import make_controller
 from aicd.engine.link import LocalEngineLink
@@ -121,11 +122,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> list[Path]:
         )
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
-        for ext in ("png", "svg"):
-            p = out_dir / f"evolution-{method}.{ext}"
-            fig.savefig(p, dpi=110, bbox_inches="tight")
-            paths.append(p)
-        plt.close(fig)
+        paths += save_figure(fig, out_dir, f"evolution-{method}")
     return paths
 
 

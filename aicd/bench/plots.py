@@ -42,7 +42,8 @@ def _plot(ax: Any, result: dict[str, Any], label: str) -> None:
     ax.fill_between(x[ok], (y - h)[ok], (y + h)[ok], color=line.get_color(), alpha=0.2, lw=0)
 
 
-def _save(fig: Any, out_dir: Path, stem: str) -> list[Path]:
+def save_figure(fig: Any, out_dir: Path, stem: str) -> list[Path]:
+    """Write ``fig`` as ``stem``.png and .svg in ``out_dir``, close it, return the paths."""
     paths = []
     for ext in ("png", "svg"):
         p = out_dir / f"{stem}.{ext}"
@@ -74,12 +75,12 @@ def plot_study(results: Sequence[dict[str, Any]], out_dir: Path) -> list[Path]:
             _plot(ax, r, f"tol {r['tol']}")
         ax.set_ylim(bottom=0)
         ax.legend(fontsize=8)
-        paths += _save(fig, out_dir, f"method-{m}")
+        paths += save_figure(fig, out_dir, f"method-{m}")
     for t in tols:
         fig, ax = _axes(f"tolerance {t} counts: all methods")
         for r in (r for r in results if r["tol"] == t):
             _plot(ax, r, METHOD_LABELS.get(r["method"], r["method"]))
         ax.set_ylim(bottom=0)
         ax.legend(fontsize=8)
-        paths += _save(fig, out_dir, f"tol-{t}")
+        paths += save_figure(fig, out_dir, f"tol-{t}")
     return paths

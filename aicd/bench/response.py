@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from aicd.bench.jobs import JobSpec
+from aicd.bench.plots import save_figure
 from aicd.bench.study import ALL_METHODS
 from aicd.bench.study_job import _laws_for, study_config
 from aicd.engine.link import LocalEngineLink
@@ -47,13 +48,15 @@ def record_step(args: argparse.Namespace) -> tuple[dict[str, Any], np.ndarray, l
         link.move(args.start, args.tol, args.method)
         link.poll_events(1_000_000)
         link.read_samples(1 << 24)
-        t0 = link.now_s
         done = link.move(args.start + args.step, args.tol, args.method)
-        pulses = [e for e in link.poll_events(1_000_000) if e.get("ev") == "pulse"]
+        events = link.poll_events(1_000_000)
         samples = link.read_samples(1 << 24)
     finally:
         link.stop()
-    done["t0_s"] = t0
+    pulses = [e for e in events if e.get("ev") == "pulse"]
+    # the ring was drained while idle, so its first sample is the one at which the engine
+    # applied the reference (settling_s is counted from it)
+    done["t0_s"] = float(samples[0, 0])
     return done, samples, pulses
 
 
@@ -96,14 +99,7 @@ def plot(
     ax2.legend(fontsize=8)
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
-    paths = []
-    stem = f"response-{args.method}-{args.step}-tol{args.tol}"
-    for ext in ("png", "svg"):
-        p = out / f"{stem}.{ext}"
-        fig.savefig(p, dpi=110, bbox_inches="tight")
-        paths.append(p)
-    plt.close(fig)
-    return paths
+    return save_figure(fig, out, f"response-{args.method}-{args.step}-tol{args.tol}")
 
 
 def run(args: argparse.Namespace) -> int:
