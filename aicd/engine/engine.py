@@ -25,8 +25,9 @@ first sample of the final unbroken run inside the tolerance (kernel ``T_IN``).
 
 Time bases: real time (``MonotonicClock``; :meth:`Engine.run_realtime`, Python loop
 per sample) and virtual time (``VirtualClock``; :meth:`Engine.run_virtual`: the compiled
-loop when the driver offers ``compiled_plant()``, else the same Python loop on the
-virtual clock). Every exit path zeroes the output (``finally`` + SIGTERM handler).
+loop when the driver offers ``compiled_plant()`` and ``sync_compiled()``, else the
+same Python loop on the virtual clock). Every exit path zeroes the output (``finally``
++ SIGTERM handler).
 """
 
 from __future__ import annotations
@@ -199,8 +200,10 @@ class Engine:
         self._plant: tuple[Any, Any, Any, Any] | None = None
         self._amps: tuple[float, float] | None = None
         self.fast = False
+        # a compiled plant comes with sync_compiled(t_ns, effort), which hands the plant's
+        # time back to the driver when the compiled loop returns
         compiled = getattr(driver, "compiled_plant", None)
-        if fast and self.virtual and callable(compiled):
+        if fast and self.virtual and callable(compiled) and hasattr(driver, "sync_compiled"):
             adv, rd, pstate, pparams = compiled()
             self._plant = (adv, rd, pstate, pparams)
             self._amps = _current_scale(driver)
@@ -397,12 +400,7 @@ class Engine:
         drv: Any = self.driver
         t = int(self.si[K.I_PLANT_T])
         eff = float(self.sf[K.F_PLANT_EFFORT])
-        sync = getattr(drv, "sync_compiled", None)
-        if sync is not None:
-            sync(t, eff)
-        elif hasattr(drv, "_last_ns") and hasattr(drv, "_effort"):
-            drv._last_ns = t
-            drv._effort = eff
+        drv.sync_compiled(t, eff)
 
     # ---- the per-sample Python loop (real time, or virtual without a compiled plant) ---
     def _loop_python(self, t_stop: int, until_idle: bool) -> None:
@@ -1010,12 +1008,10 @@ def warm_up() -> None:
 
 def _current_scale(driver: Any) -> tuple[float, float] | None:
     f = getattr(driver, "compiled_current", None)
-    if f is not None:
-        off, scale = f()
-        return float(off), float(scale)
-    if hasattr(driver, "_adc_half") and hasattr(driver, "_amps_per_code"):
-        return float(driver._adc_half), float(driver._amps_per_code)
-    return None
+    if f is None:
+        return None
+    off, scale = f()
+    return float(off), float(scale)
 
 
 def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int) -> dict[str, Any]:

@@ -153,6 +153,16 @@ class SimDriver(Driver):
         """
         return plant_advance, plant_read, self.plant.state, self.plant.params
 
+    def sync_compiled(self, t_ns: int, effort: float) -> None:
+        """A compiled loop advanced the plant to ``t_ns`` with ``effort`` in force last:
+        take that as the driver's own time and effort, so its clock catch-up resumes there."""
+        self._last_ns = int(t_ns)
+        self._effort = float(effort)
+
+    def compiled_current(self) -> tuple[float, float]:
+        """(ADC code of 0 A, amperes per ADC code): how a compiled loop reads the current."""
+        return self._adc_half, self._amps_per_code
+
     def status(self) -> dict[str, Any]:
         st = super().status()
         st.update(
