@@ -26,6 +26,13 @@ It is pinned: no update moves it (no pulse, no motion).
    the minimum of two increasing sequences, so the table stays monotone).
 
 A failed call (bad argument, or ``guard="raise"`` refusing) changes no state.
+
+Implementation (the per-pulse path): the table is kept as plain floats
+(:class:`~aicd.control.interpolation.Table`, with ``ln|d|`` and ``ln|p|`` cached), with
+the fit terms ``|p_j|/sqrt|d_j|`` and their mean kept for the current table; an update
+computes ``Δp`` only where the distribution puts it, checks only the gaps next to those
+points, and refreshes the caches there. The constructor validates the table once;
+what the map computes from it afterwards is not validated again.
 """
 
 from __future__ import annotations
@@ -38,18 +45,22 @@ import numpy as np
 import numpy.typing as npt
 
 from aicd.control.config import DEFAULT_D_GRID
-from aicd.control.distribution import check_distribution, monotone_limit, update_vector
+from aicd.control.distribution import (
+    check_distribution,
+    deltas,
+    gap_range,
+    monotone_limit_range,
+)
 from aicd.control.interpolation import (
+    Table,
     as_finite_vector,
     check_choice,
     check_finite,
     check_mode,
-    interpolate,
-    pchip_slopes,
     validate_table,
 )
-from aicd.control.sensitivity import SqrtSensitivity, mu_of, sqrt_fit
-from aicd.control.stability import clamp_pulse, clamp_table
+from aicd.control.sensitivity import SqrtSensitivity, fit_term, mean_fit, mu_of
+from aicd.control.stability import clamp_pulse
 from aicd.control.training import training_table
 
 Array = npt.NDArray[np.float64]
@@ -115,29 +126,33 @@ class AICMap:
         validate_table(dv, pv)
         self.interp = check_mode(interp)
         self.stability_b = _check_b(stability_b)
-        a0 = sqrt_fit(dv, pv) if a is None else check_finite("a", a)
+        self._t = Table(dv, pv)
+        self._zero = self._t.d.index(0.0)
+        self._terms = [fit_term(dj, pj) for dj, pj in zip(self._t.d, self._t.p, strict=True)]
+        self._fit = mean_fit(self._terms, len(self._terms) - 1)
+        a0 = self._fit if a is None else check_finite("a", a)
         self._sens = SqrtSensitivity(alpha, a0)
-        self._d = dv
-        self._p = pv
-        self._slopes = pchip_slopes(dv, pv)
         self.counters = {"applied": 0, "limited": 0, "skipped": 0, "clamped": 0}
         self.last_update: UpdateResult | None = None
 
     # ----- views -------------------------------------------------------------------
-    def _visible(self, arr: Array) -> Array:
+    def _shown(self, values: list[float]) -> list[float]:
         if self._virtual_zero:
-            return np.delete(arr, int(np.flatnonzero(self._d == 0.0)[0]))
-        return arr.copy()
+            return values[: self._zero] + values[self._zero + 1 :]
+        return list(values)
+
+    def _visible(self, values: list[float]) -> Array:
+        return np.array(self._shown(values), dtype=np.float64)
 
     @property
     def d(self) -> Array:
         """Displacements [counts] as given (copy; no virtual zero)."""
-        return self._visible(self._d)
+        return self._visible(self._t.d)
 
     @property
     def p(self) -> Array:
         """Pulses [µs] matching :attr:`d` (copy)."""
-        return self._visible(self._p)
+        return self._visible(self._t.p)
 
     @property
     def alpha(self) -> float:
@@ -153,17 +168,18 @@ class AICMap:
         x = check_finite("e", e)
         if x == 0.0:
             return 0.0
-        return interpolate(self._d, self._p, x, self.interp, self._slopes)
+        return self._t.lookup(x, self.interp)[2]
 
     def lookup(self, e: float) -> float:
         """Pulse [µs] meant to move the axis by ``e`` counts (clamped if ``B > 0``)."""
         p = self.lookup_unclamped(e)
-        return clamp_pulse(p, float(e), self.stability_b)
+        b = self.stability_b
+        return p if b <= 0.0 else clamp_pulse(p, float(e), b)
 
     def sensitivity(self, e: float) -> float:
         """µ(e) [µs/count] as the next update would use it (eq. 43–46)."""
         x = check_finite("e", e)
-        return self._sens.mu(self._d, self._p, x)
+        return mu_of(self._sens.blend(self._fit), x)
 
     # ----- update ------------------------------------------------------------------
     def update(
@@ -185,12 +201,15 @@ class AICMap:
         check_choice("guard", guard, GUARDS)
         if ei == 0.0:
             raise ValueError("e_i = 0: the pulse at d = 0 is pinned to 0, nothing to learn")
-        a_next = self._sens.peek(self._d, self._p)
+        t = self._t
+        d, p = t.d, t.p
+        a_next = self._sens.blend(self._fit)
         mu = mu_of(a_next, ei)
         upsilon = mu * ef
-        p_gamma = self.lookup_unclamped(ei)
-        delta, j, xi = update_vector(self._d, self._p, ei, lv * upsilon, p_gamma, dist, self.interp)
-        s_crit = monotone_limit(self._p, delta)
+        j, xi, p_gamma = t.lookup(ei, self.interp)
+        delta, touched = deltas(d, p, j, xi, ei, lv * upsilon, p_gamma, dist)
+        n = len(p)
+        s_crit = monotone_limit_range(p, delta, *gap_range(n, touched))
         scale, outcome = 1.0, "applied"
         if s_crit <= 1.0:
             if guard == "raise":
@@ -200,15 +219,24 @@ class AICMap:
                     f"{s_crit:.3g} of the step); map unchanged"
                 )
             scale, outcome = (0.0, "skipped") if guard == "skip" else (0.5 * s_crit, "limited")
-        new_p = self._p + scale * delta
+        new_p = list(p)
+        for i in range(n) if touched is None else touched:
+            new_p[i] = p[i] + scale * delta[i]
         clamped = False
-        limited = clamp_table(self._d, new_p, self.stability_b)
-        clamped = bool(np.any(limited != new_p))
-        new_p = limited
+        b = self.stability_b
+        if b > 0.0:
+            limited = [clamp_pulse(pj, dj, b) for dj, pj in zip(d, new_p, strict=True)]
+            clamped = limited != new_p
+            new_p = limited
+            touched = None
         # commit (nothing above changed state)
-        self._sens.advance(self._d, self._p)
-        self._p = new_p
-        self._slopes = pchip_slopes(self._d, self._p)
+        self._sens.a = a_next
+        t.set_p(new_p, touched)
+        terms = list(self._terms)
+        for i in range(n) if touched is None else touched:
+            terms[i] = fit_term(d[i], new_p[i])
+        self._terms = terms
+        self._fit = mean_fit(terms, n - 1)
         self.counters[outcome] += 1
         self.counters["clamped"] += int(clamped)
         result = UpdateResult(
@@ -216,17 +244,17 @@ class AICMap:
             e_f=ef,
             lam=lv,
             distribution=dist,
-            a=self.a,
+            a=a_next,
             mu_us_per_count=mu,
             upsilon_us=upsilon,
             p_gamma_us=p_gamma,
-            d_left_counts=float(self._d[j]),
-            d_right_counts=float(self._d[j + 1]),
+            d_left_counts=d[j],
+            d_right_counts=d[j + 1],
             xi=xi,
             scale=scale,
             outcome=outcome,
             clamped=clamped,
-            delta_us=[float(v) for v in self._visible(scale * delta)],
+            delta_us=self._shown([scale * v for v in delta]),
         )
         self.last_update = result
         return result

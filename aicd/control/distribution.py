@@ -42,6 +42,11 @@ lookup). ``enhanced-log`` makes the ``loglog`` lookup pass exactly through
 ``p_γ + λΥ`` for every ξ and every λ (``ln`` of the lookup moves by
 ``((1-ξ)²+ξ²)/D·ln g = ln g``), except on the zero-adjacent segments.
 tests/control/test_distribution.py checks each statement.
+
+Implementation: :func:`deltas` and :func:`monotone_limit_range` work on plain float
+lists and report which points a split touches (all but ``global`` touch one or two), so
+the guard looks only at the gaps next to them; :func:`update_vector` and
+:func:`monotone_limit` are the array forms of the same computation.
 """
 
 from __future__ import annotations
@@ -52,7 +57,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from aicd.control.interpolation import Interp, check_choice, fraction
+from aicd.control.interpolation import Interp, check_choice, floats, fraction
 
 Array = npt.NDArray[np.float64]
 Distribution = Literal["enhanced", "simple", "one-point", "global", "enhanced-log"]
@@ -69,6 +74,48 @@ def enhanced_weights(xi: float) -> tuple[float, float]:
     return (1.0 - xi) / den, xi / den
 
 
+def deltas(
+    d: list[float],
+    p: list[float],
+    j: int,
+    xi: float,
+    e_i: float,
+    step_us: float,
+    p_gamma: float,
+    distribution: str,
+) -> tuple[list[float], tuple[int, ...] | None]:
+    """``(Δp, touched)`` for ``step_us = λΥ`` at error ``e_i`` with the lookup's bracket
+    ``j`` and fraction ``ξ``; ``touched`` = the indices ``Δp`` may be nonzero at (None: all).
+    """
+    n = len(d)
+    if distribution == "global":
+        if p_gamma == 0.0:
+            raise ValueError("global amplification needs a nonzero lookup p_γ at e_i")
+        c = step_us / p_gamma
+        return [c * v for v in p], None
+    delta = [0.0] * n
+    touched: tuple[int, ...]
+    if distribution == "one-point":
+        xil = (e_i - d[j]) / (d[j + 1] - d[j])
+        k = min(max(math.floor(j + xil + 0.5), 0), n - 1)
+        delta[k] = step_us
+        touched = (k,)
+    else:
+        wl, wr = (1.0 - xi, xi) if distribution == "simple" else enhanced_weights(xi)
+        g = (p_gamma + step_us) / p_gamma if p_gamma != 0.0 else 0.0
+        if distribution == "enhanced-log" and d[j] * d[j + 1] > 0.0 and g > 0.0:
+            delta[j] = p[j] * (g**wl - 1.0)
+            delta[j + 1] = p[j + 1] * (g**wr - 1.0)
+        else:
+            delta[j] = wl * step_us
+            delta[j + 1] = wr * step_us
+        touched = (j, j + 1)
+    for i in touched:
+        if d[i] == 0.0:  # the pinned zero
+            delta[i] = 0.0
+    return delta, touched
+
+
 def update_vector(
     d: Array,
     p: Array,
@@ -79,36 +126,31 @@ def update_vector(
     interp: Interp,
 ) -> tuple[Array, int, float]:
     """``(Δp, j, ξ)`` for a throttled update ``step_us = λΥ`` at error ``e_i``."""
-    delta = np.zeros_like(p)
     j, xi = fraction(d, e_i, interp)
-    if distribution == "global":
-        if p_gamma == 0.0:
-            raise ValueError("global amplification needs a nonzero lookup p_γ at e_i")
-        delta[:] = (step_us / p_gamma) * p
-        return delta, j, xi
-    if distribution == "one-point":
-        jl, xil = fraction(d, e_i, "linear")
-        k = min(max(math.floor(jl + xil + 0.5), 0), d.size - 1)
-        delta[k] = step_us
-    else:
-        wl, wr = (1.0 - xi, xi) if distribution == "simple" else enhanced_weights(xi)
-        g = (p_gamma + step_us) / p_gamma if p_gamma != 0.0 else 0.0
-        if distribution == "enhanced-log" and d[j] * d[j + 1] > 0.0 and g > 0.0:
-            delta[j] = p[j] * (g**wl - 1.0)
-            delta[j + 1] = p[j + 1] * (g**wr - 1.0)
-        else:
-            delta[j] = wl * step_us
-            delta[j + 1] = wr * step_us
-    delta[d == 0.0] = 0.0
-    return delta, j, xi
+    delta, _ = deltas(floats(d), floats(p), j, xi, e_i, step_us, p_gamma, distribution)
+    return np.array(delta, dtype=np.float64), j, xi
+
+
+def gap_range(n: int, touched: tuple[int, ...] | None) -> tuple[int, int]:
+    """``[lo, hi)``: the gaps ``p_{i+1} - p_i`` a change at ``touched`` can close."""
+    if touched is None:
+        return 0, n - 1
+    return max(min(touched) - 1, 0), min(max(touched) + 1, n - 1)
+
+
+def monotone_limit_range(p: list[float], delta: list[float], lo: int, hi: int) -> float:
+    """:func:`monotone_limit` over the gaps ``lo..hi-1`` only (``Δp`` is 0 elsewhere)."""
+    s = math.inf
+    for i in range(lo, hi):
+        closing = delta[i + 1] - delta[i]
+        if closing < 0.0:
+            v = (p[i + 1] - p[i]) / -closing  # a vanishing step: inf, as it should be
+            if v < s:
+                s = v
+    return s
 
 
 def monotone_limit(p: Array, delta: Array) -> float:
     """Largest ``s ≥ 0`` below which ``p + s·Δp`` stays strictly increasing (inf if none)."""
-    gap = np.diff(p)
-    closing = np.diff(delta)
-    shrinking = closing < 0.0
-    if not shrinking.any():
-        return math.inf
-    with np.errstate(over="ignore"):  # a vanishing step: s = inf, as it should be
-        return float(np.min(gap[shrinking] / -closing[shrinking]))
+    pl = floats(p)
+    return monotone_limit_range(pl, floats(delta), 0, len(pl) - 1)

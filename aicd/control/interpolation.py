@@ -27,11 +27,18 @@ Modes, for a query ``x`` counts, bracket ``j``:
              slope. Reported ``ξ`` is the linear one.
 
 Every function here assumes a validated table (:func:`validate_table`).
+
+Implementation: the lookup runs on plain Python floats (:class:`Table`: ``d`` and ``p``
+as lists with ``ln|d_j|`` and ``ln|p_j|`` cached, the pchip slopes computed when first
+needed), the per-pulse path of :class:`~aicd.control.aicmap.AICMap`; the array
+functions below are thin wrappers that build a :class:`Table` and give the same floats.
 """
 
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
+from collections.abc import Iterable, Sequence
 from typing import Literal
 
 import numpy as np
@@ -68,6 +75,11 @@ def as_finite_vector(name: str, values: object) -> Array:
 
 
 def check_finite(name: str, x: object) -> float:
+    """``x`` as a float; ``TypeError`` unless a real number, ``ValueError`` unless finite."""
+    if type(x) is float:  # the common case, checked without the isinstance chain
+        if math.isfinite(x):
+            return x
+        raise ValueError(f"{name} must be finite, got {x!r}")
     if isinstance(x, bool) or not isinstance(x, int | float | np.floating | np.integer):
         raise TypeError(f"{name} must be a real number, got {type(x).__name__}")
     v = float(x)
@@ -102,14 +114,38 @@ def validate_table(d: Array, p: Array) -> None:
     check_strictly_increasing("p", p, against="d (a monotone map, sgn(p) = sgn(d))")
 
 
+def floats(values: Iterable[float] | Array) -> list[float]:
+    """``values`` as a list of Python floats (an array's or a sequence's)."""
+    return [float(v) for v in values]
+
+
+def _log_abs(v: float) -> float:
+    """``ln|v|``, or 0.0 at ``v = 0`` (never used there: no log segment ends at 0)."""
+    return math.log(abs(v)) if v != 0.0 else 0.0
+
+
+def _bracket(d: Sequence[float], x: float) -> int:
+    j = bisect_right(d, x) - 1
+    n2 = len(d) - 2
+    return 0 if j < 0 else (n2 if j > n2 else j)
+
+
 def bracket(d: Array, x: float) -> int:
     """Eq. 37: the largest ``j`` with ``d_j <= x``, held to ``0..n-2``."""
-    j = int(np.searchsorted(d, x, side="right")) - 1
-    return min(max(j, 0), d.size - 2)
+    return _bracket(floats(d), x)
 
 
-def _log_segment(d: Array, j: int) -> bool:
-    return bool(d[j] != 0.0 and d[j + 1] != 0.0)
+def _locate(
+    d: Sequence[float], log_d: Sequence[float], x: float, interp: str
+) -> tuple[int, float, bool]:
+    """``(j, ξ, log)``: bracket, fraction and whether the log-log formula applies there."""
+    j = _bracket(d, x)
+    d0 = d[j]
+    d1 = d[j + 1]
+    if interp == "loglog" and d0 != 0.0 and d1 != 0.0 and x != 0.0 and (x > 0) == (d0 > 0):
+        l0 = log_d[j]
+        return j, (math.log(abs(x)) - l0) / (log_d[j + 1] - l0), True
+    return j, (x - d0) / (d1 - d0), False
 
 
 def fraction(d: Array, x: float, interp: Interp) -> tuple[int, float]:
@@ -118,24 +154,18 @@ def fraction(d: Array, x: float, interp: Interp) -> tuple[int, float]:
     ``ξ`` is the log fraction on log-log segments and the linear one everywhere else.
     Beyond the table ends ``ξ`` is outside [0, 1].
     """
-    j = bracket(d, x)
-    if interp == "loglog" and _log_segment(d, j) and x != 0.0 and (x > 0) == (d[j] > 0):
-        lx = math.log(abs(x))
-        l0 = math.log(abs(d[j]))
-        l1 = math.log(abs(d[j + 1]))
-        return j, (lx - l0) / (l1 - l0)
-    return j, float((x - d[j]) / (d[j + 1] - d[j]))
+    dl = floats(d)
+    j, xi, _ = _locate(dl, [_log_abs(v) for v in dl], x, interp)
+    return j, xi
 
 
-def pchip_slopes(d: Array, p: Array) -> Array:
-    """Fritsch–Carlson slopes (µs/count) at every knot, as Matlab ``pchip``."""
-    h = np.diff(d)
-    delta = np.diff(p) / h
-    n = d.size
-    m = np.zeros(n)
+def _pchip_slopes(d: Sequence[float], p: Sequence[float]) -> list[float]:
+    n = len(d)
+    h = [d[k + 1] - d[k] for k in range(n - 1)]
+    delta = [(p[k + 1] - p[k]) / h[k] for k in range(n - 1)]
     if n == 2:
-        m[:] = delta[0]
-        return m
+        return [delta[0], delta[0]]
+    m = [0.0] * n
     for k in range(1, n - 1):
         if delta[k - 1] * delta[k] > 0.0:
             w1 = 2.0 * h[k] + h[k - 1]
@@ -144,6 +174,11 @@ def pchip_slopes(d: Array, p: Array) -> Array:
     m[0] = _pchip_end(h[0], h[1], delta[0], delta[1])
     m[-1] = _pchip_end(h[-1], h[-2], delta[-1], delta[-2])
     return m
+
+
+def pchip_slopes(d: Array, p: Array) -> Array:
+    """Fritsch–Carlson slopes (µs/count) at every knot, as Matlab ``pchip``."""
+    return np.array(_pchip_slopes(floats(d), floats(p)), dtype=np.float64)
 
 
 def _pchip_end(h0: float, h1: float, m0: float, m1: float) -> float:
@@ -155,31 +190,87 @@ def _pchip_end(h0: float, h1: float, m0: float, m1: float) -> float:
     return s
 
 
-def _pchip_eval(d: Array, p: Array, m: Array, j: int, x: float) -> float:
+def _pchip_eval(
+    d: Sequence[float], p: Sequence[float], m: Sequence[float], j: int, x: float
+) -> float:
     if x < d[0]:
-        return float(p[0] + m[0] * (x - d[0]))
+        return p[0] + m[0] * (x - d[0])
     if x > d[-1]:
-        return float(p[-1] + m[-1] * (x - d[-1]))
+        return p[-1] + m[-1] * (x - d[-1])
     h = d[j + 1] - d[j]
     t = (x - d[j]) / h
     h00 = (1.0 + 2.0 * t) * (1.0 - t) ** 2
     h10 = t * (1.0 - t) ** 2
     h01 = t * t * (3.0 - 2.0 * t)
     h11 = t * t * (t - 1.0)
-    return float(h00 * p[j] + h10 * h * m[j] + h01 * p[j + 1] + h11 * h * m[j + 1])
+    return h00 * p[j] + h10 * h * m[j] + h01 * p[j + 1] + h11 * h * m[j + 1]
+
+
+class Table:
+    """A validated table as plain floats, with the caches the lookup uses.
+
+    ``d`` never changes; :meth:`set_p` replaces ``p`` (refreshing ``ln|p_j|`` at the
+    indices given, or everywhere, and dropping the pchip slopes). The lists are owned
+    by the table: callers read them and never modify them in place.
+    """
+
+    __slots__ = ("_slopes", "d", "log_d", "log_p", "p")
+
+    def __init__(self, d: Iterable[float] | Array, p: Iterable[float] | Array) -> None:
+        self.d = floats(d)
+        self.p = floats(p)
+        self.log_d = [_log_abs(v) for v in self.d]
+        self.log_p = [_log_abs(v) for v in self.p]
+        self._slopes: list[float] | None = None
+
+    def set_p(self, p: list[float], changed: Iterable[int] | None = None) -> None:
+        """Take ``p`` as the new pulses; ``changed``: the indices that differ (None: any)."""
+        log_p = list(self.log_p)
+        for i in range(len(p)) if changed is None else changed:
+            log_p[i] = _log_abs(p[i])
+        self.p = p
+        self.log_p = log_p
+        self._slopes = None
+
+    def slopes(self) -> list[float]:
+        """The pchip slopes of the current table (computed once per table)."""
+        if self._slopes is None:
+            self._slopes = _pchip_slopes(self.d, self.p)
+        return self._slopes
+
+    def locate(self, x: float, interp: str) -> tuple[int, float, bool]:
+        """``(j, ξ, log)`` as :func:`fraction`, plus whether the log-log formula applies."""
+        return _locate(self.d, self.log_d, x, interp)
+
+    def lookup(self, x: float, interp: str) -> tuple[int, float, float]:
+        """``(j, ξ, p)``: :func:`fraction` and :func:`interpolate` at ``x`` together."""
+        d = self.d
+        p = self.p
+        j, xi, log = _locate(d, self.log_d, x, interp)
+        if interp == "nearest":
+            best = 0
+            dist = abs(d[0] - x)
+            for k in range(1, len(d)):
+                v = abs(d[k] - x)
+                if v < dist:  # strict: ties keep the lower d
+                    best = k
+                    dist = v
+            return j, xi, p[best]
+        if interp == "pchip":
+            return j, xi, _pchip_eval(d, p, self.slopes(), j, x)
+        if xi == 0.0:  # at a knot: the stored value, exactly
+            return j, xi, p[j]
+        if xi == 1.0:
+            return j, xi, p[j + 1]
+        if log:
+            lp = (1.0 - xi) * self.log_p[j] + xi * self.log_p[j + 1]
+            return j, xi, math.copysign(math.exp(lp), d[j])
+        return j, xi, p[j] + xi * (p[j + 1] - p[j])
 
 
 def interpolate(d: Array, p: Array, x: float, interp: Interp, slopes: Array | None = None) -> float:
     """The pulse (µs) the table gives for displacement ``x`` counts (module doc)."""
-    if interp == "nearest":
-        return float(p[int(np.argmin(np.abs(d - x)))])
-    j, xi = fraction(d, x, interp)
-    if interp == "pchip":
-        m = pchip_slopes(d, p) if slopes is None else slopes
-        return _pchip_eval(d, p, m, j, x)
-    if xi == 0.0 or xi == 1.0:  # at a knot: the stored value, exactly
-        return float(p[j] if xi == 0.0 else p[j + 1])
-    if interp == "loglog" and _log_segment(d, j) and x != 0.0 and (x > 0) == (d[j] > 0):
-        lp = (1.0 - xi) * math.log(abs(p[j])) + xi * math.log(abs(p[j + 1]))
-        return math.copysign(math.exp(lp), d[j])
-    return float(p[j] + xi * (p[j + 1] - p[j]))
+    t = Table(d, p)
+    if slopes is not None:
+        t._slopes = floats(slopes)
+    return t.lookup(x, interp)[2]

@@ -11,11 +11,16 @@ Sensitivity (eq. 45) [µs/count]: ``µ(d) = A/(2·sqrt|d|)`` for ``|d| ≥ 1`` a
 ``µ = A/2`` for ``|d| < 1`` — ``µ(0) = A/2`` is the mean of ``µ(-1)`` and ``µ(1)``
 (one count is the smallest measurable displacement), and the same value is used for
 fractional errors below one count, where the formula would grow without bound.
+
+The mean is a correctly rounded sum (``math.fsum``) of the per-point terms
+(:func:`fit_term`), so a caller that keeps the terms of an unchanged table (the map
+does, refreshing only the points an update moved) gets the same float.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 import numpy.typing as npt
@@ -23,12 +28,23 @@ import numpy.typing as npt
 Array = npt.NDArray[np.float64]
 
 
-def sqrt_fit(d: Array, p: Array) -> float:
+def fit_term(d: float, p: float) -> float:
+    """One point's ``|p_j|/sqrt|d_j|`` [µs/sqrt(count)]; 0 at ``d_j = 0`` (not fitted)."""
+    return abs(p) / math.sqrt(abs(d)) if d != 0.0 else 0.0
+
+
+def mean_fit(terms: Iterable[float], count: int) -> float:
+    """Eq. 44 from the terms of :func:`fit_term` (``count`` = the nonzero d's)."""
+    return math.fsum(terms) / count
+
+
+def sqrt_fit(d: Array | Iterable[float], p: Array | Iterable[float]) -> float:
     """Eq. 44: ``A = mean(|p_j|/sqrt|d_j|)`` over ``d_j ≠ 0`` [µs/sqrt(count)]."""
-    nz = d != 0.0
-    if not nz.any():
+    dl = [float(v) for v in d]
+    count = sum(1 for v in dl if v != 0.0)
+    if count == 0:
         raise ValueError("the square-root fit needs at least one nonzero displacement")
-    return float(np.mean(np.abs(p[nz]) / np.sqrt(np.abs(d[nz]))))
+    return mean_fit((fit_term(dv, float(pv)) for dv, pv in zip(dl, p, strict=True)), count)
 
 
 def mu_of(a: float, d: float) -> float:
@@ -59,8 +75,12 @@ class SqrtSensitivity:
             raise ValueError(f"A must be finite and > 0, got {a0!r}")
         self.a = float(a0)
 
+    def blend(self, fit: float) -> float:
+        """``(1-α)·A_k + α·fit``: the next coefficient given the map's current fit."""
+        return (1.0 - self.alpha) * self.a + self.alpha * fit
+
     def peek(self, d: Array, p: Array) -> float:
-        return (1.0 - self.alpha) * self.a + self.alpha * sqrt_fit(d, p)
+        return self.blend(sqrt_fit(d, p))
 
     def advance(self, d: Array, p: Array) -> float:
         self.a = self.peek(d, p)

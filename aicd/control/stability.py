@@ -63,4 +63,4 @@ def clamp_table(d: Array, p: Array, b: float) -> Array:
     """
     if b <= 0.0:
         return p.copy()
-    return np.sign(d) * np.minimum(np.abs(p), 2.0 * np.sqrt(np.abs(d) / b))
+    return np.array([clamp_pulse(float(pj), float(dj), b) for dj, pj in zip(d, p, strict=True)])
