@@ -18,6 +18,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sim-speed": ("sim_speed", "simulated plant speed against scipy solve_ivp"),
     "lugre": ("lugre", "the LuGre element on the classic Canudas de Wit experiments"),
     "loop": ("loop", "real-time sampling loop latency against cyclictest"),
+    "virtual-speed": ("virtual_speed", "engine + controllers in virtual time, x real time"),
     "study": ("study", "the settling-time study of chapter 5"),
     "evolution": ("evolution", "the repetitive-trajectory parameter evolution experiment"),
     "response": ("response", "one step response, plotted like figures 28-37"),
