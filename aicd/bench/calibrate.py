@@ -57,6 +57,7 @@ import numpy.typing as npt
 import yaml
 from numba import njit
 
+from aicd.bench.common import preset_arg
 from aicd.control.fixed_law import fixed_b_from_output_str
 from aicd.control.pid import PID, pid_step
 from drivers.sim.plant import (
@@ -553,7 +554,9 @@ def in_band(row: dict[str, Any]) -> bool:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220", help="preset name or YAML path")
+    parser.add_argument(
+        "--preset", default="ecp220", type=preset_arg, help="preset name or YAML path"
+    )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument(

@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config
@@ -127,7 +128,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> list[Path]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--preset", default="ecp220", type=preset_arg)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--methods", default="aic,yt-output,fixed")
     parser.add_argument("--out", default="out/evolution")

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study import ALL_METHODS
@@ -31,7 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step", type=int, default=2000, help="counts")
     parser.add_argument("--tol", type=int, default=1, help="counts")
     parser.add_argument("--start", type=int, default=0, help="counts")
-    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--preset", default="ecp220", type=preset_arg)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", default="out/response")
     parser.add_argument("--json", action="store_true")

@@ -30,6 +30,7 @@ import numpy.typing as npt
 from numba import njit
 from scipy.integrate import solve_ivp
 
+from aicd.bench.common import preset_arg
 from drivers.sim import plant as pl
 from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
 
@@ -183,7 +184,7 @@ def _cpu_model() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--preset", default="ecp220", type=preset_arg)
     parser.add_argument("--seconds", type=float, default=1.0)
     parser.add_argument("--json", action="store_true")
 

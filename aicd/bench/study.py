@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from aicd.bench.common import preset_arg
 from aicd.bench.jobs import plan_jobs, run_jobs
 from aicd.bench.plots import plot_study
 from aicd.bench.report import headline, write_report
@@ -32,7 +33,9 @@ def _csv_list(text: str) -> list[str]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220", help="plant preset (default ecp220)")
+    parser.add_argument(
+        "--preset", default="ecp220", type=preset_arg, help="plant preset (default ecp220)"
+    )
     parser.add_argument("--methods", default=",".join(ALL_METHODS), help="comma list")
     parser.add_argument("--tolerances", default="10,5,2,1,0", help="comma list of counts")
     parser.add_argument("--settles", type=int, default=1000, help="measurements per job")

@@ -19,6 +19,7 @@ import json
 import math
 from typing import Any
 
+from aicd.bench.common import preset_arg
 from aicd.bench.settling import summarise
 from aicd.bench.study_job import measure, study_config
 from aicd.bench.trajectory import random_references
@@ -65,7 +66,7 @@ def best(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--preset", default="ecp220", type=preset_arg)
     parser.add_argument("--references", type=int, default=40, help="per candidate")
     parser.add_argument("--tol", type=int, default=1)
     parser.add_argument("--seed", type=int, default=1001, help="tuning trajectory seed")

@@ -15,6 +15,7 @@ import json
 import time
 from typing import Any
 
+from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.study_job import _laws_for, measure, study_config
 from aicd.bench.trajectory import random_references
@@ -48,7 +49,7 @@ def one_run(method: str, references: int, seed: int, preset: str) -> dict[str, A
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="ecp220")
+    parser.add_argument("--preset", default="ecp220", type=preset_arg)
     parser.add_argument("--aic-references", type=int, default=300)
     parser.add_argument("--pid-references", type=int, default=30)
     parser.add_argument("--repeats", type=int, default=3)
