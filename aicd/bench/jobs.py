@@ -44,10 +44,25 @@ def job_seed(study_seed: int, method: str, tol: int) -> int:
 
 
 def plan_jobs(
-    preset: str, methods: Sequence[str], tols: Sequence[int], settles: int, seed: int
+    preset: str,
+    methods: Sequence[str],
+    tols: Sequence[int],
+    settles: int,
+    seed: int,
+    *,
+    paired: bool = False,
 ) -> list[JobSpec]:
-    """Every method x tolerance, in a random order drawn from ``seed`` (as the source did)."""
-    jobs = [JobSpec(preset, m, t, settles, job_seed(seed, m, t)) for m in methods for t in tols]
+    """Every method x tolerance, in a random order drawn from ``seed`` (as the source did).
+
+    By default each job draws its own trajectory and plant seed, as the source's runs did;
+    ``paired`` gives every method the same trajectory and plant at a tolerance, so methods
+    can be compared reference by reference.
+    """
+    jobs = [
+        JobSpec(preset, m, t, settles, job_seed(seed, "paired" if paired else m, t))
+        for m in methods
+        for t in tols
+    ]
     order = np.random.default_rng(seed).permutation(len(jobs))
     return [jobs[i] for i in order]
 

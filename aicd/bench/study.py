@@ -44,6 +44,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="out/study", help="output directory")
     parser.add_argument("--json", action="store_true", help="print the summary JSON")
     parser.add_argument("--no-plots", action="store_true", help="skip figures and report")
+    parser.add_argument(
+        "--paired",
+        action="store_true",
+        help="one trajectory and plant seed per tolerance, shared by every method",
+    )
 
 
 def _nan_to_none(obj: Any) -> Any:
@@ -78,11 +83,17 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     t0 = time.monotonic()
-    jobs = plan_jobs(args.preset, methods, tols, args.settles, args.seed)
+    jobs = plan_jobs(args.preset, methods, tols, args.settles, args.seed, paired=args.paired)
     records = run_jobs(jobs, out / "raw", run_job, max(1, args.jobs))
     wall_s = time.monotonic() - t0
     results = [summarise(m, t, records[(m, t)]) for m in methods for t in tols]
-    summary = {"preset": args.preset, "seed": args.seed, "wall_s": wall_s, "results": results}
+    summary = {
+        "preset": args.preset,
+        "seed": args.seed,
+        "paired": bool(args.paired),
+        "wall_s": wall_s,
+        "results": results,
+    }
     out.mkdir(parents=True, exist_ok=True)
     rows = headline(records, tols)
     (out / "summary.json").write_text(

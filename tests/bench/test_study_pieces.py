@@ -116,3 +116,14 @@ def test_headline_and_report(tmp_path: Path) -> None:
     )
     text = report.read_text()
     assert "0.500" in text and "method-aic.png" in text
+
+
+def test_paired_plan_shares_trajectory_and_plant_per_tolerance() -> None:
+    jobs = plan_jobs("p", ["aic", "aic-log", "pid"], [1, 0], 10, seed=5, paired=True)
+    by_tol: dict[int, set[int]] = {}
+    for j in jobs:
+        by_tol.setdefault(j.tol, set()).add(j.seed)
+    assert all(len(seeds) == 1 for seeds in by_tol.values())
+    assert by_tol[1] != by_tol[0]
+    unpaired = plan_jobs("p", ["aic", "aic-log"], [1], 10, seed=5)
+    assert len({j.seed for j in unpaired}) == 2
