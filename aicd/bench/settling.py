@@ -140,3 +140,23 @@ def summarise(method: str, tol: int, records: Sequence[SettleRecord]) -> dict[st
 def mean_in_range(records: Iterable[SettleRecord], lo: float, hi: float) -> float:
     vals = [r.settling_s for r in records if r.met and lo <= abs(r.step_counts) < hi]
     return float(np.mean(vals)) if vals else math.nan
+
+
+def paired_difference(
+    base: Sequence[SettleRecord], other: Sequence[SettleRecord]
+) -> dict[str, float]:
+    """Mean of ``other - base`` settling time over references both met (a paired study).
+
+    Both must be the same trajectory (``--paired``); returns the mean difference [s], its
+    standard error, ``t`` = mean/SE and the number of pairs.
+    """
+    if [r.reference for r in base] != [r.reference for r in other]:
+        raise ValueError("paired_difference needs two runs of the same trajectory (--paired)")
+    d = np.array(
+        [o.settling_s - b.settling_s for b, o in zip(base, other, strict=True) if b.met and o.met]
+    )
+    if d.size < 2:
+        return {"mean_s": math.nan, "se_s": math.nan, "t": math.nan, "n": int(d.size)}
+    se = float(d.std(ddof=1) / math.sqrt(d.size))
+    mean = float(d.mean())
+    return {"mean_s": mean, "se_s": se, "t": mean / se if se > 0 else math.nan, "n": int(d.size)}

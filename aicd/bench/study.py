@@ -22,7 +22,7 @@ from aicd.bench.common import preset_arg
 from aicd.bench.jobs import plan_jobs, run_jobs
 from aicd.bench.plots import plot_study
 from aicd.bench.report import headline, write_report
-from aicd.bench.settling import summarise
+from aicd.bench.settling import paired_difference, summarise
 
 ALL_METHODS = ("pid", "yt-output", "yt-input", "yt-mrac", "fixed", "aic")
 ALL_TOLS = (10, 5, 2, 1, 0)
@@ -87,13 +87,19 @@ def run(args: argparse.Namespace) -> int:
     records = run_jobs(jobs, out / "raw", run_job, max(1, args.jobs))
     wall_s = time.monotonic() - t0
     results = [summarise(m, t, records[(m, t)]) for m in methods for t in tols]
-    summary = {
+    summary: dict[str, Any] = {
         "preset": args.preset,
         "seed": args.seed,
         "paired": bool(args.paired),
         "wall_s": wall_s,
         "results": results,
     }
+    if args.paired and len(methods) > 1:  # each method against the first, reference by reference
+        summary["paired_vs_" + methods[0]] = [
+            {"method": m, "tol": t, **paired_difference(records[(methods[0], t)], records[(m, t)])}
+            for m in methods[1:]
+            for t in tols
+        ]
     out.mkdir(parents=True, exist_ok=True)
     rows = headline(records, tols)
     (out / "summary.json").write_text(
@@ -110,6 +116,12 @@ def run(args: argparse.Namespace) -> int:
                 f"{r['method']:>10} tol {r['tol']:>2}: {r['settles']:>5} settles, "
                 f"{r['unsettled']:>4} unsettled, mean {r['mean_settling_s']:.3f} s, "
                 f"{r['mean_pulses']:.2f} pulses"
+            )
+        for row in summary.get("paired_vs_" + methods[0], []):
+            print(
+                f"paired {row['method']:>10} - {methods[0]} at tol {row['tol']:>2}: "
+                f"{row['mean_s']:+.4f} s (SE {row['se_s']:.4f}, t {row['t']:+.1f}, "
+                f"n {row['n']})"
             )
         print(f"wall time {wall_s:.0f} s; output in {out}")
     return 0

@@ -127,3 +127,16 @@ def test_paired_plan_shares_trajectory_and_plant_per_tolerance() -> None:
     assert by_tol[1] != by_tol[0]
     unpaired = plan_jobs("p", ["aic", "aic-log"], [1], 10, seed=5)
     assert len({j.seed for j in unpaired}) == 2
+
+
+def test_paired_difference_over_references_both_met() -> None:
+    from aicd.bench.settling import paired_difference
+
+    base = [rec(10, 0.2), rec(20, 0.4), rec(30, 0.6), rec(40, 0.0, met=False)]
+    other = [rec(10, 0.1), rec(20, 0.2), rec(30, 0.6), rec(40, 0.5)]
+    d = paired_difference(base, other)
+    assert d["n"] == 3
+    assert d["mean_s"] == pytest.approx(-0.1)
+    assert d["se_s"] == pytest.approx(np.std([-0.1, -0.2, 0.0], ddof=1) / math.sqrt(3))
+    with pytest.raises(ValueError, match="same trajectory"):
+        paired_difference(base, other[::-1])
