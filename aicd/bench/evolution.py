@@ -20,7 +20,7 @@ from typing import Any
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
-from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config
+from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config, train_cold
 from aicd.control.factory import make_controller
 from aicd.engine.link import LocalEngineLink
 
@@ -51,9 +51,7 @@ class _Recorder:
                 for d, p in zip(m.d, m.p, strict=True)
                 if d != 0
             ]
-        if self._kind == "yt-output":
-            return [float(self._law.b)]
-        return [float(self._law.b)]
+        return [float(self._law.b)]  # the STR and the fixed law: one b
 
 
 def run_method(method: str, preset: str, seed: int) -> dict[str, Any]:
@@ -69,14 +67,9 @@ def run_method(method: str, preset: str, seed: int) -> dict[str, Any]:
     out: dict[str, Any] = {"method": method}
     try:
         if method == "aic":
-            link.post({"cmd": "map.train", "id": "train"})
-            link.run()
-            train = [e for e in link.poll_events(1_000_000) if e.get("ev") == "done"]
-            out["training_pulses"] = int(train[-1]["pulses"]) if train else 0
+            out["training_pulses"] = int(train_cold(link)["pulses"])
             rec.history.clear()
-            out["initial"] = rec.snapshot()
-        else:
-            out["initial"] = rec.snapshot()
+        out["initial"] = rec.snapshot()
         per_ref = []
         for r in TRAJECTORY:
             done = link.move(r, 1, method)

@@ -14,7 +14,7 @@ import multiprocessing as mp
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -143,8 +143,6 @@ def run_jobs(
                     results[(spec.method, spec.tol)] = recs
                 if pending:
                     time.sleep(0.2)
-            for _ in as_completed(futures):
-                pass
         while not queue.empty():
             progress.add(queue.get())
     progress.close()

@@ -21,7 +21,7 @@ from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study import ALL_METHODS
-from aicd.bench.study_job import _laws_for, study_config
+from aicd.bench.study_job import laws_for, study_config, train_cold
 from aicd.engine.link import LocalEngineLink
 
 VSAT_V = 10.0
@@ -40,12 +40,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def record_step(args: argparse.Namespace) -> tuple[dict[str, Any], np.ndarray, list[Any]]:
     spec = JobSpec(args.preset, args.method, args.tol, 1, args.seed)
-    link = LocalEngineLink(study_config(args.preset, args.method, args.seed), laws=_laws_for(spec))
+    link = LocalEngineLink(study_config(args.preset, args.method, args.seed), laws=laws_for(spec))
     link.start()
     try:
         if args.method == "aic":
-            link.post({"cmd": "map.train", "id": "train"})
-            link.run()
+            train_cold(link)
         link.move(args.start, args.tol, args.method)
         link.poll_events(1_000_000)
         link.read_samples(1 << 24)

@@ -85,7 +85,7 @@ def zn_gains(preset: str) -> tuple[float, float, float]:
     return study_zn_boundary(preset)
 
 
-def _laws_for(spec: JobSpec) -> dict[str, Any]:
+def laws_for(spec: JobSpec) -> dict[str, Any]:
     if spec.method == "pid":
         from aicd.control.pid import PID
 
@@ -168,18 +168,25 @@ def measure(
     return records
 
 
+def train_cold(link: LocalEngineLink) -> dict[str, Any]:
+    """AIC's cold start: the open-loop training pulses; return their ``done`` event."""
+    link.post({"cmd": "map.train", "id": "train"})
+    link.run()
+    trained = [e for e in link.poll_events(1_000_000) if e.get("cmd_id") == "train"]
+    done = [e for e in trained if e.get("ev") == "done" and e.get("met")]
+    if not done:
+        raise RuntimeError(f"AIC training failed: {trained[-1:]}")
+    return done[-1]
+
+
 def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord]:
     law = engine_method(spec.method)
     cfg = study_config(spec.preset, law, spec.seed, pid_cap_s=spec.pid_cap_s)
-    link = LocalEngineLink(cfg, laws=_laws_for(spec), samples=False)
+    link = LocalEngineLink(cfg, laws=laws_for(spec), samples=False)
     link.start()
     try:
         if law == "aic":
-            link.post({"cmd": "map.train", "id": "train"})
-            link.run()
-            trained = [e for e in link.poll_events(1_000_000) if e.get("cmd_id") == "train"]
-            if not any(e.get("ev") == "done" and e.get("met") for e in trained):
-                raise RuntimeError(f"AIC training failed on {spec.preset}: {trained[-1:]}")
+            train_cold(link)
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
         return measure(link, spec.method, spec.tol, refs, progress)
     finally:

@@ -17,20 +17,18 @@ from typing import Any
 
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
-from aicd.bench.study_job import _laws_for, measure, study_config
+from aicd.bench.study_job import laws_for, measure, study_config, train_cold
 from aicd.bench.trajectory import random_references
 from aicd.engine.link import LocalEngineLink
 
 
 def one_run(method: str, references: int, seed: int, preset: str) -> dict[str, Any]:
     spec = JobSpec(preset, method, 1, references, seed)
-    link = LocalEngineLink(study_config(preset, method, seed), laws=_laws_for(spec), samples=False)
+    link = LocalEngineLink(study_config(preset, method, seed), laws=laws_for(spec), samples=False)
     link.start()
     try:
         if method == "aic":
-            link.post({"cmd": "map.train", "id": "train"})
-            link.run()
-            link.poll_events(1_000_000)
+            train_cold(link)
         refs = [int(r) for r in random_references(references, seed)]
         t_sim0 = link.now_s
         t0 = time.perf_counter()
