@@ -13,12 +13,17 @@ What runs (one command, sequentially so the two never compete for the CPU):
 2. ``cyclictest`` (rt-tests) for the same time, one thread, the same 100 µs interval,
    on the same CPU, at the same SCHED_FIFO priority (``--realtime``) or SCHED_OTHER,
    with the same load running; its latency histogram gives the reference figures.
+3. :mod:`aicd.bench.edge_probe` for the same time, same CPU, same real-time set-up and
+   load: the engine's clock timing edges with nothing else running, i.e. the best edge
+   timing the host allows during this command (the reference for pulse-edge error).
 
 Printed (``--json``)::
 
     {"rate_hz", "samples", "sched", "lateness_us": {"p50","p99","p999","max"},
-     "late_fraction", "missed", "pulse_edge_error_us": {"p50","p99","max"},
-     "cyclictest_us": {"p50","p99","p999","max","late_fraction"} | null}
+     "late_fraction", "missed",
+     "pulse_edge_error_us": {"p50","p99","max","late_5us_fraction"},
+     "cyclictest_us": {"p50","p99","p999","max","late_fraction"} | null,
+     "edge_reference_us": {"edges","p50","p99","max","late_5us_fraction"} | null}
 
 ``lateness`` = wake-up time of a sample minus its deadline; ``late_fraction`` = share of
 samples more than one period late; ``missed`` = deadlines skipped after an overrun
@@ -42,6 +47,7 @@ from typing import Any
 from aicd.config import DEFAULT_CONFIG, load_config_text
 from aicd.engine import kernels as K
 
+EDGE_5US_BIN = 5_000 // K.HIST_BIN_NS  # first bin of edges 5 µs or more late
 PATTERN_US = [111.0, -111.0, 50.0, -50.0, 1234.5, -1234.5, 300.0, -300.0]
 
 _SOCKET_SERVER = r"""
@@ -96,7 +102,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="none",
         help="a second process hammering a local socket, or busy with JSON work",
     )
-    parser.add_argument("--no-cyclictest", action="store_true", help="skip the reference run")
+    parser.add_argument("--no-cyclictest", action="store_true", help="skip the cyclictest run")
+    parser.add_argument(
+        "--no-edge-probe", action="store_true", help="skip the bare edge-timing reference run"
+    )
     parser.add_argument(
         "--spin-us", type=float, default=None, help="override engine.realtime.spin_us"
     )
@@ -195,6 +204,7 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
             "p50": K.percentile_from_hist(edge, 0.5),
             "p99": K.percentile_from_hist(edge, 0.99),
             "max": int(si[K.I_EDGE_MAX_ERR]) / 1000.0,
+            "late_5us_fraction": int(edge[EDGE_5US_BIN:].sum()) / max(1, int(edge.sum())),
         },
         "_overruns": int(si[K.I_OVERRUNS]),
         "_overrun_late": int(si[K.I_OVERRUN_LATE_SAMPLES]),
@@ -263,6 +273,19 @@ def parse_cyclictest_histogram(text: str, interval_us: int) -> dict[str, Any] | 
     }
 
 
+def run_edge_probe(args: argparse.Namespace) -> dict[str, Any] | None:
+    """:mod:`aicd.bench.edge_probe` in its own process (it sets itself real-time)."""
+    cmd = [sys.executable, "-m", "aicd.bench.edge_probe", "--seconds", str(args.seconds)]
+    cmd += ["--config", str(args.config)] + (["--realtime"] if args.realtime else [])
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.seconds + 60)
+        res: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (OSError, subprocess.TimeoutExpired, ValueError, IndexError):
+        return None
+    res.pop("sched", None)
+    return res
+
+
 def _cpu_times() -> list[int]:
     try:
         with open("/proc/stat") as f:
@@ -302,12 +325,16 @@ def run(args: argparse.Namespace) -> int:
                 ecfg.realtime.cpu if args.realtime else None,
                 ecfg.realtime.sched_fifo_priority if args.realtime else None,
             )
+        probe = None
+        if not args.no_edge_probe:
+            probe = run_edge_probe(args)
     finally:
         load.stop()
     wakeups = None
     if cyc is not None:
         wakeups = cyc.pop("_wakeups")
     res["cyclictest_us"] = cyc
+    res["edge_reference_us"] = probe
     public = {k: v for k, v in res.items() if not k.startswith("_")}
     if args.json:
         print(json.dumps(public))

@@ -5,8 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from aicd.bench.edge_probe import summarise as summarise_edges
 from aicd.bench.loop import parse_cyclictest_histogram
 from aicd.cli import aicbench_main, aicd_main
 
@@ -64,8 +66,23 @@ def test_loop_bench_prints_the_agreed_keys(capsys: pytest.CaptureFixture[str]) -
     doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert list(doc) == [
         "rate_hz", "samples", "sched", "lateness_us", "late_fraction", "missed",
-        "pulse_edge_error_us", "cyclictest_us",
+        "pulse_edge_error_us", "cyclictest_us", "edge_reference_us",
     ]  # fmt: skip
     assert list(doc["lateness_us"]) == ["p50", "p99", "p999", "max"]
-    assert list(doc["pulse_edge_error_us"]) == ["p50", "p99", "max"]
+    assert list(doc["pulse_edge_error_us"]) == ["p50", "p99", "max", "late_5us_fraction"]
+    assert 0.0 <= doc["pulse_edge_error_us"]["late_5us_fraction"] <= 1.0
     assert doc["rate_hz"] == 10_000 and doc["samples"] > 0 and doc["cyclictest_us"] is None
+    ref = doc["edge_reference_us"]
+    assert list(ref) == ["edges", "p50", "p99", "max", "late_5us_fraction"]
+    assert ref["edges"] >= 10  # 0.5 s: 100 edges, fewer where a loaded host skips deadlines
+
+
+def test_edge_probe_summary_math() -> None:
+    errors_ns = np.array([100] * 90 + [4_999] * 5 + [5_000] * 4 + [80_000], dtype=np.int64)
+    s = summarise_edges(errors_ns)
+    assert s["edges"] == 100
+    assert s["p50"] == pytest.approx(0.2)  # 100 ns lands in the bin [100, 200) ns
+    assert s["p99"] == pytest.approx(5.1)  # the 99th of 100 is a 5 000 ns edge
+    assert s["max"] == pytest.approx(80.0)
+    assert s["late_5us_fraction"] == pytest.approx(0.05)
+    assert summarise_edges(np.zeros(0, dtype=np.int64))["edges"] == 0
