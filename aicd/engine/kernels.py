@@ -34,10 +34,14 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
   made it late.
 * safety (any mode but FAULT), last check that trips wins, output forced to 0 at once:
   encoder jump ``|y - y_prev| > max_jump·(n+1)`` after ``n`` whole periods since the
-  previous read (0 = off); watchdog: supervisor heartbeat
-  cell unchanged for ``watchdog`` ns (0 = off); soft limits when not IDLE; runaway in
-  IDLE: ``|y - y_hold| > runaway`` once the hold is armed (armed when the axis has been
-  still for ``settle_samples`` samples or ``settle_timeout`` after the output went to 0);
+  previous read (0 = off); watchdog: supervisor heartbeat cell unchanged for
+  ``watchdog`` ns (0 = off) of the engine's running time: a gap between two reads longer
+  than 2 T (the engine was not running) is credited, ``gap - 2 T``, up to ``watchdog`` ns
+  per heartbeat (``HB_CREDIT``), so it trips after ``watchdog`` ns of running and at the
+  latest ``2 watchdog`` ns of wall time after the last heartbeat; soft limits when not
+  IDLE; runaway in IDLE: ``|y - y_hold| > runaway`` once the hold is armed (armed when
+  the axis has been still for ``settle_samples`` samples or ``settle_timeout`` after the
+  output went to 0);
   hard pulse cap: output on for longer than ``max_pulse + T``.
 * ARMED: from the first sample at or after ``ARM_T`` (the decision's sample plus
   ``pulse_lead_samples`` periods, so that the Python work of the decision never delays
@@ -184,7 +188,8 @@ I_ARM_T = 66
 I_OVERRUNS = 67
 I_OVERRUN_FLAG = 68
 I_OVERRUN_LATE_SAMPLES = 69
-SI_SCALARS = 70
+I_HB_CREDIT = 70  # ns of the engine's own stalls credited to the heartbeat since the last one
+SI_SCALARS = 71
 SI_NAMES = (
     "MODE",
     "PERIOD",
@@ -256,6 +261,7 @@ SI_NAMES = (
     "OVERRUNS",
     "OVERRUN_FLAG",
     "OVERRUN_LATE_SAMPLES",
+    "HB_CREDIT",
 )
 
 HIST_BIN_NS = 100
@@ -387,12 +393,25 @@ def tick(
         value = 0
         # watchdog on the supervisor's heartbeat cell
         hb = si[I_HB_SUP]
+        wd = si[I_WATCHDOG_NS]
         if first or hb != si[I_HB_SEEN]:
             si[I_HB_SEEN] = hb
             si[I_HB_T] = t_s
-        elif si[I_WATCHDOG_NS] > 0 and t_s - si[I_HB_T] > si[I_WATCHDOG_NS]:
-            fault = F_WATCHDOG
-            value = (t_s - si[I_HB_T]) // 1000
+            si[I_HB_CREDIT] = 0
+        elif wd > 0:
+            # a stretch in which the engine itself did not run (a host stall of the whole
+            # guest) stopped the supervisor too: do not count it against the heartbeat,
+            # but credit at most wd per heartbeat, so a dead supervisor trips within
+            # 2 * wd of wall time whatever the host does
+            stalled = t_r - si[I_T_READ_PREV] - 2 * period
+            if stalled > 0:
+                credit = min(stalled, wd - si[I_HB_CREDIT])
+                if credit > 0:
+                    si[I_HB_T] += credit
+                    si[I_HB_CREDIT] += credit
+            if t_s - si[I_HB_T] > wd:
+                fault = F_WATCHDOG
+                value = (t_s - si[I_HB_T] + si[I_HB_CREDIT]) // 1000
         mj = si[I_MAX_JUMP]
         if mj > 0 and not first:
             # the bound is per period: a stall of n periods allows n+1 times the change

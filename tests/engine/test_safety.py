@@ -65,6 +65,62 @@ def test_heartbeat_keeps_the_watchdog_quiet() -> None:
     assert not [e for e in link.poll_events(10_000) if e["ev"] == "fault"]
 
 
+def _idle_kernel(watchdog_ns: int) -> tuple[Any, Any, Any, Any]:
+    si, sf = K.new_state(100_000)
+    si[K.I_MODE] = K.M_IDLE
+    si[K.I_HOLD_DEADLINE] = K.NEVER
+    si[K.I_WATCHDOG_NS] = watchdog_ns
+    return si, sf, K.np.zeros((4, K.SAMPLE_WIDTH)), K.np.zeros(16)
+
+
+def _sample_at(si: Any, sf: Any, ring: Any, d: Any, t_ns: int) -> int:
+    si[K.I_T_NEXT] = t_ns
+    return int(K.tick(si, sf, ring, d, d, t_ns, 0, 0, 0.0))
+
+
+def test_watchdog_does_not_count_the_engines_own_stall() -> None:
+    """A 95 ms gap between two reads (the whole guest stalled, supervisor included) is
+    credited: the supervisor still gets its 100 ms after the engine runs again."""
+    si, sf, ring, d = _idle_kernel(100_000_000)
+    t = 0
+    for _ in range(100):  # 10 ms of samples, the heartbeat seen at t = 0
+        assert _sample_at(si, sf, ring, d, t) == K.EV_NONE
+        t += 100_000
+    t += 95_000_000  # the stall
+    while t < 119_000_000:  # 14 ms of running since the stall, 119 ms of wall time
+        assert _sample_at(si, sf, ring, d, t) == K.EV_NONE, t
+        t += 100_000
+    assert si[K.I_HB_CREDIT] == 95_000_000 - 100_000  # the gap less 2 periods
+    while _sample_at(si, sf, ring, d, t) == K.EV_NONE:
+        t += 100_000
+    assert si[K.I_FAULT] == K.F_WATCHDOG and sf[K.F_OUT] == 0.0
+    # tripped after 100 ms of the engine's running time: 195 ms of wall time
+    assert 195_000_000 - 200_000 <= t <= 195_000_000 + 200_000
+    assert si[K.I_FAULT_VALUE] == t // 1000  # the reported age is the wall-clock one
+
+
+def test_watchdog_credit_is_capped_at_one_watchdog_period() -> None:
+    """Stall after stall never postpones the trip past 2 x watchdog of wall time."""
+    si, sf, ring, d = _idle_kernel(100_000_000)
+    t = 0
+    while _sample_at(si, sf, ring, d, t) == K.EV_NONE:
+        t += 30_000_000 if (t // 100_000) % 10 == 9 else 100_000  # a 30 ms stall per ms
+        assert t < 1_000_000_000, "never tripped"
+    assert si[K.I_FAULT] == K.F_WATCHDOG
+    assert si[K.I_HB_CREDIT] == 100_000_000
+    assert t <= 200_000_000 + 30_000_000
+
+
+def test_a_heartbeat_clears_the_stall_credit() -> None:
+    si, sf, ring, d = _idle_kernel(100_000_000)
+    _sample_at(si, sf, ring, d, 0)
+    _sample_at(si, sf, ring, d, 50_000_000)  # a 50 ms stall
+    assert si[K.I_HB_CREDIT] > 0
+    si[K.I_HB_SUP] += 1
+    _sample_at(si, sf, ring, d, 50_100_000)
+    assert si[K.I_HB_CREDIT] == 0 and si[K.I_HB_T] == 50_100_000
+
+
 def test_runaway_with_no_command(fast: bool) -> None:
     link, drv = toy_link(fast=fast, runaway_counts=50, max_jump_counts=0)
     link.run(seconds=0.05, until_idle=False)  # still: the hold is armed
