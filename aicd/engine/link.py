@@ -295,7 +295,7 @@ class ProcessEngineLink(_SharedState):
     def poll_events(self, max_events: int = 1000) -> list[dict[str, Any]]:
         out = self._pending_events[:max_events]
         del self._pending_events[:max_events]
-        if len(out) < max_events:
+        if len(out) < max_events and self._sc is not None:  # after stop(): what it drained
             for blob in self.channels.events.pop_all(max_events - len(out)):
                 out.append(json.loads(blob))
         return out

@@ -110,6 +110,18 @@ def _sim_loaded(realtime: bool = False) -> object:
     return load_config_text(text)
 
 
+def test_events_of_the_final_flush_are_readable_after_stop() -> None:
+    link = ProcessEngineLink(_sim_loaded(), realtime=False)  # type: ignore[arg-type]
+    link.start(timeout_s=60)
+    link.post({"cmd": "pulses", "id": "p", "pulses_us": [1_500_000.0]})
+    link.stop()
+    link.stop()  # idempotent
+    evs = link.poll_events(100_000)
+    stopped = [e for e in evs if e["ev"] == "state" and e["state"] == "stopped"]
+    assert stopped, evs
+    assert link.poll_events() == []  # drained once, then empty, never an error
+
+
 @pytest.mark.slow
 def test_engine_process_sigterm_zeroes_and_reports() -> None:
     link = ProcessEngineLink(_sim_loaded(), realtime=False)  # type: ignore[arg-type]
