@@ -58,11 +58,3 @@ load_friction:
   noise_tau_s: 0.005
 integrator:
   max_step_s: 1.0e-05
-  # rest fast-forward (0 = off): at 0 V with |i|, |w_m|, |w_w| and both static net torques
-  # below these, the state is frozen and only the clock and the friction noise advance.
-  # The stepped plant would still move <= 2.1e-6 counts after a freeze (measured over 150
-  # pulses of 50 us - 5 ms). Readings stay identical (tests/sim/test_fast_forward.py);
-  # what long runs see: docs/plant.md, "Rest fast-forward".
-  rest_speed_rad_s: 1.0e-07
-  rest_current_a: 1.0e-07
-  rest_torque_nm: 1.0e-07

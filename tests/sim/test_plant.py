@@ -43,22 +43,12 @@ def test_presets_load(name: str) -> None:
     assert 0 < p.motor_referred_inertia_kgm2() < 1e-2
 
 
-@pytest.mark.parametrize(
-    ("section", "key", "value", "message"),
-    [
-        ("motor", "jm_kg", 1.0, r"motor.jm_kg"),
-        # the rest fast-forward's bounds: all three or none
-        ("integrator", "rest_current_a", 0.0, r"integrator: .*all three > 0 \(on\)"),
-    ],
-)
-def test_preset_errors_name_file_and_line(
-    tmp_path: Path, section: str, key: str, value: float, message: str
-) -> None:
+def test_preset_errors_name_file_and_line(tmp_path: Path) -> None:
     d = yaml.safe_load((PRESET_DIR / "ecp220.yaml").read_text())
-    d[section][key] = value
+    d["motor"]["jm_kg"] = 1.0
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(d, sort_keys=False))
-    with pytest.raises(ConfigError, match=r"bad.yaml:\d+: " + message):
+    with pytest.raises(ConfigError, match=r"bad.yaml:\d+: motor.jm_kg"):
         load_preset(bad)
 
 
