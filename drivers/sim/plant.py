@@ -30,19 +30,6 @@ i_ss = (v - Ke w_m)/R; (2) both bristle states exactly (lugre_update); (3) semi-
 Euler for the two inertias: w' = w + h * torque / J, th' = th + h * w'.
 Dynamic braking after a pulse is just v = 0 across the winding (the amplifier holds 0 V).
 Kernels allocate nothing.
-
-Rest fast-forward (``integrator.rest_*`` of the preset; rest_speed_rad_s = 0: off). At the
-start of each substep of a call with v = 0, if |i| <= rest_current_a, |w_m| and |w_w| <=
-rest_speed_rad_s and both static net torques |Kt i - sigma0_m z_m + rm T_s| and
-|-sigma0_w z_w - rw T_s| <= rest_torque_nm (T_s = 2 kb (rw th_w - rm th_m), the belt's
-spring tension; the velocity terms are bounded by the speeds), the state is frozen for
-the rest of the call: the remaining substeps only run the clock (t += h, the same sums as
-stepped) and the noise update (the same LCG draws at the same substeps), and
-``state[S_FF]`` counts them. Frozen, not set to an equilibrium: the stuck plant's rest
-point has no closed form (LuGre's |v| z term makes the bristles' stiffness depend on the
-direction of the last creep), and the frozen state is a point of the stepped trajectory,
-off only by the motion still to come, which the bounds keep ~1e-6 counts (docs/plant.md).
-With the bounds at 0 the loop is bit for bit the plain stepped integrator.
 """
 
 from __future__ import annotations
@@ -68,8 +55,7 @@ S_NOISE = 8  # friction noise n(t), relative
 S_NOISE_T = 9  # next noise update time, s
 S_RNG = 10  # Park-Miller LCG state (exact integer in float64)
 S_V = 11  # motor terminal voltage last applied, V
-S_FF = 12  # substeps fast-forwarded at rest so far (a diagnostic; reset() clears it)
-N_STATE = 13
+N_STATE = 12
 
 # -- parameter layout (float64) ---------------------------------------------------------
 P_KT = 0
@@ -111,11 +97,8 @@ P_NOISE_STD = 35
 P_NOISE_DT = 36
 P_NOISE_RHO = 37
 P_HMAX = 38
-P_REST_W = 39  # rest fast-forward: speed bound, rad/s (0 = fast-forward off)
-P_REST_I = 40  # rest fast-forward: current bound, A
-P_REST_TAU = 41  # rest fast-forward: net static torque bound, N·m
-P_TAB_N = 42
-P_TAB0 = 43  # first of TAB_N + 1 table entries (the last repeats the first)
+P_TAB_N = 39
+P_TAB0 = 40  # first of TAB_N + 1 table entries (the last repeats the first)
 TAB_N = 1024  # a power of two (see _position_factor)
 TAB_OFFSET = float(2**20)
 N_PARAMS = P_TAB0 + TAB_N + 1
@@ -130,27 +113,6 @@ def _lcg_uniform(state: np.ndarray) -> float:
     x = (LCG_A * state[S_RNG]) % LCG_M
     state[S_RNG] = x
     return float(x / LCG_M)
-
-
-@njit(cache=True, inline="always")
-def _noise_step(
-    state: np.ndarray,
-    t: float,
-    noise: float,
-    noise_t: float,
-    noise_std: float,
-    noise_dt: float,
-    rho: float,
-    noise_gain: float,
-) -> tuple[float, float]:
-    # the AR(1) friction noise at the start of a substep beginning at t: one LCG draw per
-    # noise_dt passed; shared by the stepped and the fast-forwarded substeps so that both
-    # consume the same draws at the same substeps
-    if noise_std > 0.0 and t >= noise_t:
-        while t >= noise_t:
-            noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
-            noise_t += noise_dt
-    return noise, noise_t
 
 
 @njit(cache=True, inline="always")
@@ -182,24 +144,6 @@ def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
     elif v < -vsat:
         v = -vsat
     return float(v)
-
-
-@njit(cache=True, inline="always")
-def _at_rest_torques(
-    params: np.ndarray,
-    thm: float,
-    thw: float,
-    cur: float,
-    zm: float,
-    zw: float,
-    rest_tau: float,
-) -> bool:
-    # the static part of each inertia's net torque (motor, bristle spring, belt spring);
-    # the velocity terms (sigma1 dz/dt, sigma2 w, belt damping) are bounded by the speeds
-    tension = 2.0 * params[P_KB] * (params[P_RW] * thw - params[P_RM] * thm)
-    tau_m = params[P_KT] * cur - params[P_M_S0] * zm + params[P_RM] * tension
-    tau_w = -params[P_W_S0] * zw - params[P_RW] * tension
-    return bool(abs(tau_m) <= rest_tau and abs(tau_w) <= rest_tau)
 
 
 @njit(cache=True, fastmath={"arcp", "contract"})
@@ -245,11 +189,6 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
     noise_dt = params[P_NOISE_DT]
     rho = params[P_NOISE_RHO]
     noise_gain = math.sqrt(max(0.0, 1.0 - rho * rho)) * noise_std * math.sqrt(12.0)
-    rest_w = params[P_REST_W]
-    rest_i = params[P_REST_I]
-    rest_tau = params[P_REST_TAU]
-    # only at 0 V: with a voltage the current (and through it every torque) still moves
-    rest_on = rest_w > 0.0 and v == 0.0
 
     thm = state[S_THM]
     wm = state[S_WM]
@@ -263,18 +202,11 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
     noise_t = state[S_NOISE_T]
 
     fac = _position_factor(params, thw)
-    k = 0
-    # a for loop, not while: the same code generation (bit for bit) as without the check
     for _ in range(nsteps):
-        if (
-            rest_on
-            and abs(cur) <= rest_i
-            and abs(wm) <= rest_w
-            and abs(ww) <= rest_w
-            and _at_rest_torques(params, thm, thw, cur, zm, zw, rest_tau)
-        ):
-            break  # at rest: the remaining substeps are fast-forwarded below
-        noise, noise_t = _noise_step(state, t, noise, noise_t, noise_std, noise_dt, rho, noise_gain)
+        if noise_std > 0.0 and t >= noise_t:
+            while t >= noise_t:
+                noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
+                noise_t += noise_dt
         # (1) R-L winding, exact for frozen back-EMF
         i_ss = (v - ke * wm) * inv_r
         cur = i_ss + (cur - i_ss) * e_i
@@ -301,15 +233,6 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
         fac = _position_factor(params, thw)
         thw = thw + h * ww
         t += h
-        k += 1
-    # fast-forward at rest: the state is frozen; the clock and the noise advance substep
-    # by substep exactly as the stepped loop would (same t sums, same LCG draws)
-    if k < nsteps:
-        state[S_FF] += nsteps - k
-    while k < nsteps:
-        noise, noise_t = _noise_step(state, t, noise, noise_t, noise_std, noise_dt, rho, noise_gain)
-        t += h
-        k += 1
 
     state[S_THM] = thm
     state[S_WM] = wm
@@ -429,11 +352,7 @@ def build_params(preset: Preset, seed: int) -> np.ndarray:
     noise_dt = min(1e-3, lf.noise_tau_s / 4.0)
     p[P_NOISE_DT] = noise_dt
     p[P_NOISE_RHO] = math.exp(-noise_dt / lf.noise_tau_s)
-    it = preset.integrator
-    p[P_HMAX] = it.max_step_s
-    p[P_REST_W] = it.rest_speed_rad_s
-    p[P_REST_I] = it.rest_current_a
-    p[P_REST_TAU] = it.rest_torque_nm
+    p[P_HMAX] = preset.integrator.max_step_s
     p[P_TAB_N] = TAB_N
     th = np.arange(TAB_N) * (TWO_PI / TAB_N)
     prof = 1.0 + lf.a1 * np.cos(th - lf.phi1_rad) + lf.a2 * np.cos(2.0 * th - lf.phi2_rad)
@@ -534,5 +453,4 @@ class Ecp220Plant:
             "load_bristle_rad": float(s[S_ZW]),
             "friction_noise": float(s[S_NOISE]),
             "motor_volts": float(s[S_V]),
-            "fast_forward_substeps": float(s[S_FF]),
         }

@@ -115,29 +115,7 @@ class LoadFrictionParams(FrictionParams):
 
 
 class IntegratorParams(_Strict):
-    """Substep length, and the rest fast-forward of ``drivers.sim.plant.plant_advance``.
-
-    At 0 V, once |current| <= ``rest_current_a``, |motor speed| and |load speed| <=
-    ``rest_speed_rad_s`` (each in its own frame) and both inertias' static net torques
-    <= ``rest_torque_nm``, the state is frozen for the rest of the call while the clock
-    and the friction noise advance as stepped. ``rest_speed_rad_s = 0`` turns it off
-    (every substep integrated); then the other two must be 0 as well.
-    """
-
     max_step_s: float = Field(1e-5, gt=0, le=1e-4)
-    rest_speed_rad_s: float = Field(0.0, ge=0, description="0 = off")
-    rest_current_a: float = Field(0.0, ge=0)
-    rest_torque_nm: float = Field(0.0, ge=0)
-
-    @model_validator(mode="after")
-    def _all_or_none(self) -> IntegratorParams:
-        bounds = (self.rest_speed_rad_s, self.rest_current_a, self.rest_torque_nm)
-        if any(b > 0 for b in bounds) and not all(b > 0 for b in bounds):
-            raise ValueError(
-                "rest fast-forward: rest_speed_rad_s, rest_current_a and rest_torque_nm are"
-                f" {bounds}: expected all three > 0 (on) or all three 0 (off)"
-            )
-        return self
 
 
 class Preset(_Strict):
