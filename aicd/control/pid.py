@@ -52,7 +52,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from numba import njit
+
+from aicd.jit import kernel
 
 Array = npt.NDArray[np.float64]
 
@@ -95,14 +96,14 @@ STATE_NAMES = (
 )
 
 
-@njit(cache=True)
+@kernel()
 def pid_reset(state: Array) -> None:
     """Forget integrator and derivative history (a new reference)."""
     for i in range(state.shape[0]):
         state[i] = 0.0
 
 
-@njit(cache=True)
+@kernel()
 def pid_step(state: Array, params: Array, e: float, dt: float) -> float:
     """One PID sample: update ``state`` in place and return the effort (-1..1)."""
     kp = params[P_KP]

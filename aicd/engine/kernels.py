@@ -69,6 +69,7 @@ import numpy.typing as npt
 from numba import njit
 
 from aicd.control.pid import pid_step
+from aicd.jit import NO_RUNTIME, kernel
 
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
@@ -328,7 +329,7 @@ def _enter_idle(si: IArray, t_s: int, still: bool) -> None:
         si[I_HOLD_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
 
 
-@njit(cache=True)
+@kernel()
 def trip(si: IArray, sf: FArray, code: int, value: int) -> None:
     """Force the output to zero and enter FAULT (the loop writes the 0 at once)."""
     if si[I_MODE] == M_FAULT:
@@ -340,7 +341,7 @@ def trip(si: IArray, sf: FArray, code: int, value: int) -> None:
     sf[F_OUT] = 0.0
 
 
-@njit(cache=True)
+@kernel()
 def tick(
     si: IArray,
     sf: FArray,
@@ -530,7 +531,7 @@ def tick(
     return ev
 
 
-@njit(cache=True)
+@kernel()
 def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
     """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
     sf[F_OUT_W] = sf[F_OUT]
@@ -541,7 +542,7 @@ def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
         si[I_EDGE_T] = si[I_EDGE_NOM]
 
 
-@njit(cache=True)
+@kernel()
 def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
     """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
     err = t_w - si[I_EDGE_NOM]
@@ -556,7 +557,7 @@ def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
     _hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
 
 
-@njit(cache=True)
+@kernel()
 def schedule_next(si: IArray, t_s: int, now: int) -> None:
     """Next deadline after the sample at ``t_s``; skip (and count) deadlines already past."""
     period = si[I_PERIOD]
@@ -658,7 +659,10 @@ def make_virtual_runner(
             if ev != EV_NONE:
                 return ev
 
-    loop: Any = njit(_loop)  # returns the event code as a Python int
+    # NO_RUNTIME (see aicd.jit): the loop allocates nothing, and without the runtime numba emits no
+    # reference counting around each call with array arguments (atomic NRT_incref /
+    # NRT_decref pairs that cost ~100 ns per sample, a fifth of the sample's time)
+    loop: Any = njit(**NO_RUNTIME)(_loop)  # returns the event code as a Python int
     _RUNNERS[key] = loop
     return _RUNNERS[key]
 

@@ -29,7 +29,10 @@ start: (1) current exactly for frozen w_m: i' = i_ss + (i - i_ss) exp(-h R/L),
 i_ss = (v - Ke w_m)/R; (2) both bristle states exactly (lugre_update); (3) semi-implicit
 Euler for the two inertias: w' = w + h * torque / J, th' = th + h * w'.
 Dynamic braking after a pulse is just v = 0 across the winding (the amplifier holds 0 V).
-Kernels allocate nothing.
+Kernels allocate nothing and are compiled without numba's runtime (:func:`aicd.jit.kernel`: no
+reference counting at calls with array arguments). ``plant_advance`` allows the compiler
+to reassociate sums and ignore the sign of zero (``reassoc``, ``nsz``; 13 % faster): the
+model is the same, results differ from strict IEEE order in the last bits.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import math
 import numpy as np
 from numba import njit
 
+from aicd.jit import kernel
 from drivers.sim.lugre import lugre_update, stribeck
 from drivers.sim.presets import Preset, load_preset
 
@@ -127,7 +131,7 @@ def _position_factor(params: np.ndarray, th_w: float) -> float:
     return float(a + frac * (params[P_TAB0 + k + 1] - a))
 
 
-@njit(cache=True)
+@kernel()
 def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
     """Motor terminal voltage for ``effort`` through the 12-bit DAC and the amplifier."""
     half = params[P_DAC_HALF]
@@ -146,7 +150,7 @@ def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
     return float(v)
 
 
-@njit(cache=True, fastmath={"arcp", "contract"})
+@kernel(fastmath={"arcp", "contract", "nsz", "reassoc"})
 def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
     """Advance ``state`` by ``duration_s`` s with constant ``effort`` (-1..1). No allocation."""
     if not duration_s > 0.0:
@@ -252,7 +256,7 @@ def _counter(theta: float, cpr: float, mod: float) -> float:
     return float(c - mod * math.floor(c / mod))
 
 
-@njit(cache=True)
+@kernel()
 def plant_read(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
     """Sensors: out[0] load 24-bit counter, out[1] motor 24-bit counter, out[2] ADC code."""
     mod = params[P_COUNTER_MOD]
@@ -267,13 +271,13 @@ def plant_read(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
     out[2] = code
 
 
-@njit(cache=True)
+@kernel()
 def load_counts_exact(state: np.ndarray, params: np.ndarray) -> float:
     """Unquantised load position in counts (for experiments; not a sensor)."""
     return float(state[S_THW] * params[P_LOAD_CPR] / TWO_PI)
 
 
-@njit(cache=True)
+@kernel()
 def motor_counts_exact(state: np.ndarray, params: np.ndarray) -> float:
     """Unquantised motor position in motor-encoder counts (load-equivalent on the ECP 220)."""
     return float(state[S_THM] * params[P_MOTOR_CPR] / TWO_PI)
