@@ -217,6 +217,10 @@ def test_map_updates_are_saved_throttled_and_on_shutdown(harness: Harness) -> No
     harness.daemon["map_save_interval_s"] = 3600.0
     _store_for(harness).save(a_map(1.0))
     harness.start()
+    deadline = time.monotonic() + 5
+    while harness.call("status")["map"]["saves"] < 1:  # the save after map.set, first
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
     harness.link.map = a_map(2.0)
     harness.link.events.append({"ev": "map", "map": a_map(2.0)})
     deadline = time.monotonic() + 5
