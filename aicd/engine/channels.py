@@ -23,13 +23,15 @@ Memory order: x86-64 keeps stores in program order and loads in program order (T
 and aligned 8-byte numpy stores are single instructions, so "data, then index" is
 enough there. Each Python-level store is a separate C call, which the compiler cannot
 reorder. On a weakly ordered CPU (aarch64) a fence would be needed between the data
-and the index store; this module is for x86-64 lab PCs and says so in ``docs/engine.md``.
+and the index store; this module is for x86-64 lab PCs, and :meth:`SharedChannels.create`
+refuses any other CPU (:func:`require_ordered_stores`) rather than risk torn commands.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import platform
 import secrets
 import time
 from multiprocessing import resource_tracker, shared_memory
@@ -42,6 +44,18 @@ from aicd.engine import kernels as K
 
 _LEN = 4
 _ALIGN = 64
+_TSO_MACHINES = frozenset({"x86_64", "amd64", "i386", "i686"})
+
+
+def require_ordered_stores(machine: str | None = None) -> None:
+    """Refuse a CPU without x86's store ordering, which the rings' protocol relies on."""
+    m = platform.machine() if machine is None else machine
+    if m.lower() not in _TSO_MACHINES:
+        raise RuntimeError(
+            f"the engine's shared-memory channels need x86 store ordering (TSO); this CPU is "
+            f"{m!r}: expected one of {sorted(_TSO_MACHINES)} (a weakly ordered CPU needs "
+            "fences between each ring's data and index stores, not implemented)"
+        )
 
 
 def _align(n: int) -> int:
@@ -257,6 +271,7 @@ class SharedChannels:
 
     @classmethod
     def create(cls, sizes: dict[str, int]) -> SharedChannels:
+        require_ordered_stores()
         name = "aicd-" + secrets.token_hex(6)
         shm = _Shm(name=name, create=True, size=Channels._raw_size(sizes))
         sc = cls(shm, sizes, owner=True)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from aicd.engine import kernels as K
-from aicd.engine.channels import ByteRing, Channels, SharedChannels
+from aicd.engine.channels import ByteRing, Channels, SharedChannels, require_ordered_stores
 
 SIZES = {"samples": 1024, "command_bytes": 4096, "event_bytes": 4096}
 N = 200_000
@@ -164,3 +164,19 @@ def test_byte_ring_rejects_bad_sizes() -> None:
     ring = ByteRing(np.zeros(4, dtype=np.int64), np.zeros(64, dtype=np.uint8))
     with pytest.raises(ValueError, match="exceeds"):
         ring.push(b"x" * 100)
+
+
+def test_a_weakly_ordered_cpu_is_refused_by_name() -> None:
+    require_ordered_stores("x86_64")  # this machine's kind: accepted
+    with pytest.raises(RuntimeError, match=r"'aarch64'.*x86 store ordering|TSO.*'aarch64'"):
+        require_ordered_stores("aarch64")
+
+
+def test_shared_channels_refuse_to_open_on_a_weakly_ordered_cpu(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import aicd.engine.channels as ch
+
+    monkeypatch.setattr(ch.platform, "machine", lambda: "aarch64")
+    with pytest.raises(RuntimeError, match="aarch64"):
+        SharedChannels.create({"commands": 4096, "events": 4096, "samples": 64, "map": 4096})
