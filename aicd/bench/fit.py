@@ -1,6 +1,6 @@
 """``aicbench fit``: fit the plant preset's parameters to the source's fingerprints.
 
-No hand-tweaking: the fitted numbers in ``config/presets/*.yaml`` are what this script
+No hand-tweaking: the fitted numbers in ``drivers/sim/preset_files/*.yaml`` are what this script
 wrote. The experiments are those of :mod:`aicd.bench.calibrate` at reduced resolution.
 
 Loss (minimised by scipy's Nelder-Mead on the unconstrained knob vector x)::

@@ -1,7 +1,7 @@
 """ECP 220 plant presets: every physical parameter named, in SI units, validated.
 
-A preset is ``config/presets/NAME.yaml`` (found relative to the repository root through
-this package's location) or an explicit path to a YAML file. Keys carry their unit
+A preset is ``drivers/sim/preset_files/NAME.yaml`` (package data: it ships in the wheel,
+so a non-editable install finds it too) or an explicit path to a YAML file. Keys carry their unit
 (``jm_kgm2``, ``kt_nm_per_a``, ...). Load-side quantities are in the load (wheel) frame;
 motor-side quantities in the motor frame; the belt joins them through the pulley radii.
 Unknown keys are errors (``extra="forbid"``); errors read ``FILE:LINE: key.path: message``.
@@ -17,9 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from aicd.configfile import load_yaml_file, validate
 
-#: repository root (drivers/sim/presets.py -> ../../..)
-REPO_ROOT = Path(__file__).resolve().parent.parent.parent
-PRESET_DIR = REPO_ROOT / "config" / "presets"
+#: the presets shipped with the package (``[tool.setuptools.package-data]``)
+PRESET_DIR = Path(__file__).resolve().parent / "preset_files"
 
 
 class _Strict(BaseModel):
@@ -156,7 +155,7 @@ class Preset(_Strict):
 
 
 def preset_path(name_or_path: str | Path) -> Path:
-    """``config/presets/NAME.yaml`` for a bare name, else the path itself."""
+    """``preset_files/NAME.yaml`` for a bare name, else the path itself."""
     s = str(name_or_path)
     p = Path(s) if s.endswith((".yaml", ".yml")) or "/" in s else PRESET_DIR / f"{s}.yaml"
     if not p.is_file():
