@@ -83,7 +83,12 @@ def _fake_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleReco
     return out
 
 
-def test_run_jobs_is_resumable_and_worker_count_independent(tmp_path: Path) -> None:
+def test_run_jobs_is_resumable_and_worker_count_independent(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # spawned workers unpickle _fake_job by module name: let them import this file however
+    # pytest was started (``pytest`` alone does not put the repository on sys.path)
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2]))
     jobs = plan_jobs("p", ["aic", "pid"], [1, 0], 20, seed=2)
     one = run_jobs(jobs, tmp_path / "a", _fake_job, workers=1)
     two = run_jobs(jobs, tmp_path / "b", _fake_job, workers=2)
