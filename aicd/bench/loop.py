@@ -44,6 +44,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from aicd.bench.edge_probe import summarise as summarise_edges
 from aicd.config import DEFAULT_CONFIG, load_config_text
 from aicd.engine import kernels as K
 
@@ -107,6 +110,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-edge-probe", action="store_true", help="skip the bare edge-timing reference run"
     )
     parser.add_argument(
+        "--edge-phase-ab",
+        action="store_true",
+        help="alternate pattern commands with and without edge-phase placement and print "
+        "each group's pulse-edge figures (edge_phase_ab)",
+    )
+    parser.add_argument(
         "--spin-us", type=float, default=None, help="override engine.realtime.spin_us"
     )
     parser.add_argument(
@@ -164,9 +173,16 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
     link.start()
     pulses = 0
     late = 0
+    groups: dict[bool, list[float]] = {True: [], False: []}
+
+    def pattern(n: int) -> dict[str, Any]:
+        # --edge-phase-ab: odd commands start at once, even ones are placed
+        place = not (args.edge_phase_ab and n % 2)
+        return {"cmd": "pulses", "id": f"p{n}", "pulses_us": PATTERN_US, "edge_phase": place}
+
     try:
         t_end = time.monotonic() + args.seconds
-        link.post({"cmd": "pulses", "id": "p0", "pulses_us": PATTERN_US})
+        link.post(pattern(0))
         n = 1
         while time.monotonic() < t_end:
             link.heartbeat()
@@ -174,8 +190,10 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
                 if ev.get("ev") == "pulse":
                     pulses += 1
                     late += bool(ev.get("late"))
+                    placed = not (args.edge_phase_ab and int(str(ev["cmd_id"])[1:]) % 2)
+                    groups[placed].append(float(ev["edge_error_us"]))
                 elif ev.get("ev") == "done":
-                    link.post({"cmd": "pulses", "id": f"p{n}", "pulses_us": PATTERN_US})
+                    link.post(pattern(n))
                     n += 1
                 elif ev.get("ev") == "fault":
                     print(f"aicbench loop: engine fault: {ev}", file=sys.stderr)
@@ -210,7 +228,14 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
         "_overrun_late": int(si[K.I_OVERRUN_LATE_SAMPLES]),
         "_pulses": pulses,
         "_late_pulses": late,
+        "edge_phase_ab": None
+        if not args.edge_phase_ab
+        else {
+            name: summarise_edges(np.array([round(x * 1000) for x in groups[g]], dtype=np.int64))
+            for name, g in (("placed", True), ("unplaced", False))
+        },
         "_rt": st.get("rt"),
+        "_edge_phase": st.get("edge_phase"),
         "_sample_drops": st.get("sample_drops"),
     }
 
@@ -336,6 +361,8 @@ def run(args: argparse.Namespace) -> int:
     res["cyclictest_us"] = cyc
     res["edge_reference_us"] = probe
     public = {k: v for k, v in res.items() if not k.startswith("_")}
+    if public.get("edge_phase_ab") is None:
+        public.pop("edge_phase_ab", None)  # the agreed keys, unless asked for more
     if args.json:
         print(json.dumps(public))
     else:
@@ -348,6 +375,6 @@ def run(args: argparse.Namespace) -> int:
             f"{'n/a' if res['_steal'] is None else format(res['_steal'], '.1%')}, "
             f"cyclictest wake-ups {wakeups} of {int(args.seconds * ecfg.sample_rate_hz)} "
             f"(the rest it skipped, like the engine's 'missed'), "
-            f"rt {json.dumps(res['_rt'])}"
+            f"rt {json.dumps(res['_rt'])}, edge phase map {json.dumps(res['_edge_phase'])}"
         )
     return 0

@@ -14,7 +14,8 @@ posted (the engine re-checks ranges and answers ``error`` events, never crashes)
 =============  ================================================================
 move           id, reference (counts, int), tolerance (counts, >= 0), method (str|None)
 run            id, references (list of int counts), tolerance, method (str|None)
-pulses         id, pulses_us (list of signed µs)  -- open loop, one settle each
+pulses         id, pulses_us (list of signed µs), edge_phase (bool, default true: place
+               ends by the phase map; false: start at once)  -- open loop, one settle each
 stop           id                      -- zero output now, abort the queue
 method.set     id, method              -- refused while a move runs
 map.set        id, map (AICMap dict | None)   -- import / reset (None = cold start)
@@ -27,7 +28,9 @@ Events are dicts with ``ev`` one of (every event also has ``t``: engine time in 
 
 * ``pulse``: cmd_id, r, y_i, e_i, p_us, delta, e_f, t_f_s, late (the source's per-pulse
   record ``[r, y_i, e_i, p, δ, e_f, t_f]`` plus whether the pulse end came late), and
-  y_f, t_s, edge_error_us, settle_timeout, clamped, training, open_loop, method.
+  y_f, t_s, edge_error_us, start_delay_us (real time: samples the start waited so that
+  the end misses the host's interference, see ``edge_phase.py``), settle_timeout,
+  clamped, training, open_loop, method.
   A pulse that came late or did not settle is reported but not learned from.
 * ``done``: cmd_id, met (bool), reference, tolerance, y, pulses, settling_s, reason
   (met, n_max, pid_cap, stopped, fault, shutdown, trained, applied, controller error:

@@ -24,6 +24,36 @@ class RealtimeConfig(BaseModel):
         "sample's read, which then follows at once (real time only; virtual time uses 0)",
     )
     gc_freeze: bool = Field(True, description="gc.freeze() + gc.disable() while the loop runs")
+    edge_phase_max_delay_samples: int = Field(
+        10,
+        ge=0,
+        le=100,
+        description="a pulse may start up to this many samples late so that its end falls "
+        "where the host's phase-locked interference is least (aicd/engine/edge_phase.py); "
+        "real time only; 0 = off",
+    )
+    edge_phase_calibrate_ms: float = Field(
+        800.0,
+        ge=0,
+        le=5000,
+        description="spin in bursts this long at start-up to map the interference; 0 = "
+        "learn from pulse ends only",
+    )
+    edge_phase_period_us: float = Field(
+        4000.0, gt=0, le=100_000, description="the interference's period (4 ms: HZ 250)"
+    )
+    edge_phase_bin_us: float = Field(50.0, gt=0, le=10_000, description="phase resolution")
+
+    @model_validator(mode="after")
+    def _phase_bins_fit(self) -> RealtimeConfig:
+        period_ns = round(self.edge_phase_period_us * 1000)
+        bin_ns = round(self.edge_phase_bin_us * 1000)
+        if bin_ns <= 0 or period_ns % bin_ns:
+            raise ValueError(
+                f"edge_phase_period_us {self.edge_phase_period_us} must be a whole multiple "
+                f"of edge_phase_bin_us {self.edge_phase_bin_us}"
+            )
+        return self
 
 
 class EngineConfig(BaseModel):

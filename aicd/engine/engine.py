@@ -49,6 +49,7 @@ from aicd.config import AicdConfig
 from aicd.engine import kernels as K
 from aicd.engine.channels import ByteRing, Channels
 from aicd.engine.clock import MonotonicClock, VirtualClock
+from aicd.engine.edge_phase import EdgePhaseMap
 from aicd.engine.rt import gc_quiet
 from drivers.base import Driver, DriverError
 
@@ -132,6 +133,8 @@ class _Job:
     e_i: float = 0.0
     p_us: float = 0.0
     clamped: bool = False
+    start_delay_samples: int = 0
+    place_edges: bool = True  # False: "pulses" with "edge_phase": false (A/B benches)
     ticked: bool = False
     train_p: list[float] = field(default_factory=list)
     train_d: list[float] = field(default_factory=list)
@@ -185,6 +188,14 @@ class Engine:
         self.watchdog = watchdog
         self.rt_report = dict(rt_report or {})
         self._guard_ns = 0 if self.virtual else int(self.ecfg.realtime.edge_guard_us * 1000)
+        rcfg = self.ecfg.realtime
+        #: real time only: where on the clock a pulse end is safe (see edge_phase.py)
+        self.edge_phase: EdgePhaseMap | None = None
+        if not self.virtual and rcfg.edge_phase_max_delay_samples > 0:
+            self.edge_phase = EdgePhaseMap(
+                round(rcfg.edge_phase_period_us * 1000), round(rcfg.edge_phase_bin_us * 1000)
+            )
+        self._start_offset_ns = 5_000  # sample deadline -> pulse-start write, learned
         self._queue: deque[_Job] = deque()
         self._job: _Job | None = None
         self._stop_loop = False
@@ -323,6 +334,10 @@ class Engine:
         self._defer_events = True
         try:
             with gc_quiet(self.ecfg.realtime.gc_freeze):
+                if self.edge_phase is not None:
+                    ms = self.ecfg.realtime.edge_phase_calibrate_ms
+                    self.edge_phase.calibrate(self.clock.now_ns, round(ms * 1e6), time.sleep)
+                    self._publish_info()
                 # the schedule starts now: compilation, imports and gc are behind us
                 self.si[K.I_T_NEXT] = self.clock.now_ns() + 2 * self.period_ns
                 self._loop_python(K.NEVER, until_idle=False)
@@ -538,6 +553,7 @@ class Engine:
             "t_s": t_end * 1e-9,
             "late": late,
             "edge_error_us": int(si[K.I_PULSE_ERR]) / 1000.0,
+            "start_delay_us": job.start_delay_samples * self.period_ns / 1000.0,
             "settle_timeout": timeout,
             "clamped": job.clamped,
             "training": job.kind == "train",
@@ -545,6 +561,8 @@ class Engine:
             "method": job.method or self.method,
         }
         self._emit(rec)
+        if self.edge_phase is not None and int(si[K.I_PULSE_NS]) > 0:
+            self._learn_edge()
         job.pulses += 1
         if job.kind in ("train", "pulses"):
             job.train_p.append(job.p_us)
@@ -568,6 +586,15 @@ class Engine:
         else:
             self._decide()
             self._arm_base = -1
+
+    def _learn_edge(self) -> None:
+        """Tell the phase map how this pulse's end fared; learn the start latency."""
+        assert self.edge_phase is not None
+        si = self.si
+        self.edge_phase.observe_edge(int(si[K.I_EDGE_NOM]), int(si[K.I_PULSE_ERR]))
+        offset = int(si[K.I_PULSE_START]) - int(si[K.I_ARM_T])
+        if 0 <= offset < self.period_ns:  # a start delayed by a stall says nothing
+            self._start_offset_ns += (offset - self._start_offset_ns) // 8
 
     def run_pending_decision(self) -> None:
         self._decide_pending = False
@@ -654,8 +681,19 @@ class Engine:
         job.p_us = p
         si = self.si
         base = self._arm_base if self._arm_base >= 0 else int(si[K.I_T_SAMPLE])
-        si[K.I_ARM_T] = base + self.ecfg.pulse_lead_samples * self.period_ns
-        si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
+        arm_t = base + self.ecfg.pulse_lead_samples * self.period_ns
+        pulse_ns = round(abs(p) * 1000.0)
+        job.start_delay_samples = 0
+        if self.edge_phase is not None and job.place_edges:
+            job.start_delay_samples = self.edge_phase.choose_delay(
+                arm_t + self._start_offset_ns,
+                pulse_ns,
+                self.period_ns,
+                self.ecfg.realtime.edge_phase_max_delay_samples,
+            )
+            arm_t += job.start_delay_samples * self.period_ns
+        si[K.I_ARM_T] = arm_t
+        si[K.I_PULSE_NS] = pulse_ns
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
         si[K.I_PULSES] += 1
         si[K.I_MODE] = K.M_ARMED
@@ -840,7 +878,13 @@ class Engine:
             if any(abs(p) > self.ecfg.max_pulse_us for p in ps):
                 self._error(cmd, f"a pulse exceeds max_pulse_us = {self.ecfg.max_pulse_us}")
                 return
-            self._queue.append(_Job("pulses", cmd.get("id"), [], train_list=[float(p) for p in ps]))
+            place = cmd.get("edge_phase", True)
+            if not isinstance(place, bool):
+                self._error(cmd, f"edge_phase must be true or false, got {place!r}")
+                return
+            job = _Job("pulses", cmd.get("id"), [], train_list=[float(p) for p in ps])
+            job.place_edges = place
+            self._queue.append(job)
             if self._job is None:
                 self._start_next_job()
             return
@@ -986,6 +1030,7 @@ class Engine:
             "virtual": self.virtual,
             "fast": self.fast,
             "rt": self.rt_report,
+            "edge_phase": None if self.edge_phase is None else self.edge_phase.status(),
             "exit_reason": self.exit_reason,
             "updated_wall": time.time(),
         }
@@ -1057,6 +1102,7 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
         "sched": rt.get("sched", "SCHED_OTHER"),
         "rt_degraded": bool(rt.get("degraded", True)),
         "rt": rt,
+        "edge_phase": info.get("edge_phase"),
         "exit_reason": info.get("exit_reason", ""),
         # every kernel cell, for debugging (times in engine ns, positions in counts)
         "kernel": {name.lower(): int(si[i]) for i, name in enumerate(K.SI_NAMES)},

@@ -131,3 +131,10 @@ def test_aicd_check_cli_reports_and_exits_nonzero(tmp_path: Path) -> None:
     assert proc.returncode == 1
     assert f"{bad}:4: engine.sample_rat_hz: unknown key" in proc.stderr
     assert "invalid" in proc.stderr
+
+
+def test_edge_phase_bins_must_divide_the_period(test_plugins: object) -> None:
+    text = GOOD.replace("    cpu: 1\n", "    cpu: 1\n    edge_phase_bin_us: 30\n")
+    [msg] = problems(text)
+    assert msg.startswith("t.yaml:7: engine.realtime: ")
+    assert "edge_phase_period_us 4000.0 must be a whole multiple of edge_phase_bin_us 30.0" in msg

@@ -77,6 +77,18 @@ def test_loop_bench_prints_the_agreed_keys(capsys: pytest.CaptureFixture[str]) -
     assert ref["edges"] >= 10  # 0.5 s: 100 edges, fewer where a loaded host skips deadlines
 
 
+def test_loop_bench_edge_phase_ab_splits_the_pulses(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["loop", "--seconds", "0.6", "--json", "--no-cyclictest", "--no-edge-probe"]
+    rc = aicbench_main.main([*argv, "--edge-phase-ab"])
+    assert rc == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    ab = doc["edge_phase_ab"]
+    assert set(ab) == {"placed", "unplaced"}
+    assert ab["placed"]["edges"] >= 1 and ab["unplaced"]["edges"] >= 1
+    n = doc["pulse_edge_error_us"]
+    assert n["p50"] is not None
+
+
 def test_edge_probe_summary_math() -> None:
     errors_ns = np.array([100] * 90 + [4_999] * 5 + [5_000] * 4 + [80_000], dtype=np.int64)
     s = summarise_edges(errors_ns)
