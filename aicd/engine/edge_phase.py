@@ -76,7 +76,6 @@ class EdgePhaseMap:
         self.tie = tie
         self.exposure_ns: FArray = np.zeros(self.nbins)
         self.late_time_ns: FArray = np.zeros(self.nbins)
-        self.risk: FArray = np.zeros(self.nbins)
         self.calibrated_ns = 0
         self.gaps = 0
         self.stalls = 0
@@ -87,8 +86,8 @@ class EdgePhaseMap:
         self._edges = np.arange(self.nbins + 1, dtype=np.float64) * bin_ns
         if guard_ns > bin_ns:
             raise ValueError(f"edge phase map: guard_ns {guard_ns} must be <= bin_ns {bin_ns}")
-        # the same numbers as a list: choose_delay runs in the loop's spare time and reads
-        # a dozen cells; list indexing is ~20x cheaper than numpy scalar access
+        # the map is a list: choose_delay and observe_edge run in the loop's spare time,
+        # where list indexing is ~20x cheaper than numpy scalar access
         self._risk: list[float] = [0.0] * self.nbins
 
     # -- learning ----------------------------------------------------------------------
@@ -121,8 +120,9 @@ class EdgePhaseMap:
             self.gaps += 1
         self.calibrated_ns += max(0, end_ns - start_ns)
         seen = self.exposure_ns > 0
-        self.risk[seen] = np.minimum(1.0, self.late_time_ns[seen] / self.exposure_ns[seen])
-        self._risk = self.risk.tolist()
+        risk = np.array(self._risk)
+        risk[seen] = np.minimum(1.0, self.late_time_ns[seen] / self.exposure_ns[seen])
+        self._risk = risk.tolist()
 
     def calibrate(
         self,
@@ -177,8 +177,12 @@ class EdgePhaseMap:
             raise ValueError(
                 f"edge phase map: expected {self.nbins} values in 0..1, got shape {r.shape}"
             )
-        self.risk = r.copy()
-        self._risk = self.risk.tolist()
+        self._risk = r.tolist()
+
+    @property
+    def risk(self) -> FArray:
+        """The map, one probability per bin (a copy)."""
+        return np.array(self._risk)
 
     def bin_of(self, t_ns: int) -> int:
         return int((t_ns % self.period_ns) // self.bin_ns)
@@ -188,11 +192,10 @@ class EdgePhaseMap:
         if error_ns > self.stall_ns:
             self.stalls += 1
             return
-        b = self.bin_of(t_edge_ns)
+        b = (t_edge_ns % self.period_ns) // self.bin_ns
         hit = 1.0 if error_ns >= self.late_ns else 0.0
         r = self._risk[b] + self.alpha * (hit - self._risk[b])
         self._risk[b] = r
-        self.risk[b] = r
         self.edges_observed += 1
 
     # -- choosing ----------------------------------------------------------------------
@@ -208,9 +211,19 @@ class EdgePhaseMap:
         """How many ``step_ns`` to delay a pulse due to start at ``t0_ns`` (0..max_steps)."""
         if max_steps <= 0 or pulse_ns <= 0:
             return 0
-        costs = [self.cost(t0_ns + k * step_ns + pulse_ns) for k in range(max_steps + 1)]
-        best = min(costs)
-        k = next(i for i, c in enumerate(costs) if c <= best + self.tie)
+        # this runs in the engine's spare time between samples: plain ints and one list
+        r, n, w, g = self._risk, self.nbins, self.bin_ns, self.guard_ns
+        t = t0_ns + pulse_ns
+        costs: list[float] = []
+        for _ in range(max_steps + 1):
+            a = r[((t - g) // w) % n]
+            b = r[((t + g) // w) % n]
+            costs.append(a if a > b else b)
+            t += step_ns
+        limit = min(costs) + self.tie
+        k = 0
+        while costs[k] > limit:
+            k += 1
         self.choices += 1
         if k:
             self.delayed += 1
@@ -218,15 +231,18 @@ class EdgePhaseMap:
         return k
 
     def status(self) -> dict[str, Any]:
+        """Every counter; the map's summary is plain Python over the list (the engine
+        publishes this between samples, where numpy calls cost ~100 µs in all)."""
+        r = self._risk
         return {
             "period_us": self.period_ns / 1000.0,
             "bin_us": self.bin_ns / 1000.0,
             "calibrated_ms": self.calibrated_ns / 1e6,
             "gaps": self.gaps,
             "stalls": self.stalls,
-            "risk_mean": float(self.risk.mean()),
-            "risk_max": float(self.risk.max()),
-            "bins_over_1pc": int(np.count_nonzero(self.risk > 0.01)),
+            "risk_mean": sum(r) / len(r),
+            "risk_max": max(r),
+            "bins_over_1pc": sum(1 for x in r if x > 0.01),
             "edges_observed": self.edges_observed,
             "pulses_placed": self.choices,
             "pulses_delayed": self.delayed,
