@@ -8,8 +8,12 @@ Inner loop of the source (chapter 4, figure 17), for each reference ``r``::
     read y_i (the last sample);  e_i = r - y_i
     if |e_i| <= tol: done (met)            if pulses >= n_max: done (not met, "n_max")
     p = law.next_pulse(e_i)                 |p| capped at max_pulse_us (record "clamped")
-    apply v = sgn(p)·Vsat for |p| µs        (kernel: starts at the next sample, ends at
-                                             t_start + |p| between samples)
+    apply v = sgn(p)·Vsat for |p| µs        (kernel: starts pulse_lead_samples later, ends
+                                             at t_start + |p| between samples; in real
+                                             time the start may wait up to
+                                             edge_phase_max_delay_samples more so that the
+                                             end misses the host's interference: see
+                                             edge_phase.py)
     wait until settle_samples identical samples (or settle_timeout_s: "timeout")
     y_f = last sample;  e_f = r - y_f;  emit the pulse record [r, y_i, e_i, p, δ, e_f, t_f]
     law.observe(e_i, p, e_f)   unless the pulse end came late (> late_pulse_bound_us) or
