@@ -173,12 +173,19 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
     link.start()
     pulses = 0
     late = 0
-    groups: dict[bool, list[float]] = {True: [], False: []}
+    placed_by_id: dict[str, bool] = {}
+    groups: dict[bool, list[int]] = {True: [], False: []}  # edge errors [ns], --edge-phase-ab
 
     def pattern(n: int) -> dict[str, Any]:
         # --edge-phase-ab: odd commands start at once, even ones are placed
-        place = not (args.edge_phase_ab and n % 2)
-        return {"cmd": "pulses", "id": f"p{n}", "pulses_us": PATTERN_US, "edge_phase": place}
+        cid = f"p{n}"
+        placed_by_id[cid] = not (args.edge_phase_ab and n % 2)
+        return {
+            "cmd": "pulses",
+            "id": cid,
+            "pulses_us": PATTERN_US,
+            "edge_phase": placed_by_id[cid],
+        }
 
     try:
         t_end = time.monotonic() + args.seconds
@@ -190,8 +197,9 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
                 if ev.get("ev") == "pulse":
                     pulses += 1
                     late += bool(ev.get("late"))
-                    placed = not (args.edge_phase_ab and int(str(ev["cmd_id"])[1:]) % 2)
-                    groups[placed].append(float(ev["edge_error_us"]))
+                    if args.edge_phase_ab:
+                        err_ns = round(float(ev["edge_error_us"]) * 1000)
+                        groups[placed_by_id[ev["cmd_id"]]].append(err_ns)
                 elif ev.get("ev") == "done":
                     link.post(pattern(n))
                     n += 1
@@ -206,7 +214,7 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
     lat = K.lateness_hist(si)
     edge = K.edge_hist(si)
     samples = int(si[K.I_SAMPLES])
-    return {
+    res: dict[str, Any] = {
         "rate_hz": loaded.config.engine.sample_rate_hz,
         "samples": samples,
         "sched": st["sched"],
@@ -228,16 +236,16 @@ def run_engine(args: argparse.Namespace) -> dict[str, Any]:
         "_overrun_late": int(si[K.I_OVERRUN_LATE_SAMPLES]),
         "_pulses": pulses,
         "_late_pulses": late,
-        "edge_phase_ab": None
-        if not args.edge_phase_ab
-        else {
-            name: summarise_edges(np.array([round(x * 1000) for x in groups[g]], dtype=np.int64))
-            for name, g in (("placed", True), ("unplaced", False))
-        },
         "_rt": st.get("rt"),
         "_edge_phase": st.get("edge_phase"),
         "_sample_drops": st.get("sample_drops"),
     }
+    if args.edge_phase_ab:  # only when asked: the agreed keys otherwise
+        res["edge_phase_ab"] = {
+            name: summarise_edges(np.array(groups[g], dtype=np.int64))
+            for name, g in (("placed", True), ("unplaced", False))
+        }
+    return res
 
 
 def run_cyclictest(
@@ -361,8 +369,6 @@ def run(args: argparse.Namespace) -> int:
     res["cyclictest_us"] = cyc
     res["edge_reference_us"] = probe
     public = {k: v for k, v in res.items() if not k.startswith("_")}
-    if public.get("edge_phase_ab") is None:
-        public.pop("edge_phase_ab", None)  # the agreed keys, unless asked for more
     if args.json:
         print(json.dumps(public))
     else:

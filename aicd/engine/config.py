@@ -36,19 +36,26 @@ class RealtimeConfig(BaseModel):
         800.0,
         ge=0,
         le=5000,
-        description="spin in bursts this long at start-up to map the interference; 0 = "
-        "learn from pulse ends only",
+        description="spend this long at start-up timing edges to map the interference; "
+        "0 = learn from pulse ends only",
     )
     edge_phase_period_us: float = Field(
         4000.0, gt=0, le=100_000, description="the interference's period (4 ms: HZ 250)"
     )
     edge_phase_bin_us: float = Field(50.0, gt=0, le=10_000, description="phase resolution")
 
+    @property
+    def edge_phase_period_ns(self) -> int:
+        return round(self.edge_phase_period_us * 1000)
+
+    @property
+    def edge_phase_bin_ns(self) -> int:
+        return round(self.edge_phase_bin_us * 1000)
+
     @model_validator(mode="after")
     def _phase_bins_fit(self) -> RealtimeConfig:
-        period_ns = round(self.edge_phase_period_us * 1000)
-        bin_ns = round(self.edge_phase_bin_us * 1000)
-        if bin_ns <= 0 or period_ns % bin_ns:
+        bin_ns = self.edge_phase_bin_ns
+        if bin_ns <= 0 or self.edge_phase_period_ns % bin_ns:
             raise ValueError(
                 f"edge_phase_period_us {self.edge_phase_period_us} must be a whole multiple "
                 f"of edge_phase_bin_us {self.edge_phase_bin_us}"

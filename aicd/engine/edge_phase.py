@@ -61,10 +61,10 @@ class EdgePhaseMap:
                 f"edge phase map: period_ns {period_ns} must be a positive multiple of "
                 f"bin_ns {bin_ns}"
             )
-        if late_ns <= 0 or guard_ns < 0 or not 0.0 < alpha <= 1.0 or tie < 0.0:
+        if late_ns <= 0 or not 0 <= guard_ns <= bin_ns or not 0.0 < alpha <= 1.0 or tie < 0.0:
             raise ValueError(
-                f"edge phase map: expected late_ns > 0, guard_ns >= 0, 0 < alpha <= 1, "
-                f"tie >= 0; got {late_ns}, {guard_ns}, {alpha}, {tie}"
+                f"edge phase map: expected late_ns > 0, 0 <= guard_ns <= bin_ns, "
+                f"0 < alpha <= 1, tie >= 0; got {late_ns}, {guard_ns}, {alpha}, {tie}"
             )
         self.period_ns = period_ns
         self.bin_ns = bin_ns
@@ -84,8 +84,6 @@ class EdgePhaseMap:
         self.delayed = 0
         self.delay_steps_total = 0
         self._edges = np.arange(self.nbins + 1, dtype=np.float64) * bin_ns
-        if guard_ns > bin_ns:
-            raise ValueError(f"edge phase map: guard_ns {guard_ns} must be <= bin_ns {bin_ns}")
         # the map is a list: choose_delay and observe_edge run in the loop's spare time,
         # where list indexing is ~20x cheaper than numpy scalar access
         self._risk: list[float] = [0.0] * self.nbins
@@ -111,6 +109,10 @@ class EdgePhaseMap:
     def add_trace(self, start_ns: int, end_ns: int, gaps: list[tuple[int, int]]) -> None:
         """A spin from ``start_ns`` to ``end_ns`` whose clock readings jumped at ``gaps``
         (each ``(before, after)``, more than ``late_ns`` apart)."""
+        self._fold_spin(start_ns, end_ns, gaps)
+        self._refresh_risk()
+
+    def _fold_spin(self, start_ns: int, end_ns: int, gaps: list[tuple[int, int]]) -> None:
         self.exposure_ns += self.fold(start_ns, end_ns)
         for before, after in gaps:
             if after - before > self.stall_ns:
@@ -119,6 +121,8 @@ class EdgePhaseMap:
             self.late_time_ns += self.fold(before, after - self.late_ns)
             self.gaps += 1
         self.calibrated_ns += max(0, end_ns - start_ns)
+
+    def _refresh_risk(self) -> None:
         seen = self.exposure_ns > 0
         risk = np.array(self._risk)
         risk[seen] = np.minimum(1.0, self.late_time_ns[seen] / self.exposure_ns[seen])
@@ -147,28 +151,30 @@ class EdgePhaseMap:
         t = now_ns()
         t_end = t + duration_ns
         seed = 12345
+        # (start, end, gaps) per recorded window; folded after the last one, so that no
+        # numpy work shifts the windows' timing
+        spins: list[tuple[int, int, list[tuple[int, int]]]] = []
         while t < t_end:
+            stop = t_end
             if sleep_s is not None:
                 seed = (seed * 1103515245 + 12345) & 0x7FFFFFFF
                 deadline = t + 160_000 + (seed % 200_000)
                 sleep_s(max(0.0, (deadline - 60_000 - now_ns()) * 1e-9))
-                t0 = deadline + 40_000
-                while now_ns() < t0:
+                while now_ns() < deadline + 40_000:
                     pass
-                stop = t0 + window_ns
-            else:
-                t0 = now_ns()
-                stop = t_end
+                stop = deadline + 40_000 + window_ns
             gaps: list[tuple[int, int]] = []
-            last = now_ns()
-            t0 = last
+            start = last = now_ns()
             while last < stop:
                 x = now_ns()
                 if x - last > late:
                     gaps.append((last, x))
                 last = x
-            self.add_trace(t0, last, gaps)
+            spins.append((start, last, gaps))
             t = last
+        for start, end, gaps in spins:
+            self._fold_spin(start, end, gaps)
+        self._refresh_risk()
 
     def load_risk(self, risk: Any) -> None:
         """Replace the map with ``risk`` (one probability per bin), e.g. a saved one."""
@@ -192,7 +198,7 @@ class EdgePhaseMap:
         if error_ns > self.stall_ns:
             self.stalls += 1
             return
-        b = (t_edge_ns % self.period_ns) // self.bin_ns
+        b = self.bin_of(t_edge_ns)
         hit = 1.0 if error_ns >= self.late_ns else 0.0
         r = self._risk[b] + self.alpha * (hit - self._risk[b])
         self._risk[b] = r

@@ -196,9 +196,7 @@ class Engine:
         #: real time only: where on the clock a pulse end is safe (see edge_phase.py)
         self.edge_phase: EdgePhaseMap | None = None
         if not self.virtual and rcfg.edge_phase_max_delay_samples > 0:
-            self.edge_phase = EdgePhaseMap(
-                round(rcfg.edge_phase_period_us * 1000), round(rcfg.edge_phase_bin_us * 1000)
-            )
+            self.edge_phase = EdgePhaseMap(rcfg.edge_phase_period_ns, rcfg.edge_phase_bin_ns)
         self._start_offset_ns = 5_000  # sample deadline -> pulse-start write, learned
         self._queue: deque[_Job] = deque()
         self._job: _Job | None = None

@@ -659,9 +659,7 @@ def make_virtual_runner(
             if ev != EV_NONE:
                 return ev
 
-    # NO_RUNTIME (see aicd.jit): the loop allocates nothing, and without the runtime numba emits no
-    # reference counting around each call with array arguments (atomic NRT_incref /
-    # NRT_decref pairs that cost ~100 ns per sample, a fifth of the sample's time)
+    # without numba's runtime, like every kernel it calls (why: aicd.jit)
     loop: Any = njit(**NO_RUNTIME)(_loop)  # returns the event code as a Python int
     _RUNNERS[key] = loop
     return _RUNNERS[key]
