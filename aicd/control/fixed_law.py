@@ -31,6 +31,8 @@ class FixedLaw:
         if v <= 0.0:
             raise ValueError(f"b must be > 0 counts/µs², got {b!r}")
         self.b = v
+        #: where b came from: "config", or "aic map" (fixed_b_from_map)
+        self.b_source = "config"
         self.steps = 0
         self.last: dict[str, float] = {}
 
@@ -44,7 +46,13 @@ class FixedLaw:
         self.last = vals
 
     def status(self) -> dict[str, Any]:
-        return {"name": self.name, "b": self.b, "steps": self.steps, "last": dict(self.last)}
+        return {
+            "name": self.name,
+            "b": self.b,
+            "b_source": self.b_source,
+            "steps": self.steps,
+            "last": dict(self.last),
+        }
 
 
 @dataclass(frozen=True)
@@ -100,3 +108,32 @@ def fixed_b_from_output_str(
         raise ValueError(f"need {n_iter} iterations, the source gave {len(history)}")
     tail = history[-n_last:]
     return FixedInit(b=sum(tail) / len(tail), history=history)
+
+
+#: the step the source's fixed law was initialised near (its b came from 2000-count steps)
+FIXED_B_STEP_COUNTS = 2000.0
+
+
+def fixed_b_from_map(aic_map: Any, step_counts: float = FIXED_B_STEP_COUNTS) -> float:
+    """``b`` [counts/µs²] for the fixed law from a learned AIC map, without moving.
+
+    ``b = mean(|d| / p(d)²)`` over ``d = +step_counts`` and ``d = -step_counts``, with
+    ``p(d)`` the map's own lookup (``aic_map.lookup``). This is the single-parameter fit
+    of the map where the source tuned its fixed law (its b, ≈ 9.8e-7, came from
+    2000-count steps), so a daemon with a map needs no 1000-pulse STR run first.
+    """
+    if aic_map is None:
+        raise ValueError(
+            "controller.fixed.b is null and there is no AIC map to derive it from: "
+            "train a map first (aicctl map train) or set controller.fixed.b"
+        )
+    d = check_finite("step_counts", step_counts)
+    if d <= 0.0:
+        raise ValueError(f"step_counts must be > 0, got {step_counts!r}")
+    bs = []
+    for sign in (1.0, -1.0):
+        p = float(aic_map.lookup(sign * d))
+        if not math.isfinite(p) or p == 0.0:
+            raise ValueError(f"the AIC map gives no usable pulse for {sign * d:g} counts: {p!r}")
+        bs.append(d / (p * p))
+    return sum(bs) / len(bs)

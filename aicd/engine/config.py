@@ -93,6 +93,30 @@ class EngineConfig(BaseModel):
     map_publish_interval_s: float = Field(
         1.0, ge=0, le=60, description="least wall time between map publications; 0 = every update"
     )
+    training_margin_counts: int = Field(
+        200,
+        ge=0,
+        description="a training pulse's predicted end must stay this far inside the soft "
+        "limits (aicd.control.training_plan); 0 = up to the limits",
+    )
+    training_b_bound: float = Field(
+        1e-5,
+        ge=0,
+        description="the most a pulse from rest moves per µs² [counts/µs²], to bound a "
+        "training pulse before any has moved; 0 = no bound",
+    )
+    training_coast_ratio: float = Field(
+        2.0,
+        ge=0,
+        description="a training pulse is cut once the load has covered 1/(1 + this) of "
+        "its room to the soft limit (the rest is for the coast after the cut)",
+    )
+    recovery_slack_counts: int = Field(
+        50,
+        ge=0,
+        description="outside the soft limits, a recovery move may go this much further out "
+        "before it trips (coast, encoder noise); 0 = not at all",
+    )
 
     @model_validator(mode="after")
     def _limits_ordered(self) -> EngineConfig:

@@ -50,6 +50,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from aicd.config import AicdConfig
+from aicd.control.training_plan import TrainingPlan
 from aicd.engine import kernels as K
 from aicd.engine.channels import ByteRing, Channels
 from aicd.engine.clock import MonotonicClock, VirtualClock
@@ -143,6 +144,9 @@ class _Job:
     train_p: list[float] = field(default_factory=list)
     train_d: list[float] = field(default_factory=list)
     train_list: list[float] = field(default_factory=list)
+    plan: TrainingPlan | None = None
+    relative: bool = False  # "jog": refs are offsets from the position at the job's start
+    max_pulse_us: float = 0.0  # a cap below the engine's max_pulse_us; 0 = none
 
 
 def default_factory(cfg: AicdConfig) -> Callable[[str], Any]:
@@ -231,6 +235,8 @@ class Engine:
         self._defer_events = False
         self._decide_pending = False
         self._arm_base = -1
+        #: the operator disabled the actuator (driver INACTIVE); survives a fault and reset
+        self._disabled = False
 
     # ---- life cycle ------------------------------------------------------------------
     def start(self) -> None:
@@ -305,8 +311,20 @@ class Engine:
     def law(self, method: str | None = None) -> Any:
         m = method or self.method
         if m not in self._laws:
-            self._laws[m] = self._factory(m)
+            if m == "fixed" and self.config.controller.fixed.b is None:
+                self._laws[m] = self._fixed_from_map()
+            else:
+                self._laws[m] = self._factory(m)
         return self._laws[m]
+
+    def _fixed_from_map(self) -> Any:
+        """The fixed law with ``b`` from the AIC map in force (fixed_law.fixed_b_from_map)."""
+        from aicd.control.fixed_law import FixedLaw, fixed_b_from_map
+
+        aic = self._laws.get("aic")
+        law = FixedLaw(fixed_b_from_map(getattr(aic, "map", None)))
+        law.b_source = "aic map"
+        return law
 
     def set_law(self, method: str, law: Any) -> None:
         """Use ``law`` (an already built controller) for ``method`` (e.g. PID with ZN gains)."""
@@ -567,8 +585,19 @@ class Engine:
             self._learn_edge()
         job.pulses += 1
         if job.kind in ("train", "pulses"):
-            job.train_p.append(job.p_us)
+            p_applied = job.p_us
+            if job.plan is not None and int(si[K.I_PULSE_CUT]):
+                # cut short by the travel bound: what it measured is the length it had
+                length_us = (int(si[K.I_EDGE_ACT]) - start) / 1000.0
+                p_applied = math.copysign(length_us, job.p_us)
+                job.plan.stop(
+                    f"the {job.p_us:g} µs training pulse was cut after {length_us:.0f} µs "
+                    "near the soft limit"
+                )
+            job.train_p.append(p_applied)
             job.train_d.append(float(y_f - job.y_i))
+            if job.plan is not None:
+                job.plan.record(p_applied, float(y_f - job.y_i))
             self._next_training()
             return
         if not late and not timeout:
@@ -609,14 +638,23 @@ class Engine:
         while self._job is None and self._queue:
             job = self._queue.popleft()
             self._job = job
-            if job.kind == "train":
-                self._start_training(job)
-            elif job.kind == "pulses":
-                self._emit({"ev": "state", "state": "pulsing"})
-                self._next_training()
-            else:
-                self._emit({"ev": "state", "state": "moving"})
-                self._begin_reference()
+            try:
+                if job.kind == "train":
+                    self._start_training(job)
+                elif job.kind == "pulses":
+                    self._emit({"ev": "state", "state": "pulsing"})
+                    self._next_training()
+                else:
+                    self._emit({"ev": "state", "state": "moving"})
+                    self._begin_reference()
+            except Exception as exc:  # a law that fails to build or start: never a phantom job
+                self._zero_now()
+                self._restore_limits()
+                self.si[K.I_MOVE_ACTIVE] = 0
+                message = f"{type(exc).__name__}: {exc}"
+                self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": message})
+                self._finish_abort(job, f"error: {message}")
+                self._job = None
         if self._job is None:
             self.flush_map()  # the last update of the command is published now
             self._emit({"ev": "state", "state": "idle"})
@@ -627,7 +665,13 @@ class Engine:
         assert job is not None
         si, sf = self.si, self.sf
         job.index += 1
+        if job.relative and job.index == 0:
+            job.refs = [int(si[K.I_Y]) + d for d in job.refs]
+            checked = self._check_ref(job.refs[0])
+            if isinstance(checked, str):
+                raise ValueError(f"jog target: {checked}")
         job.r = job.refs[job.index]
+        self._allow_recovery()
         job.pulses = 0
         job.ticked = False
         si[K.I_REF] = job.r
@@ -677,6 +721,8 @@ class Engine:
 
     def _arm(self, job: _Job, p: float) -> None:
         cap = self.ecfg.max_pulse_us
+        if job.max_pulse_us > 0:
+            cap = min(cap, job.max_pulse_us)
         job.clamped = abs(p) > cap
         if job.clamped:
             p = math.copysign(cap, p)
@@ -695,10 +741,19 @@ class Engine:
             )
             arm_t += job.start_delay_samples * self.period_ns
         si[K.I_ARM_T] = arm_t
+        si[K.I_TRAVEL_CUT] = self._travel_cut(p) if job.kind == "train" else 0
         si[K.I_PULSE_NS] = pulse_ns
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
         si[K.I_PULSES] += 1
         si[K.I_MODE] = K.M_ARMED
+
+    def _travel_cut(self, p_us: float) -> int:
+        """How far [counts] a training pulse may carry the load under power: its room to
+        the soft limit ahead, less the margin, shared with the coast after the cut."""
+        e = self.ecfg
+        y = int(self.si[K.I_Y])
+        room = e.soft_limit_max_counts - y if p_us > 0 else y - e.soft_limit_min_counts
+        return max(1, int((room - e.training_margin_counts) / (1.0 + e.training_coast_ratio)))
 
     def _finish(self, met: bool, reason: str) -> None:
         job = self._job
@@ -731,10 +786,14 @@ class Engine:
             si[K.I_MOVE_ACTIVE] = 0
             if si[K.I_MODE] == K.M_PID:
                 self._zero_now()
+            self._restore_limits()
             if job.index + 1 < len(job.refs) and reason not in ("fault", "stopped"):
                 self._begin_reference()
                 return
         else:
+            training: dict[str, Any] = {"pulses_us": job.train_p, "displacements": job.train_d}
+            if job.plan is not None:
+                training.update(job.plan.status())
             self._emit(
                 {
                     "ev": "done",
@@ -742,7 +801,7 @@ class Engine:
                     "met": bool(met),
                     "reason": reason,
                     "pulses": job.pulses,
-                    "training": {"pulses_us": job.train_p, "displacements": job.train_d},
+                    "training": training,
                 }
             )
         self._job = None
@@ -760,30 +819,44 @@ class Engine:
         job.refs = []
         job.train_p = []
         job.train_d = []
+        e = self.ecfg
+        job.plan = TrainingPlan(
+            [float(p) for p in law.training_pulses()],
+            e.soft_limit_min_counts,
+            e.soft_limit_max_counts,
+            margin_counts=e.training_margin_counts,
+            b_bound=e.training_b_bound,
+        )
         self._emit({"ev": "state", "state": "training"})
-        job.train_list = [float(p) for p in law.training_pulses()]
         self._next_training()
 
     def _next_training(self) -> None:
         job = self._job
         assert job is not None
-        i = len(job.train_p)
-        if i < len(job.train_list):
-            job.y_i = int(self.si[K.I_Y])
+        y = int(self.si[K.I_Y])
+        if job.plan is not None:
+            nxt = job.plan.next_pulse(y)
+        else:
+            i = len(job.train_p)
+            nxt = job.train_list[i] if i < len(job.train_list) else None
+        if nxt is not None:
+            job.y_i = y
             job.e_i = 0.0
-            self._arm(job, job.train_list[i])
+            self._arm(job, nxt)
             return
         if job.kind == "pulses":
             self._finish(True, "applied")
             return
         law = self.law(job.method)
+        stopped = None if job.plan is None else job.plan.stopped
         try:
             law.train(job.train_p, job.train_d)
         except Exception as exc:
-            self._finish(False, f"training failed: {exc}")
+            why = f"training failed: {exc}" + (f" ({stopped})" if stopped else "")
+            self._finish(False, why)
             return
         self._publish_map(force=True)
-        self._finish(True, "trained")
+        self._finish(True, "trained" if stopped is None else f"trained; {stopped}")
 
     def _abort(self, reason: str) -> None:
         self._decide_pending = False
@@ -795,6 +868,7 @@ class Engine:
             self._finish_abort(self._queue.popleft(), reason)
         self._job = None
         self.si[K.I_MOVE_ACTIVE] = 0
+        self._restore_limits()
 
     def _finish_abort(self, job: _Job, reason: str) -> None:
         self._emit(
@@ -858,13 +932,135 @@ class Engine:
             return f"reference {int(v)} outside the soft limits [{lo}, {hi}] counts"
         return int(v)
 
+    # ---- soft limits: recovery moves --------------------------------------------------
+    def _outside_limits(self) -> str | None:
+        """Why the axis is outside the soft limits now, or None."""
+        y = int(self.si[K.I_Y])
+        lo, hi = self.ecfg.soft_limit_min_counts, self.ecfg.soft_limit_max_counts
+        if lo <= y <= hi:
+            return None
+        return (
+            f"position {y} counts is outside the soft limits [{lo}, {hi}]: only a move "
+            "back inside them (a recovery move) is allowed"
+        )
+
+    def _allow_recovery(self) -> None:
+        """Outside a soft limit, this reference (inside them: checked) may travel back in;
+        it trips only if it goes ``recovery_slack_counts`` further out than it started."""
+        si = self.si
+        y = int(si[K.I_Y])
+        slack = self.ecfg.recovery_slack_counts
+        si[K.I_SOFT_MIN] = min(self.ecfg.soft_limit_min_counts, y - slack)
+        si[K.I_SOFT_MAX] = max(self.ecfg.soft_limit_max_counts, y + slack)
+
+    def _restore_limits(self) -> None:
+        self.si[K.I_SOFT_MIN] = self.ecfg.soft_limit_min_counts
+        self.si[K.I_SOFT_MAX] = self.ecfg.soft_limit_max_counts
+
+    # ---- operator commands: enable/disable, position -----------------------------------
+    def _refuse_motion(self, cmd: dict[str, Any], in_fault: bool) -> bool:
+        """Answer a motion command the engine cannot take now; True if refused."""
+        if in_fault:
+            self._error(cmd, "engine in fault: send 'reset' first")
+        elif self._disabled:
+            self._error(cmd, "the actuator is disabled: send 'enable' first")
+        else:
+            return False
+        return True
+
+    def _check_law(self, method: str | None) -> str | None:
+        """Build the law now (a law that cannot be built is refused before it is queued)."""
+        try:
+            self.law(method)
+        except Exception as exc:
+            return f"method {method or self.method}: {exc}"
+        return None
+
+    def _disable(self, cmd: dict[str, Any]) -> None:
+        si = self.si
+        if not self._disabled:
+            self._zero_now()
+            self._abort("disabled")
+            self._disabled = True
+            with contextlib.suppress(DriverError):
+                self.driver.deactivate()
+            if int(si[K.I_MODE]) != K.M_FAULT:
+                si[K.I_MODE] = K.M_DISABLED
+        self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "disable", "enabled": False})
+        self._emit({"ev": "state", "state": self.mode_name()})
+        self._publish_info()
+
+    def _enable(self, cmd: dict[str, Any]) -> None:
+        si = self.si
+        if self._disabled:
+            if int(si[K.I_MODE]) == K.M_FAULT:
+                self._error(cmd, "engine in fault: send 'reset' first, then 'enable'")
+                return
+            self.driver.activate()
+            self._disabled = False
+            si[K.I_HB_T] = si[K.I_T_SAMPLE]
+            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+        self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "enable", "enabled": True})
+        self._emit({"ev": "state", "state": self.mode_name()})
+        self._publish_info()
+
+    def _set_position(self, cmd: dict[str, Any]) -> None:
+        """``position``: the load count becomes this now; ``offset``: set the offset itself
+        (restoring a persisted one). Idle only; shifts every held position with it, so the
+        encoder-jump and runaway checks see no jump."""
+        si = self.si
+        if self._job is not None or self._queue:
+            self._error(cmd, "busy: position.set is refused while a motion runs")
+            return
+        if int(si[K.I_MODE]) == K.M_FAULT:
+            self._error(cmd, "engine in fault: send 'reset' first")
+            return
+        pos, off = cmd.get("position"), cmd.get("offset")
+        for name, v in (("position", pos), ("offset", off)):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+                self._error(cmd, f"{name} must be an integer of counts, got {v!r}")
+                return
+        if (pos is None) == (off is None):
+            self._error(cmd, "position.set takes exactly one of position or offset (counts)")
+            return
+        old = int(si[K.I_POS_OFFSET])
+        raw = int(si[K.I_Y]) - old
+        new = int(off) if isinstance(off, int) else int(pos or 0) - raw
+        if abs(new) >= COUNT_LIMIT:
+            self._error(cmd, f"offset {new} counts is out of range (|offset| < 2**53)")
+            return
+        delta = new - old
+        for cell in (K.I_POS_OFFSET, K.I_Y, K.I_Y_PREV, K.I_HOLD_Y, K.I_SETTLE_Y):
+            si[cell] += delta
+        self._emit(
+            {
+                "ev": "ack",
+                "cmd_id": cmd.get("id"),
+                "cmd": "position.set",
+                "offset_counts": new,
+                "position_counts": int(si[K.I_Y]),
+            }
+        )
+        self._publish_info()
+
     def _command(self, cmd: dict[str, Any]) -> None:
         name = cmd.get("cmd")
         si = self.si
         in_fault = int(si[K.I_MODE]) == K.M_FAULT
+        if name == "disable":
+            self._disable(cmd)
+            return
+        if name == "enable":
+            self._enable(cmd)
+            return
+        if name == "position.set":
+            self._set_position(cmd)
+            return
         if name == "pulses":
-            if in_fault:
-                self._error(cmd, "engine in fault: send 'reset' first")
+            if self._refuse_motion(cmd, in_fault):
+                return
+            if (why := self._outside_limits()) is not None:
+                self._error(cmd, why)
                 return
             ps = cmd.get("pulses_us")
             if (
@@ -890,16 +1086,40 @@ class Engine:
             if self._job is None:
                 self._start_next_job()
             return
-        if name in ("move", "run", "map.train"):
-            if in_fault:
-                self._error(cmd, "engine in fault: send 'reset' first")
+        if name in ("move", "run", "map.train", "jog"):
+            if self._refuse_motion(cmd, in_fault):
                 return
             method = cmd.get("method")
             if method is not None and method not in METHODS:
                 self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
                 return
+            if why := self._check_law(method or ("aic" if name == "map.train" else None)):
+                self._error(cmd, why)
+                return
+            cap = cmd.get("max_pulse_us", 0.0)
+            if isinstance(cap, bool) or not isinstance(cap, int | float) or not cap >= 0:
+                self._error(cmd, f"max_pulse_us must be a number of µs >= 0, got {cap!r}")
+                return
             if name == "map.train":
+                if (why := self._outside_limits()) is not None:
+                    self._error(cmd, why)
+                    return
                 self._queue.append(_Job("train", cmd.get("id"), [], method=method or "aic"))
+            elif name == "jog":
+                counts, tol = cmd.get("counts"), cmd.get("tolerance", 0)
+                if isinstance(counts, bool) or not isinstance(counts, int) or counts == 0:
+                    self._error(cmd, f"counts must be a nonzero integer, got {counts!r}")
+                    return
+                if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
+                    self._error(cmd, f"tolerance must be a number of counts >= 0, got {tol!r}")
+                    return
+                if not math.isfinite(tol):
+                    self._error(cmd, f"tolerance must be finite, got {tol!r}")
+                    return
+                job = _Job("move", cmd.get("id"), [counts], tol=float(tol), method=method)
+                job.relative = True
+                job.max_pulse_us = float(cap)
+                self._queue.append(job)
             else:
                 tol = cmd.get("tolerance", 0)
                 if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
@@ -919,14 +1139,16 @@ class Engine:
                         self._error(cmd, checked)
                         return
                     refs.append(checked)
-                self._queue.append(_Job("move", cmd.get("id"), refs, tol=float(tol), method=method))
+                job = _Job("move", cmd.get("id"), refs, tol=float(tol), method=method)
+                job.max_pulse_us = float(cap)
+                self._queue.append(job)
             if self._job is None:
                 self._start_next_job()
         elif name == "stop":
             self._zero_now()
             self._abort("stopped")
             self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "stop"})
-            self._emit({"ev": "state", "state": "fault" if in_fault else "idle"})
+            self._emit({"ev": "state", "state": self.mode_name()})
         elif name == "shutdown":
             self._zero_now()
             self._abort("shutdown")
@@ -935,14 +1157,19 @@ class Engine:
             self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "shutdown"})
         elif name == "reset":
             if not in_fault:
-                self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset"})
+                self._emit(
+                    {"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset", "was_fault": False}
+                )
                 return
-            self.driver.activate()
             si[K.I_FAULT] = K.F_NONE
             si[K.I_HB_T] = si[K.I_T_SAMPLE]
-            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
-            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset"})
-            self._emit({"ev": "state", "state": "idle"})
+            if self._disabled:
+                si[K.I_MODE] = K.M_DISABLED
+            else:
+                self.driver.activate()
+                K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+            self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset", "was_fault": True})
+            self._emit({"ev": "state", "state": self.mode_name()})
             self._publish_info()
         elif name == "method.set":
             method = cmd.get("method")
@@ -973,13 +1200,23 @@ class Engine:
                     self._error(cmd, "map must be an AICMap dict or null")
                     return
                 law.map = AICMap.from_dict(data)
+            from aicd.control.fixed_law import FixedLaw
+
+            fixed = self._laws.get("fixed")
+            if (
+                isinstance(fixed, FixedLaw)
+                and fixed.b_source == "aic map"
+                and self.method != "fixed"
+            ):
+                del self._laws["fixed"]  # derived from the old map: derive again when used
             self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "map.set"})
             self._publish_map(force=True)
         else:
             self._error(
                 cmd,
-                f"unknown command {name!r}; expected move, run, pulses, stop, method.set, "
-                "map.set, map.train, reset or shutdown",
+                f"unknown command {name!r}; expected move, run, jog, pulses, stop, "
+                "method.set, map.set, map.train, reset, enable, disable, position.set or "
+                "shutdown",
             )
 
     def _use_law(self, method: str) -> None:
@@ -1034,6 +1271,7 @@ class Engine:
             "rt": self.rt_report,
             "edge_phase": None if self.edge_phase is None else self.edge_phase.status(),
             "exit_reason": self.exit_reason,
+            "enabled": not self._disabled,
             "updated_wall": time.time(),
         }
         with contextlib.suppress(ValueError):
@@ -1076,6 +1314,8 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
         "driver": info.get("driver"),
         "virtual": info.get("virtual"),
         "position_counts": int(si[K.I_Y]),
+        "position_offset_counts": int(si[K.I_POS_OFFSET]),
+        "enabled": bool(info.get("enabled", True)),
         "motor_counts": int(si[K.I_YM]),
         "current_a": float(sf[K.F_CUR]),
         "effort": float(sf[K.F_OUT_W]),

@@ -48,7 +48,13 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
   the pulse's own samples), output ``sgn(p)`` (effort ±1 = ±Vsat) — or, for
   ``|p| = 0``, straight to SETTLE.
 * PULSE: once the end edge was written: edge error ``t_write_off - t_edge``; late when
-  it exceeds ``late_bound``; → SETTLE.
+  it exceeds ``late_bound``; → SETTLE. With ``TRAVEL_CUT > 0`` (training pulses near a
+  soft limit), the edge moves to this sample once ``|y - y_start| >= TRAVEL_CUT``
+  (``PULSE_CUT = 1``).
+* position: every load reading is ``driver count + POS_OFFSET`` (``aicctl position
+  set``; the virtual loop unwraps the raw count against ``Y - POS_OFFSET``).
+* DISABLED (the operator's ``disable``): as IDLE without the runaway and soft-limit
+  checks (the driver is INACTIVE: nothing writes).
 * SETTLE: count identical load readings; ``settle_samples`` of them → SETTLED event;
   ``settle_timeout`` after the edge → SETTLE_TIMEOUT event. → IDLE.
 * PID: ``e = r - y``, ``dt = (t_r - t_r,prev)`` s, ``u = pid_step(e, dt)``; after
@@ -85,7 +91,10 @@ M_SETTLE = 4
 M_PID = 5
 M_FAULT = 6
 M_STOPPED = 7
-MODE_NAMES = ("starting", "idle", "armed", "pulse", "settle", "pid", "fault", "stopped")
+M_DISABLED = 8  # the operator disabled the actuator: driver INACTIVE, output zero, no motion
+MODE_NAMES = (
+    "starting", "idle", "armed", "pulse", "settle", "pid", "fault", "stopped", "disabled",
+)  # fmt: skip
 
 # events returned by tick / run_virtual
 EV_NONE = 0
@@ -190,7 +199,11 @@ I_OVERRUNS = 67
 I_OVERRUN_FLAG = 68
 I_OVERRUN_LATE_SAMPLES = 69
 I_HB_CREDIT = 70  # ns of the engine's own stalls credited to the heartbeat since the last one
-SI_SCALARS = 71
+I_POS_OFFSET = 71  # counts added to the driver's load count (aicctl position set); 0 = none
+I_TRAVEL_CUT = 72  # a pulse ends early once the load moved this far [counts]; 0 = off
+I_CUT_Y0 = 73  # load position when the current pulse started [counts]
+I_PULSE_CUT = 74  # 1: the current pulse was ended early by TRAVEL_CUT
+SI_SCALARS = 75
 SI_NAMES = (
     "MODE",
     "PERIOD",
@@ -263,6 +276,10 @@ SI_NAMES = (
     "OVERRUN_FLAG",
     "OVERRUN_LATE_SAMPLES",
     "HB_CREDIT",
+    "POS_OFFSET",
+    "TRAVEL_CUT",
+    "CUT_Y0",
+    "PULSE_CUT",
 )
 
 HIST_BIN_NS = 100
@@ -377,6 +394,7 @@ def tick(
 
     first = si[I_FIRST] != 0
     si[I_FIRST] = 0
+    y = y + si[I_POS_OFFSET]
     y_prev = si[I_Y]
     si[I_Y_PREV] = y_prev
     si[I_Y] = y
@@ -420,7 +438,12 @@ def tick(
         if not first and mj > 0 and abs(y - y_prev) > mj:
             fault = F_JUMP
             value = y - y_prev
-        if mode != M_IDLE and mode != M_STARTING and (y < si[I_SOFT_MIN] or y > si[I_SOFT_MAX]):
+        if (
+            mode != M_IDLE
+            and mode != M_STARTING
+            and mode != M_DISABLED
+            and (y < si[I_SOFT_MIN] or y > si[I_SOFT_MAX])
+        ):
             fault = F_SOFT_LIMIT
             value = y
         if mode == M_IDLE and si[I_RUNAWAY] > 0:
@@ -466,8 +489,22 @@ def tick(
                 sf[F_OUT] = float(si[I_PULSE_LEVEL])
                 si[I_PULSE_START] = -1  # set by mark_write
                 si[I_EDGE_ACT] = -1  # set by mark_edge
+                si[I_CUT_Y0] = y
+                si[I_PULSE_CUT] = 0
                 si[I_MODE] = M_PULSE
         elif mode == M_PULSE:
+            cut = si[I_TRAVEL_CUT]
+            if (
+                cut > 0
+                and si[I_EDGE_ACT] < 0
+                and si[I_EDGE_T] > t_r
+                and abs(y - si[I_CUT_Y0]) >= cut
+            ):
+                # the load has gone as far as it may under power: end the pulse now (the
+                # loop writes the zero this sample); it is not late, it was cut
+                si[I_EDGE_T] = t_r
+                si[I_EDGE_NOM] = t_r
+                si[I_PULSE_CUT] = 1
             if si[I_EDGE_ACT] >= 0:
                 err = si[I_EDGE_ACT] - si[I_EDGE_NOM]
                 si[I_PULSE_ERR] = err
@@ -641,7 +678,8 @@ def make_virtual_runner(
             read(pstate, pparams, rbuf)
             raw_l = np.int64(rbuf[0])
             raw_m = np.int64(rbuf[1])
-            y = unwrap24(si[I_RAW_L], raw_l, si[I_Y])  # type: ignore[arg-type]
+            # tick adds the position offset; the unwrap continues the driver's own count
+            y = unwrap24(si[I_RAW_L], raw_l, si[I_Y] - si[I_POS_OFFSET])  # type: ignore[arg-type]
             ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
             si[I_RAW_L] = raw_l
             si[I_RAW_M] = raw_m

@@ -19,6 +19,7 @@ def test_fixed_law_pulses() -> None:
     assert law.status() == {
         "name": "fixed",
         "b": 9.8e-7,
+        "b_source": "config",
         "steps": 1,
         "last": {"e_i": 2000.0, "p_us": 45175.0, "e_f": 3.0},
     }
@@ -68,3 +69,40 @@ def test_bad_input() -> None:
     with pytest.raises(ValueError, match="e_i must be finite"):
         law.observe(math.nan, 1.0, 1.0)
     assert law.status()["steps"] == 0
+
+
+class _SquareLawMap:
+    """A map whose lookup is p = sqrt(|d|/b_true) (b differs by direction)."""
+
+    def __init__(self, b_pos: float, b_neg: float) -> None:
+        self.b_pos, self.b_neg = b_pos, b_neg
+
+    def lookup(self, e: float) -> float:
+        b = self.b_pos if e > 0 else self.b_neg
+        return math.copysign(math.sqrt(abs(e) / b), e)
+
+
+def test_fixed_b_from_map_is_the_mean_of_both_directions_at_2000() -> None:
+    from aicd.control.fixed_law import fixed_b_from_map
+
+    # closed form: |d|/p(d)^2 = b in each direction, so b = mean(b_pos, b_neg)
+    assert fixed_b_from_map(_SquareLawMap(8e-7, 1.2e-6)) == pytest.approx(1e-6)
+
+
+def test_fixed_b_from_map_with_a_real_aic_map() -> None:
+    from aicd.control.aicmap import AICMap
+    from aicd.control.fixed_law import fixed_b_from_map
+
+    d = [-1e4, -1e3, -100.0, 0.0, 100.0, 1e3, 1e4]
+    p = [-1e5, -3e4, -1e4, 0.0, 1e4, 3e4, 1e5]
+    m = AICMap(d, p)
+    # log-log between (1000, 3e4) and (1e4, 1e5) at 2000: p = 3e4 * (2)^(log(10/3)/log(10))
+    p2000 = 3e4 * 2 ** (math.log10(1e5 / 3e4))
+    assert fixed_b_from_map(m) == pytest.approx(2000 / p2000**2, rel=1e-9)
+
+
+def test_fixed_b_from_map_refuses_no_map() -> None:
+    from aicd.control.fixed_law import fixed_b_from_map
+
+    with pytest.raises(ValueError, match="no AIC map"):
+        fixed_b_from_map(None)
