@@ -76,7 +76,7 @@ def _outside_after_a_soft_limit_fault() -> LocalEngineLink:
     link.post({"cmd": "pulses", "id": "push", "pulses_us": [150_000.0]})
     link.run(seconds=2.0, until_idle=False)
     evs = events(link)
-    assert [e for e in evs if e["ev"] == "fault"][0]["reason"] == "soft_limit"
+    assert next(e for e in evs if e["ev"] == "fault")["reason"] == "soft_limit"
     link.run(seconds=1.0, until_idle=False)  # it coasts on, past the limit
     link.post({"cmd": "reset", "id": "r"})
     link.run(seconds=0.01, until_idle=False)
