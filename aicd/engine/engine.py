@@ -1043,6 +1043,17 @@ class Engine:
         )
         self._publish_info()
 
+    def _check_tolerance(self, cmd: dict[str, Any]) -> float | None:
+        """The command's tolerance [counts], or None (refused: the error is sent)."""
+        tol = cmd.get("tolerance", 0)
+        if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
+            self._error(cmd, f"tolerance must be a number of counts >= 0, got {tol!r}")
+            return None
+        if not math.isfinite(tol):
+            self._error(cmd, f"tolerance must be finite, got {tol!r}")
+            return None
+        return float(tol)
+
     def _command(self, cmd: dict[str, Any]) -> None:
         name = cmd.get("cmd")
         si = self.si
@@ -1105,29 +1116,18 @@ class Engine:
                     self._error(cmd, why)
                     return
                 self._queue.append(_Job("train", cmd.get("id"), [], method=method or "aic"))
+            elif (tol := self._check_tolerance(cmd)) is None:
+                return
             elif name == "jog":
-                counts, tol = cmd.get("counts"), cmd.get("tolerance", 0)
+                counts = cmd.get("counts")
                 if isinstance(counts, bool) or not isinstance(counts, int) or counts == 0:
                     self._error(cmd, f"counts must be a nonzero integer, got {counts!r}")
                     return
-                if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
-                    self._error(cmd, f"tolerance must be a number of counts >= 0, got {tol!r}")
-                    return
-                if not math.isfinite(tol):
-                    self._error(cmd, f"tolerance must be finite, got {tol!r}")
-                    return
-                job = _Job("move", cmd.get("id"), [counts], tol=float(tol), method=method)
+                job = _Job("move", cmd.get("id"), [counts], tol=tol, method=method)
                 job.relative = True
                 job.max_pulse_us = float(cap)
                 self._queue.append(job)
             else:
-                tol = cmd.get("tolerance", 0)
-                if isinstance(tol, bool) or not isinstance(tol, int | float) or not tol >= 0:
-                    self._error(cmd, f"tolerance must be a number of counts >= 0, got {tol!r}")
-                    return
-                if not math.isfinite(tol):
-                    self._error(cmd, f"tolerance must be finite, got {tol!r}")
-                    return
                 raw = [cmd.get("reference")] if name == "move" else cmd.get("references")
                 if not isinstance(raw, list) or not raw:
                     self._error(cmd, "references must be a non-empty list of counts")
@@ -1139,7 +1139,7 @@ class Engine:
                         self._error(cmd, checked)
                         return
                     refs.append(checked)
-                job = _Job("move", cmd.get("id"), refs, tol=float(tol), method=method)
+                job = _Job("move", cmd.get("id"), refs, tol=tol, method=method)
                 job.max_pulse_us = float(cap)
                 self._queue.append(job)
             if self._job is None:
