@@ -190,6 +190,12 @@ class Driver(abc.ABC):
             self._fault("write", exc)
             raise DriverFault(f"{self.name}: write failed: {exc}") from exc
 
+    def read_output(self) -> float | None:
+        """The output the actuator holds now, read back from the device (effort, -1..1),
+        or None: this driver cannot read its output back. Any state; never raises past
+        the caller's except. Who zeroes after a crash checks the zero with it."""
+        return None
+
     def status(self) -> dict[str, Any]:
         """Every internal state worth seeing, as plain values."""
         return {"driver": self.name, "state": self.state.value, "last_error": self.last_error}

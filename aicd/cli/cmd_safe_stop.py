@@ -4,8 +4,9 @@ What systemd's ``ExecStopPost=`` runs after the daemon (or its engine) died: it 
 the config's ``driver`` section only (the rest of the file is not validated: a zeroing
 tool must not refuse because of an unrelated key), builds that driver and calls its
 ``safe_stop()`` -- which zeroes the output in any driver state, even UNCONFIGURED --
-then ``close()``. It imports the YAML reader, the driver registry and that one driver:
-no engine, no control laws, no daemon.
+reads the output back where the driver can, then ``close()`` (:mod:`aicd.safestop`, the
+same path the supervisor takes when the engine dies). It imports the YAML reader, the
+driver registry and that one driver: no engine, no control laws, no daemon.
 
 Exit status: 0 the output was zeroed; 1 the driver reported a failure while zeroing;
 2 the config could not be loaded or the driver could not be built.
@@ -15,12 +16,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-
-
-class _Clock:
-    def now_ns(self) -> int:
-        return time.monotonic_ns()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,22 +39,14 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, DriverLoadError, OSError) as exc:
         print(f"aicd safe-stop: {args.config}: {exc}", file=sys.stderr)
         return 2
-    # build in two steps so that a constructor that fails half-way still gets safe_stop()
-    driver = cls.__new__(cls)
-    built = True
-    try:
-        driver.__init__(params, _Clock())  # type: ignore[misc]
-    except Exception as exc:
-        built = False
-        print(f"aicd safe-stop: {name}: driver constructor failed: {exc}", file=sys.stderr)
-    driver.safe_stop()
-    err = getattr(driver, "last_error", None)
-    if built:
-        driver.close()
-    if not built:
+    from aicd.safestop import safe_stop_driver
+
+    report = safe_stop_driver(name, params)
+    if not report.built:
+        print(f"aicd safe-stop: {name}: {report.message}", file=sys.stderr)
         return 2
-    if err:
-        print(f"aicd safe-stop: {name}: {err}", file=sys.stderr)
+    if not report.zeroed:
+        print(f"aicd safe-stop: {name}: {report.message}", file=sys.stderr)
         return 1
-    print(f"aicd safe-stop: {name}: output zeroed")
+    print(f"aicd safe-stop: {name}: {report.message}")
     return 0

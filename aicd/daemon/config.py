@@ -101,3 +101,8 @@ class DaemonConfig(BaseModel):
         "auto", description="auto: JSON lines unless stdout is a terminal"
     )
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    # --- motion (aicd.daemon.motion) ------------------------------------------------------
+    jog_max_pulse_us: float = Field(
+        20_000.0, gt=0, le=2_000_000, description="aicctl jog: no pulse longer than this"
+    )

@@ -44,6 +44,7 @@ LINE_TOO_LONG: Final = -32006
 NO_MAP: Final = -32007
 STOPPED: Final = -32008
 IO_ERROR: Final = -32009
+DISABLED: Final = -32010
 
 RequestId = int | str | None
 _MISSING: Final = object()

@@ -66,10 +66,12 @@ from aicd.daemon.mapstore import (
     make_document,
     parse_document,
 )
+from aicd.daemon.motion import MotionQueue, Ticket
 from aicd.daemon.notify import Notifier, WatchdogGate, watchdog_interval_s
+from aicd.daemon.positionstore import PositionFileError, load_offset, save_offset
 from aicd.daemon.recorder import NAME_PATTERN, Recorder, RecordError
 from aicd.daemon.server import AccessPolicy, Client, RpcServer
-from aicd.engine.api import Command, EngineLink, Event
+from aicd.engine.api import CLEAN_EXITS, Command, EngineLink, Event
 
 log = structlog.get_logger("aicd.supervisor")
 
@@ -78,6 +80,8 @@ EVENT_KINDS: tuple[str, ...] = (
     "pulse", "done", "fault", "error", "map", "state", "ack", "status",
 )  # fmt: skip
 LinkFactory = Callable[[LoadedConfig], EngineLink]
+#: engine commands answered by an ``ack`` event (a request waits for it: _acked)
+ACKED_COMMANDS = ("map.set", "method.set", "reset", "enable", "disable", "position.set")
 
 #: daemon keys a SIGHUP can change while running; the others need a restart
 RELOADABLE_DAEMON_KEYS = frozenset(
@@ -98,6 +102,7 @@ RELOADABLE_DAEMON_KEYS = frozenset(
         "poll_interval_ms",
         "engine_start_timeout_s",
         "engine_stall_s",
+        "jog_max_pulse_us",
         "log_format",
         "log_level",
     }
@@ -105,6 +110,8 @@ RELOADABLE_DAEMON_KEYS = frozenset(
 _CONFIRM_TIMEOUT_S = 2.0
 _STOP_GRACE_S = 1.0
 _STATUS_CACHE_S = 0.02
+#: a dead or hung engine gets this long to exit before it is killed (then safe stop)
+_DEAD_ENGINE_STOP_S = 0.2
 
 
 @dataclass
@@ -119,6 +126,7 @@ class Op:
     results: list[dict[str, Any]] = field(default_factory=list)
     started_s: float = field(default_factory=time.monotonic)
     client: int | None = None
+    progress: int = 0  # pulses seen (a training's progress)
 
 
 class Supervisor:
@@ -147,12 +155,21 @@ class Supervisor:
         self.exit_code = 0
         self.started_wall_s = time.time()
         self.engine_state: str | None = None
+        #: the actuator is enabled (aicctl disable/enable; the engine's state is the truth)
+        self.enabled = True
+        self.position_offset = 0
+        self.position_error: str | None = None
+        #: why the engine was lost (died or hung), None while it is fine
+        self.engine_lost: str | None = None
+        self.safe_stop_report: str | None = None
         self.fault: dict[str, Any] | None = None
         self.last_done: dict[str, Any] | None = None
         self.last_pulse: dict[str, Any] | None = None
         self.pulses = 0
         self.ops: dict[int, Op] = {}
-        self.motion: Op | None = None
+        self.queue = MotionQueue(
+            self._start_ticket, self._check_ticket, self._send_to, self._post_stop
+        )
         self._next_id = 1
         self._shutdown = asyncio.Event()
         self._shutdown_reason = ""
@@ -202,6 +219,10 @@ class Supervisor:
             "record.start": self._m_record_start,
             "record.stop": self._m_record_stop,
             "reset": self._m_reset,
+            "jog": self._m_jog,
+            "enable": self._m_enable,
+            "disable": self._m_disable,
+            "position.set": self._m_position_set,
             "subscribe": self._m_subscribe,
             "unsubscribe": self._m_unsubscribe,
         }
@@ -227,11 +248,27 @@ class Supervisor:
         self._next_id += 1
         return cid
 
-    def _post(self, command: Command, kind: str, expected: int = 1, **extra: Any) -> Op:
+    @property
+    def motion(self) -> Op | None:
+        """The motion the engine is running now (see aicd.daemon.motion)."""
+        t = self.queue.current
+        return None if t is None else t.op
+
+    def _post(
+        self,
+        command: Command,
+        kind: str,
+        expected: int = 1,
+        *,
+        cid: int | None = None,
+        future: asyncio.Future[dict[str, Any]] | None = None,
+        **extra: Any,
+    ) -> Op:
         link = self._link()
-        cid = self._new_id()
+        cid = self._new_id() if cid is None else cid
         loop = asyncio.get_running_loop()
-        op = Op(cid, kind, loop.create_future(), expected=expected, **extra)
+        fut = future if future is not None else loop.create_future()
+        op = Op(cid, kind, fut, expected=expected, **extra)
         try:
             link.post({**command, "id": cid})
         except OverflowError:
@@ -258,20 +295,65 @@ class Supervisor:
             )
 
     def _check_idle(self) -> None:
-        if self.motion is not None:
+        if self.queue.busy:
+            raise rpc.RpcError(rpc.BUSY, self.queue.busy_text())
+
+    def _check_enabled(self) -> None:
+        if not self.enabled:
             raise rpc.RpcError(
-                rpc.BUSY,
-                f"busy: {self.motion.kind} #{self.motion.cmd_id} is running (stop it or wait)",
+                rpc.DISABLED, "the actuator is disabled (aicctl enable to enable it)"
             )
 
-    def _check_can_move(self) -> None:
+    def _check_ticket(self, t: Ticket) -> None:
+        if t.client is None and self.state == "starting":  # the daemon's own cold start
+            return
+        self._check_can_move_now(t.kind)
+
+    def _check_can_move_now(self, kind: str = "move") -> None:
+        """What a motion needs when it is requested, and again at its queue turn."""
         self._check_can_command()
-        self._check_idle()
-        if self.map_refused is not None:
+        self._check_enabled()
+        if self.map_refused is not None and kind != "train":
             raise rpc.RpcError(
                 rpc.NO_MAP,
                 f"no usable map: {self.map_refused} (map.import or map.train first)",
             )
+
+    def _send_to(self, client_id: int, message: dict[str, Any]) -> bool:
+        client = self.server.clients.get(client_id)
+        return client.send(message) if client is not None else False
+
+    def _post_stop(self) -> None:
+        with contextlib.suppress(Exception):
+            self._link().post({"cmd": "stop", "id": self._new_id()})
+
+    def _start_ticket(self, t: Ticket) -> Op:
+        op = self._post(
+            t.command, t.kind, expected=t.expected, cid=t.cmd_id, future=t.future,
+            references=t.references, client=t.client,
+        )  # fmt: skip
+        return op
+
+    def _ticket(
+        self,
+        kind: str,
+        command: Command,
+        client: Client | None,
+        *,
+        expected: int = 1,
+        references: list[int] | None = None,
+        notify: bool = True,
+    ) -> Ticket:
+        return Ticket(
+            self._new_id(),
+            kind,
+            command,
+            expected,
+            list(references or []),
+            None if client is None else client.id,
+            asyncio.get_running_loop().create_future(),
+            notify=notify and client is not None,
+        )
 
     def _reference_range(self) -> tuple[int, int]:
         eng = self.loaded.config.engine
@@ -312,10 +394,13 @@ class Supervisor:
             pump.add_done_callback(self._pump_ended)
             if self._shutdown.is_set():  # SIGTERM while the engine was starting
                 return self.exit_code
-            self._apply_initial_map()
             await self.server.start(
                 self.dcfg.socket_path, self.dcfg.socket_mode, self.dcfg.socket_group
             )
+            # posted before "ready": no request runs before them (a move queues behind
+            # the cold-start training)
+            self._restore_position_offset()
+            self._apply_initial_map()
             self.state = "ready"
             self.notifier.ready(self._status_line())
             self._last_status_text = self._status_line()
@@ -374,12 +459,7 @@ class Supervisor:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await pump
         if self.link is not None:
-            try:
-                await asyncio.to_thread(self.link.stop)
-                log.info("engine stopped (output zero)")
-            except Exception as exc:
-                log.error("engine stop failed", error=str(exc))
-                self.exit_code = self.exit_code or 1
+            await self._stop_engine()
         if self.beat is not None:
             self.beat.stop()
         for op in list(self.ops.values()):
@@ -388,8 +468,10 @@ class Supervisor:
         if final_map is not None and self.map_refused is None:
             self.engine_map = final_map
             self.map_dirty = True
-        if self.map_dirty and self.engine_map is not None:
-            await asyncio.to_thread(self._save_map_now)
+        dirty = self.map_dirty and self.engine_map is not None
+        if dirty and not await asyncio.to_thread(self._save_map_now):
+            log.error("the final map save failed: exit status 1", error=self.store.last_error)
+            self.exit_code = 1
         if self.recorder.active:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(self.recorder.stop, self._map_json())
@@ -471,12 +553,11 @@ class Supervisor:
             return
         if self.loaded.config.controller.method != "aic":
             return
-        if self.dcfg.train_on_cold_start or bad:
-            op = self._post({"cmd": "map.train"}, "train")
-            self.motion = op
-            op.future.add_done_callback(self._end_motion)
-            self.map_info["source"] = "training"
+        if self.dcfg.train_on_cold_start:
+            self._queue_training(None, "cold start")
             log.info("cold start: training", reason="bad map" if bad else "no map on disk")
+        else:
+            log.warning("no map: aicctl map train to train (train_on_cold_start is off)")
 
     def _initial_map_answer(self, fut: asyncio.Future[dict[str, Any]]) -> None:
         exc = None if fut.cancelled() else fut.exception()
@@ -493,10 +574,11 @@ class Supervisor:
                 m = self.link.current_map() or m
         return json.dumps(rpc.to_jsonable(m))
 
-    def _save_map_now(self) -> None:
+    def _save_map_now(self) -> bool:
+        """Save the engine's map; False (and store.last_error) if the save failed."""
         m = self.engine_map
         if m is None:
-            return
+            return True
         try:
             self.store.save(m)
             if self.engine_map is m:  # a newer map that came during the write stays dirty
@@ -505,6 +587,8 @@ class Supervisor:
         except (OSError, MapFileError) as exc:
             self.store.last_error = str(exc)
             log.error("map save failed", error=str(exc))
+            return False
+        return True
 
     async def _save_map_async(self) -> None:
         try:
@@ -530,7 +614,7 @@ class Supervisor:
                 samples = link.read_samples()
                 if self.recorder.active and len(samples):
                     self.recorder.add_samples(samples)
-                self._check_engine_alive(link.engine_heartbeat(), now)
+                self._check_engine_alive(link.engine_heartbeat(), now, link.exit_status())
             except Exception as exc:
                 self.pump_errors += 1
                 if self.pump_errors <= 10 or self.pump_errors % 1000 == 0:
@@ -544,9 +628,14 @@ class Supervisor:
                 self._last_save_s = now
                 self._bg(self._save_map_async())
             self._status_notifications(now)
+            self.queue.note_stale()
             await asyncio.sleep(self.dcfg.poll_interval_ms / 1000)
 
-    def _check_engine_alive(self, counter: int, now: float) -> None:
+    def _check_engine_alive(self, counter: int, now: float, exit_status: int | None) -> None:
+        if exit_status is not None and self.state == "ready":
+            log.error("engine process ended", exit_status=exit_status)
+            self._engine_lost(f"the engine process ended (exit status {exit_status})")
+            return
         if counter != self._hb_last_value:
             self._hb_last_value = counter
             self._hb_last_change_s = now
@@ -554,8 +643,7 @@ class Supervisor:
             log.error(
                 "engine heartbeat stopped", counter=counter, stalled_s=now - self._hb_last_change_s
             )
-            self._fail_all(rpc.ENGINE_FAULT, "the engine stopped running")
-            self.request_shutdown("engine heartbeat stopped", code=1)
+            self._engine_lost("the engine stopped running (heartbeat stopped)")
             return
         if (
             self.watchdog is not None
@@ -564,16 +652,63 @@ class Supervisor:
         ):
             self.notifier.watchdog()
 
+    def _engine_lost(self, why: str) -> None:
+        """The engine died or hung: whatever it left on the output, the shutdown sequence
+        zeroes through the driver's own safe stop (aicd.safestop) before exiting 1."""
+        self.engine_lost = why
+        self._fail_all(rpc.ENGINE_FAULT, why)
+        self.queue.fail_waiting(rpc.RpcError(rpc.ENGINE_FAULT, why))
+        self.request_shutdown(why, code=1)
+
+    async def _stop_engine(self) -> None:
+        """Stop the engine and make sure the output is zero, saying only what is known."""
+        link = self.link
+        assert link is not None
+        timeout = _DEAD_ENGINE_STOP_S if self.engine_lost else 5.0
+        try:
+            await asyncio.to_thread(link.stop, timeout)
+        except Exception as exc:
+            log.error("engine stop failed", error=str(exc))
+            self.exit_code = self.exit_code or 1
+        rc = link.exit_status()
+        if self.engine_lost is None and (rc is None or rc in CLEAN_EXITS):
+            log.info("engine stopped; it zeroed the output itself", exit_status=rc)
+            return
+        from aicd.safestop import safe_stop_driver
+
+        name = self.loaded.config.driver.name
+        log.error(
+            "the engine ended without zeroing: safe stop through the driver",
+            driver=name, exit_status=rc, why=self.engine_lost,
+        )  # fmt: skip
+        try:
+            report = await asyncio.to_thread(safe_stop_driver, name, self.loaded.driver_params)
+        except Exception as exc:
+            log.error("safe stop FAILED", driver=name, error=f"{type(exc).__name__}: {exc}")
+            self.exit_code = 1
+            return
+        self.safe_stop_report = report.message
+        if report.zeroed:
+            log.warning(report.message, driver=name, readback=report.readback)
+        else:
+            log.error(report.message, driver=name, readback=report.readback)
+            self.exit_code = 1
+
     def _status_line(self) -> str:
         if self.fault is not None:
             return f"fault: {self.fault.get('reason')}"
         if self.motion is not None:
             m = self.motion
+            queued = f" ({len(self.queue.waiting)} queued)" if self.queue.waiting else ""
             if m.kind == "run":
-                return f"running trajectory #{m.cmd_id}: {len(m.results)}/{m.expected}"
+                return f"running trajectory #{m.cmd_id}: {len(m.results)}/{m.expected}{queued}"
             if m.kind == "move":
-                return f"moving to {m.references[0] if m.references else '?'}"
-            return "training the map"
+                return f"moving to {m.references[0] if m.references else '?'}{queued}"
+            if m.kind == "jog":
+                return f"jogging #{m.cmd_id}{queued}"
+            return f"training the map: pulse {m.progress}/{m.expected}{queued}"
+        if not self.enabled:
+            return f"{self.state}, disabled"
         return f"{self.state}, method {self._method()}, map {self.map_info.get('source')}"
 
     def _status_notifications(self, now: float) -> None:
@@ -600,6 +735,9 @@ class Supervisor:
         if kind == "pulse":
             self.pulses += 1
             self.last_pulse = ev
+            if op is not None:
+                op.progress += 1
+                self.queue.note_all()
         elif kind == "done":
             self.last_done = ev
             if op is not None:
@@ -607,13 +745,19 @@ class Supervisor:
                 last = bool(ev.get("last", False)) or len(op.results) >= op.expected
                 if (op.kind == "train" or last) and not op.future.done():
                     op.future.set_result(self._op_result(op))
+                self.queue.note_all()
         elif kind == "ack":
-            if op is not None and op.kind in ("map.set", "method.set", "reset"):
+            if ev.get("cmd") in ("enable", "disable"):
+                self.enabled = bool(ev.get("enabled"))
+            if ev.get("cmd") == "position.set" and isinstance(ev.get("offset_counts"), int):
+                self._position_offset_changed(int(ev["offset_counts"]))
+            if op is not None and op.kind in ACKED_COMMANDS:
                 self._eng_cache = None
                 if op.kind == "reset":
                     self.fault = None
                 if not op.future.done():
-                    op.future.set_result({"cmd_id": op.cmd_id, "ack": ev.get("cmd")})
+                    extra = {k: v for k, v in ev.items() if k not in ("ev", "cmd", "cmd_id", "t")}
+                    op.future.set_result({"cmd_id": op.cmd_id, "ack": ev.get("cmd"), **extra})
         elif kind == "fault":
             self.fault = dict(ev)
             log.error("engine fault", reason=ev.get("reason"), detail=ev.get("detail"))
@@ -649,7 +793,7 @@ class Supervisor:
                 "pulses": r.get("pulses"),
                 "training": r.get("training"),
             }
-        if op.kind == "move":
+        if op.kind in ("move", "jog"):
             return {"cmd_id": op.cmd_id, **{k: v for k, v in op.results[-1].items() if k != "ev"}}
         met = [bool(r.get("met")) for r in op.results]
         return {
@@ -666,22 +810,38 @@ class Supervisor:
             if not op.future.done():
                 op.future.set_exception(rpc.RpcError(code, message, {"fault": self.fault}))
 
-    def _end_motion(self, fut: asyncio.Future[dict[str, Any]]) -> None:
-        if self.motion is not None and self.motion.future is fut:
-            self.motion = None
-            if self.map_info.get("source") == "training":
-                ok = not fut.cancelled() and fut.exception() is None and fut.result().get("met")
-                self.map_info["source"] = "trained" if ok else "none"
-                if not ok:
-                    why = (
-                        "cancelled" if fut.cancelled()
-                        else str(fut.exception() or fut.result().get("reason"))
-                    )  # fmt: skip
-                    self.map_info["problems"].append(f"training failed: {why}")
-                    log.error("training failed", reason=why)
-                if ok:
-                    self.map_refused = None
-                    self.map_dirty = True
+    def _position_offset_changed(self, offset_counts: int) -> None:
+        self.position_offset = offset_counts
+        try:
+            save_offset(self.dcfg.state_dir, offset_counts)
+            self.position_error = None
+        except OSError as exc:
+            self.position_error = f"saving the position offset failed: {exc}"
+            log.error("position offset not saved", error=str(exc))
+
+    def _restore_position_offset(self) -> None:
+        try:
+            off = load_offset(self.dcfg.state_dir)
+        except PositionFileError as exc:
+            self.position_error = f"position offset not restored: {exc}"
+            log.error("position offset not restored", error=str(exc))
+            return
+        if off:
+            self._post({"cmd": "position.set", "offset": off}, "position.set")
+            log.info("position offset restored", offset_counts=off)
+
+    def _training_ended(self, fut: asyncio.Future[dict[str, Any]]) -> None:
+        if self.map_info.get("source") != "training":
+            return
+        ok = not fut.cancelled() and fut.exception() is None and bool(fut.result().get("met"))
+        self.map_info["source"] = "trained" if ok else "none"
+        if ok:
+            self.map_refused = None
+            self.map_dirty = True
+            return
+        why = "cancelled" if fut.cancelled() else str(fut.exception() or fut.result().get("reason"))
+        self.map_info["problems"].append(f"training failed: {why}")
+        log.error("training failed", reason=why)
 
     # --- dispatch ------------------------------------------------------------------------
 
@@ -714,7 +874,6 @@ class Supervisor:
         return str(eng.get("method") or self.loaded.config.controller.method)
 
     def status_brief(self) -> dict[str, Any]:
-        m = self.motion
         eng = self._engine_status()
         return {
             "state": self.state,
@@ -722,11 +881,57 @@ class Supervisor:
             "method": self._method(),
             "position_counts": eng.get("position_counts", eng.get("position")),
             "fault": self.fault,
-            "motion": None
-            if m is None
-            else {"kind": m.kind, "cmd_id": m.cmd_id, "done": len(m.results), "count": m.expected},
+            "motion": None if self.queue.current is None else self._motion_brief(),
+            "queue": self.queue.status(),
+            "enabled": self.enabled,
+            "position_offset_counts": self.position_offset,
             "pulses": self.pulses,
         }
+
+    def _motion_brief(self) -> dict[str, Any]:
+        t = self.queue.current
+        assert t is not None and t.op is not None
+        m = t.op
+        done = m.progress if m.kind == "train" else len(m.results)
+        return {
+            "kind": m.kind,
+            "cmd_id": m.cmd_id,
+            "done": done,
+            "count": m.expected,
+            "what": "training pulse" if m.kind == "train" else "reference",
+            "reference": self.queue.progress(t)["reference"],
+        }
+
+    def warnings(self, eng: dict[str, Any]) -> list[str]:
+        """Every trouble the status knows of, one line each, for people (aicctl status)."""
+        out: list[str] = []
+        if self.engine_lost:
+            out.append(f"engine lost: {self.engine_lost}")
+        if not self.enabled:
+            out.append("the actuator is disabled (aicctl enable)")
+        src = self.map_info.get("source")
+        if self.map_refused:
+            out.append(f"motion refused: {self.map_refused}")
+        elif src == "none" and self._method() == "aic":
+            out.append("no map: aicctl map train to train")
+        path = self.map_info.get("path")
+        if src == "disk" and path and not str(path).endswith("/map.json"):
+            out.append(f"the map was loaded from a backup: {path}")
+        out.extend(str(x) for x in self.map_info.get("problems", [])[-3:])
+        if self.store.last_error:
+            out.append(f"map save failing: {self.store.last_error}")
+        rec_err = self.recorder.status().get("error")
+        if rec_err:
+            out.append(f"recording error: {rec_err}")
+        if self.position_error:
+            out.append(self.position_error)
+        if eng.get("rt_degraded") and not eng.get("virtual"):
+            why = "; ".join(str(w) for w in (eng.get("rt") or {}).get("warnings", []))
+            out.append(f"real time degraded ({eng.get('sched')}){': ' + why if why else ''}")
+        restart = self.reload_info.get("restart_needed")
+        if restart:
+            out.append(f"restart needed for: {', '.join(restart)}")
+        return out
 
     async def _m_status(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         p.finish()
@@ -758,6 +963,7 @@ class Supervisor:
             "heartbeat": None if self.beat is None else self.beat.status(),
             "cpus": self.affinity,
             "pump_errors": self.pump_errors,
+            "warnings": self.warnings(self._engine_status()),
         }
 
     async def _m_move(self, client: Client, p: rpc.Params) -> dict[str, Any]:
@@ -776,58 +982,119 @@ class Supervisor:
     async def _start_motion(
         self, client: Client, p: rpc.Params, kind: str, refs: list[int]
     ) -> dict[str, Any]:
-        """The shared tail of move and run: tolerance, method, wait; check; post; wait."""
+        """The shared tail of move, run and jog: tolerance, method, queue; check; queue."""
         tol = p.get_int(
             "tolerance", 0, minval=0, maxval=self.dcfg.max_tolerance_counts, unit="counts"
         )
         method = p.get_str("method", None, choices=METHODS, nullable=True)
-        wait = p.get_bool("wait", True)
+        queue, detach = self._queue_params(p)
         p.finish()
-        self._check_can_move()
+        self._check_can_move_now()
         if (method or self._method()) == "aic" and self._link().current_map() is None:
             why = self.map_info.get("problems") or [f"map source: {self.map_info.get('source')}"]
-            raise rpc.RpcError(
-                rpc.NO_MAP,
-                f"{kind}: the AIC method has no map ({why[-1]}); map.train or map.import first",
-            )
+            if self.map_info.get("source") != "training":
+                raise rpc.RpcError(
+                    rpc.NO_MAP,
+                    f"{kind}: the AIC method has no map ({why[-1]}); "
+                    "aicctl map train (or map.import) first",
+                )
         command: Command = {"cmd": kind, "tolerance": tol, "method": method}
         if kind == "move":
             command["reference"] = refs[0]
+        elif kind == "jog":
+            command["counts"] = refs[0]
+            command["max_pulse_us"] = self.dcfg.jog_max_pulse_us
         else:
             command["references"] = refs
-        op = self._post(command, kind, expected=len(refs), references=refs, client=client.id)
-        return await self._motion(op, wait)
+        t = self._ticket(kind, command, client, expected=len(refs), references=refs)
+        if kind == "jog":
+            t.references = []  # relative: the absolute reference is the engine's
+        return await self._await_ticket(t, queue, detach)
 
-    async def _motion(self, op: Op, wait: bool) -> dict[str, Any]:
-        self.motion = op
-        op.future.add_done_callback(self._end_motion)
-        if not wait:
-            return {"cmd_id": op.cmd_id, "accepted": True}
-        return await asyncio.shield(op.future)
+    def _queue_params(self, p: rpc.Params) -> tuple[bool, bool]:
+        """``queue`` (default true), ``detach`` (default false; ``wait: false`` is the
+        older spelling of ``detach: true``)."""
+        queue = p.get_bool("queue", True)
+        detach = p.get_bool("detach", False)
+        if not p.get_bool("wait", True):
+            detach = True
+        return queue, detach
+
+    async def _await_ticket(self, t: Ticket, queue: bool, detach: bool) -> dict[str, Any]:
+        if detach:
+            t.notify = False
+        waits = self.queue.submit(t, queue)
+        if detach:
+            return {"cmd_id": t.cmd_id, "accepted": True, "queued": waits}
+        try:
+            return await asyncio.shield(t.future)
+        except asyncio.CancelledError:
+            # the client went away (or the daemon is closing its connections): a motion
+            # nobody waits for any more is stopped, unless it was detached
+            if not t.future.done():
+                log.warning("client gone: stopping its motion", cmd_id=t.cmd_id, kind=t.kind)
+                self.queue.abandon(t, self._stopped_result(t, "client gone"))
+            raise
+
+    async def _m_jog(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        lim = self.dcfg.reference_limit_counts
+        counts = p.get_int("counts", minval=-lim, maxval=lim, unit="counts")
+        if counts == 0:
+            raise rpc.RpcError(
+                rpc.INVALID_PARAMS,
+                "jog: invalid 'counts': expected a nonzero integer of counts, got 0",
+                {"param": "counts"},
+            )
+        return await self._start_motion(client, p, "jog", [counts])
 
     async def _m_stop(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        target: int | None = p.get_int("cmd_id", None, minval=1)
         p.finish()
-        link = self._link()
+        self._link()
+        log.warning("stop requested", client=client.id, uid=client.uid, cmd_id=target)
+        if target is not None:
+            t = self.queue.find(target)
+            if t is None:
+                return {"cmd_id": None, "stopped": None, "dequeued": []}
+            if self.queue.remove(t, self._stopped_result(t, "stopped")):
+                return {"cmd_id": None, "stopped": None, "dequeued": [target]}
+        dequeued: list[int] = (
+            []
+            if target is not None
+            else self.queue.clear(lambda t: self._stopped_result(t, "stopped"))
+        )
         cid = self._new_id()
         try:
-            link.post({"cmd": "stop", "id": cid})
+            self._link().post({"cmd": "stop", "id": cid})
         except OverflowError:
             raise rpc.RpcError(rpc.BUSY, "the engine's command queue is full; retry") from None
-        log.warning("stop requested", client=client.id, uid=client.uid)
         op = self.motion
         if op is not None:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(asyncio.shield(op.future), _STOP_GRACE_S)
             if not op.future.done():
                 op.future.set_result({**self._op_result_stopped(op)})
-        return {"cmd_id": cid, "stopped": op.cmd_id if op is not None else None}
+        return {
+            "cmd_id": cid,
+            "stopped": op.cmd_id if op is not None else None,
+            "dequeued": dequeued,
+        }
+
+    def _stopped_result(self, t: Ticket, reason: str) -> dict[str, Any]:
+        if t.op is not None:
+            res = self._op_result_stopped(t.op)
+            res["reason"] = reason
+            return res
+        return {
+            "cmd_id": t.cmd_id, "met": False, "reason": reason, "count": t.expected, "done": 0,
+        }  # fmt: skip
 
     def _op_result_stopped(self, op: Op) -> dict[str, Any]:
-        if op.kind == "move":
+        if op.kind in ("move", "jog"):
             return {
                 "cmd_id": op.cmd_id,
                 "met": False,
-                "reference": op.references[0],
+                "reference": op.references[0] if op.references else None,
                 "reason": "stopped",
             }
         if op.kind == "run":
@@ -841,12 +1108,61 @@ class Supervisor:
         p.finish()
         if self.state != "ready":
             raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {self.state}, not ready")
+        had_fault = self.fault is not None
         op = self._post({"cmd": "reset"}, "reset")
         confirmed = await self._acked(op)
+        was_fault = op.future.result().get("was_fault", had_fault) if confirmed else had_fault
         if confirmed:
             self.fault = None
-        log.warning("fault reset", client=client.id, uid=client.uid, confirmed=confirmed)
-        return {"cmd_id": op.cmd_id, "confirmed": confirmed, "fault": self.fault}
+        if was_fault:
+            log.warning("fault reset", client=client.id, uid=client.uid, confirmed=confirmed)
+        return {
+            "cmd_id": op.cmd_id,
+            "confirmed": confirmed,
+            "fault": self.fault,
+            "was_fault": bool(was_fault),
+        }
+
+    async def _m_enable(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        p.finish()
+        self._check_can_command()
+        op = self._post({"cmd": "enable"}, "enable")
+        confirmed = await self._acked(op)
+        log.warning("actuator enabled", client=client.id, uid=client.uid, confirmed=confirmed)
+        return {"cmd_id": op.cmd_id, "enabled": self.enabled, "confirmed": confirmed}
+
+    async def _m_disable(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        """Output zero, driver INACTIVE, every motion (running or queued) ends; allowed in
+        any state but start-up, fault included (a disable is never refused for safety)."""
+        p.finish()
+        if self.state not in ("ready", "stopping"):
+            raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {self.state}, not ready")
+        dequeued = self.queue.clear(lambda t: self._stopped_result(t, "disabled"))
+        op = self._post({"cmd": "disable"}, "disable")
+        confirmed = await self._acked(op)
+        log.warning("actuator disabled", client=client.id, uid=client.uid, confirmed=confirmed)
+        return {
+            "cmd_id": op.cmd_id, "enabled": self.enabled, "confirmed": confirmed,
+            "dequeued": dequeued,
+        }  # fmt: skip
+
+    async def _m_position_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
+        lim = self.dcfg.reference_limit_counts
+        pos = p.get_int("position", 0, minval=-lim, maxval=lim, unit="counts")
+        p.finish()
+        self._check_can_command()
+        self._check_idle()
+        op = self._post({"cmd": "position.set", "position": pos}, "position.set")
+        if not await self._acked(op):
+            return {"cmd_id": op.cmd_id, "confirmed": False}
+        r = op.future.result()
+        log.warning("position set", client=client.id, uid=client.uid, **r)
+        return {
+            "cmd_id": op.cmd_id,
+            "confirmed": True,
+            "position_counts": r.get("position_counts"),
+            "offset_counts": r.get("offset_counts"),
+        }
 
     async def _m_method_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         method = p.get_str("method", choices=METHODS)
@@ -914,27 +1230,32 @@ class Supervisor:
         return {"cmd_id": op.cmd_id, "confirmed": True, "saved": str(self.store.path)}
 
     async def _m_map_train(self, client: Client, p: rpc.Params) -> dict[str, Any]:
-        wait = p.get_bool("wait", True)
+        queue, detach = self._queue_params(p)
         p.finish()
-        return await self._train(client, wait, "train")
+        self._check_can_move_now("train")
+        return await self._await_ticket(self._queue_training(client, "train"), queue, detach)
 
     async def _m_map_reset(self, client: Client, p: rpc.Params) -> dict[str, Any]:
-        wait = p.get_bool("wait", True)
+        _queue, detach = self._queue_params(p)
         p.finish()
-        return await self._train(client, wait, "reset")
+        self._check_can_move_now("train")
+        self._check_idle()  # the map is replaced now: never behind a running motion
+        self._post({"cmd": "map.set", "map": None}, "map.set")
+        aside = await asyncio.to_thread(self.store.set_aside, "reset")
+        self.map_dirty = False
+        log.warning("map reset: the learned map is forgotten", kept_as=aside)
+        return await self._await_ticket(self._queue_training(client, "reset"), False, detach)
 
-    async def _train(self, client: Client, wait: bool, why: str) -> dict[str, Any]:
-        self._check_can_command()
-        self._check_idle()
-        if why == "reset":
-            self._post({"cmd": "map.set", "map": None}, "map.set")
-            aside = await asyncio.to_thread(self.store.set_aside, "reset")
-            self.map_dirty = False
-            log.warning("map reset: the learned map is forgotten", kept_as=aside)
-        op = self._post({"cmd": "map.train"}, "train", client=client.id)
+    def _queue_training(self, client: Client | None, why: str) -> Ticket:
+        """A training ticket (the caller submits it; the cold start does it here)."""
+        n = len(self.loaded.config.controller.aic.training_pulses_us)
+        t = self._ticket("train", {"cmd": "map.train"}, client, expected=n)
+        t.future.add_done_callback(self._training_ended)
         self.map_info["source"] = "training"
-        log.info("training", why=why, client=client.id)
-        return await self._motion(op, wait)
+        log.info("training", why=why, client=None if client is None else client.id)
+        if client is None:
+            self.queue.submit(t, queue=True)
+        return t
 
     async def _m_record_start(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         name = p.get_str("name", None, pattern=NAME_PATTERN, max_len=64, nullable=True)

@@ -57,6 +57,9 @@ from typing import Any, Protocol
 import numpy as np
 
 Command = dict[str, Any]
+#: engine process exit codes after which the engine had zeroed the output itself:
+#: 0 (shutdown, signal), 3 (driver fault: zero_and_close ran)
+CLEAN_EXITS = (0, 3)
 Event = dict[str, Any]
 
 #: columns of the sample stream (10 kS/s): time_s, load_counts, motor_counts,
@@ -98,6 +101,12 @@ class EngineLink(Protocol):
 
     def status(self) -> dict[str, Any]:
         """Engine status: state, method, position, overruns, late fraction, sched, drops..."""
+        ...
+
+    def exit_status(self) -> int | None:
+        """None while the engine runs (always, in-process); once its process has ended,
+        its exit code (negative: killed by that signal). Only 0 and 3 mean the engine
+        zeroed the output itself (CLEAN_EXITS)."""
         ...
 
     def stop(self, timeout_s: float = 5.0) -> None:

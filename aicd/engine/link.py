@@ -140,6 +140,9 @@ class LocalEngineLink(_SharedState):
         self._stopped = True
         self.engine.zero_and_close()
 
+    def exit_status(self) -> int | None:
+        return None  # in-process: it ends with its caller
+
     # -- virtual time ------------------------------------------------------------------
     def run(self, seconds: float | None = None, *, until_idle: bool = True) -> None:
         """Advance virtual time until idle (default) and/or for ``seconds``."""
@@ -338,6 +341,9 @@ class ProcessEngineLink(_SharedState):
     @property
     def exitcode(self) -> int | None:
         return None if self._proc is None else self._proc.poll()
+
+    def exit_status(self) -> int | None:
+        return self.exitcode
 
 
 def _jsonable(raw: Any) -> Any:

@@ -12,6 +12,13 @@ instant: the integrator shortens its substep to hit it). Then:
 
 The clock is the engine's: monotonic in real time (``clock: realtime``) or virtual
 (``clock: virtual``); the driver only reads it. Outputs are zero unless ACTIVE.
+
+``output_latch: KEY`` mirrors the DAC's effort into a shared-memory latch
+(:mod:`drivers.latch`) on every write and zero, so that the simulated actuator outlives
+the engine process as a real DAC does: after ``kill -9`` of the engine the latch still
+holds the pulse's effort until a safe stop (the supervisor's, or ``aicd safe-stop``)
+zeroes it, and :meth:`SimDriver.read_output` reads it back. The compiled virtual-time
+loop writes the plant directly; the latch then follows at each ``sync_compiled``.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from drivers.base import Driver, DriverError, DriverParams, Reading, TimeSource
+from drivers.latch import OutputLatch
 from drivers.sim.plant import (
     P_ADC_HALF,
     P_ADC_LSB,
@@ -42,6 +50,7 @@ class SimParams(DriverParams):
     seed: int = 0
     clock: Literal["realtime", "virtual"] = "virtual"
     initial_load_counts: int = 0
+    output_latch: str | None = None  # a drivers.latch key; null = no latch
 
 
 class SimDriver(Driver):
@@ -68,6 +77,7 @@ class SimDriver(Driver):
         self._motor = 0
         self._amps_per_code = float(self.plant.params[P_ADC_LSB] / self.plant.params[P_RSENSE])
         self._adc_half = float(self.plant.params[P_ADC_HALF])
+        self._latch = OutputLatch(p.output_latch) if p.output_latch else None
         self._init_counters()
 
     def _init_counters(self) -> None:
@@ -113,6 +123,14 @@ class SimDriver(Driver):
         finally:
             if hasattr(self, "_effort"):
                 self._effort = 0.0
+            latch = getattr(self, "_latch", None)
+            if latch is not None and not latch.closed:
+                latch.set(0.0)
+
+    def read_output(self) -> float | None:
+        """The effort the latch holds (what a meter on the DAC would show); None: no latch."""
+        latch = getattr(self, "_latch", None)
+        return None if latch is None or latch.closed else latch.get()
 
     def _read(self) -> Reading:
         self._catch_up()
@@ -136,6 +154,12 @@ class SimDriver(Driver):
     def _write(self, effort: float) -> None:
         self._catch_up()
         self._effort = float(effort)
+        if self._latch is not None:
+            self._latch.set(self._effort)
+
+    def _on_close(self) -> None:
+        if self._latch is not None:
+            self._latch.close()
 
     # -- for the engine's compiled virtual-time loops ----------------------------------
     def compiled_plant(
@@ -158,6 +182,8 @@ class SimDriver(Driver):
         take that as the driver's own time and effort, so its clock catch-up resumes there."""
         self._last_ns = int(t_ns)
         self._effort = float(effort)
+        if self._latch is not None:
+            self._latch.set(self._effort)
 
     def compiled_current(self) -> tuple[float, float]:
         """(ADC code of 0 A, amperes per ADC code): how a compiled loop reads the current."""

@@ -68,6 +68,10 @@ class FakeEngineLink:
         self.steps_per_poll = 1
         self.lock = threading.Lock()
         self.ring_limit = 10_000
+        self.exit_code: int | None = None  # set: the engine "process" ended with it
+        self.refuse_moves: str | None = None  # set: every move is refused with this
+        self.enabled = True
+        self.offset = 0
 
     # --- EngineLink ---------------------------------------------------------------------
 
@@ -83,8 +87,12 @@ class FakeEngineLink:
                 raise OverflowError("command ring full")
             self.posted.append(dict(command))
             cmd, cid = command["cmd"], command["id"]
-            if cmd == "move":
+            if cmd in ("move", "run", "jog") and self.refuse_moves is not None:
+                self.events.append({"ev": "error", "cmd_id": cid, "message": self.refuse_moves})
+            elif cmd == "move":
                 self.queue.append((cid, command["reference"], command["tolerance"]))
+            elif cmd == "jog":
+                self.queue.append((cid, self.position + command["counts"], command["tolerance"]))
             elif cmd == "run":
                 for r in command["references"]:
                     self.queue.append((cid, r, command["tolerance"]))
@@ -100,6 +108,27 @@ class FakeEngineLink:
             elif cmd == "reset":
                 self.fault = None
                 self._ack(cid, cmd)
+            elif cmd in ("enable", "disable"):
+                self.enabled = cmd == "enable"
+                if not self.enabled:
+                    self.effort = 0.0
+                    if self.active is not None:
+                        self._done(self.active[0], self.active[1], False, "disabled")
+                        self.active = None
+                self.events.append(
+                    {"ev": "ack", "cmd_id": cid, "cmd": cmd, "enabled": self.enabled}
+                )
+            elif cmd == "position.set":
+                off = command.get("offset")
+                new = off if off is not None else self.offset + command["position"] - self.position
+                self.position += new - self.offset
+                self.offset = new
+                self.events.append(
+                    {
+                        "ev": "ack", "cmd_id": cid, "cmd": cmd, "offset_counts": new,
+                        "position_counts": self.position,
+                    }
+                )  # fmt: skip
             elif cmd == "method.set":
                 self.method = command["method"]
                 self._ack(cid, cmd)
@@ -238,10 +267,20 @@ class FakeEngineLink:
         }
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        self.effort = 0.0
+        if self.exit_code is None:  # a dead engine zeroes nothing
+            self.effort = 0.0
         self.stopped = True
 
+    def exit_status(self) -> int | None:
+        return self.exit_code
+
     # --- test hooks ---------------------------------------------------------------------
+
+    def die(self, code: int = -9) -> None:
+        """The engine process is gone (kill -9): the output stays where it was."""
+        with self.lock:
+            self.exit_code = code
+            self.frozen = True
 
     def inject_fault(self, reason: str = "runaway", detail: str = "test") -> None:
         with self.lock:

@@ -6,6 +6,7 @@ import io
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -80,12 +81,15 @@ def test_connection_error_exits_2(short_dir: Path) -> None:
 
 
 def test_daemon_refusal_exits_1_invalid_exits_2(harness: Harness) -> None:
-    harness.link.pulses_per_move = 500
     harness.start()
-    ctl(harness, "move", "100", "--no-wait")
+    harness.link.inject_fault("runaway", "test")
+    deadline = time.monotonic() + 10
+    while harness.call("status")["fault"] is None:
+        assert time.monotonic() < deadline, "the fault never showed"
+        time.sleep(0.01)
     rc, _, err = ctl(harness, "move", "200")
-    assert rc == 1 and "busy" in err
-    ctl(harness, "stop")
+    assert rc == 1 and "fault" in err
+    ctl(harness, "reset")
     rc, _, err = ctl(harness, "move", str(10**9))
     assert rc == 2 and "reference" in err
 

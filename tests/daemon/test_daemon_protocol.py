@@ -83,16 +83,35 @@ def test_move_waits_for_done(daemon: Harness) -> None:
     assert daemon.link.posted[-1]["tolerance"] == 0
 
 
-def test_move_no_wait_then_busy_then_done(harness: Harness) -> None:
+def read_answer(c: Any) -> dict[str, Any]:
+    """The next answer on ``c``, past the progress notifications a motion sends."""
+    while True:
+        msg: dict[str, Any] = c.read_message()
+        if "id" in msg:
+            return msg
+        assert msg["params"]["kind"] == "progress", msg
+
+
+def test_move_detached_then_busy_without_queue_then_done(harness: Harness) -> None:
     harness.link.pulses_per_move = 100
+    harness.start()
+    r = harness.call("move", {"reference": 500, "detach": True})
+    assert r["accepted"] is True and r["queued"] is False
+    posted = len(harness.link.posted)
+    with pytest.raises(RemoteError) as exc:
+        harness.call("move", {"reference": 600, "queue": False})
+    assert exc.value.code == -32001 and "busy" in exc.value.message
+    assert len(harness.link.posted) == posted  # refused: nothing posted
+    wait_for(lambda: harness.call("status")["motion"] is None)
+    assert harness.call("status")["last_done"]["reference"] == 500
+
+
+def test_wait_false_is_the_old_spelling_of_detach(harness: Harness) -> None:
+    harness.link.pulses_per_move = 5
     harness.start()
     r = harness.call("move", {"reference": 500, "wait": False})
     assert r["accepted"] is True
-    with pytest.raises(RemoteError) as exc:
-        harness.call("move", {"reference": 600})
-    assert exc.value.code == -32001 and "busy" in exc.value.message
     wait_for(lambda: harness.call("status")["motion"] is None)
-    assert harness.call("status")["last_done"]["reference"] == 500
 
 
 def test_run_returns_every_result(daemon: Harness) -> None:
@@ -110,7 +129,7 @@ def test_stop_aborts_a_run_and_zeroes(harness: Harness) -> None:
     wait_for(lambda: harness.link.active is not None)
     stop = harness.call("stop")
     assert stop["stopped"] is not None
-    msg = c.read_message()
+    msg = read_answer(c)
     assert msg["id"] == rid and msg["result"]["met"] is False
     assert harness.link.effort == 0.0 and not harness.link.queue
     c.close()
@@ -288,7 +307,7 @@ def test_fault_fails_pending_and_refuses_motion(harness: Harness) -> None:
     rid = c.send("move", {"reference": 5000})
     wait_for(lambda: harness.link.active is not None)
     harness.link.inject_fault("runaway", "motion with no command")
-    msg = c.read_message()
+    msg = read_answer(c)
     assert msg["id"] == rid and msg["error"]["code"] == -32002
     assert "runaway" in msg["error"]["message"]
     assert harness.link.effort == 0.0
