@@ -2,7 +2,9 @@
 
 Used by ``aicd safe-stop`` (systemd's ``ExecStopPost``) and by the supervisor when the
 engine process ended without zeroing (killed, crashed, stuck and killed). It builds the
-configured driver afresh in this process, in two steps so that a constructor that fails
+configured driver afresh in this process (after the driver's own
+:meth:`~drivers.base.Driver.zero_before_build`, where it can zero from its parameters
+alone, faster than a build), in two steps so that a constructor that fails
 half-way still gets ``safe_stop()`` (which zeroes in any state, even UNCONFIGURED), reads
 the output back where the driver can (:meth:`drivers.base.Driver.read_output`), then
 closes the driver.
@@ -31,6 +33,7 @@ class SafeStopReport:
     readback: float | None
     message: str
     built: bool = True
+    early: str | None = None  # what zero_before_build did (None: the driver cannot)
 
     @property
     def confirmed(self) -> bool:
@@ -43,6 +46,12 @@ def safe_stop_driver(name: str, params: Any) -> SafeStopReport:
     from drivers.registry import load
 
     cls = load(name)
+    early: str | None = None
+    try:
+        if cls.zero_before_build(params):
+            early = "zeroed before the build"
+    except Exception as exc:
+        early = f"zeroing before the build failed: {exc}"
     driver = cls.__new__(cls)
     built = True
     problem: str | None = None
@@ -70,4 +79,4 @@ def safe_stop_driver(name: str, params: Any) -> SafeStopReport:
     else:
         zeroed = False
         text = f"safe stop FAILED: the output reads back {readback!r} after zeroing"
-    return SafeStopReport(name, zeroed, readback, text, built)
+    return SafeStopReport(name, zeroed, readback, text, built, early)

@@ -190,6 +190,13 @@ class Driver(abc.ABC):
             self._fault("write", exc)
             raise DriverFault(f"{self.name}: write failed: {exc}") from exc
 
+    @classmethod
+    def zero_before_build(cls, params: DriverParams) -> bool:
+        """Zero the actuator from ``params`` alone, before the (slower) full build of a
+        safe stop; True if it did. The default cannot (False): the safe stop then zeroes
+        through the built driver only. Never raises past the caller's except."""
+        return False
+
     def read_output(self) -> float | None:
         """The output the actuator holds now, read back from the device (effort, -1..1),
         or None: this driver cannot read its output back. Any state; never raises past

@@ -382,6 +382,7 @@ class Supervisor:
             self.link = self.link_factory(self.loaded)
             await asyncio.to_thread(self.link.start, self.dcfg.engine_start_timeout_s)
             self.affinity = self._avoid_engine_cpu()
+            self._bg(self._preload_driver())
             self.beat = Heartbeat(
                 self.link,
                 self.dcfg.heartbeat_interval_ms / 1000,
@@ -440,6 +441,12 @@ class Supervisor:
     async def _shutdown_sequence(self, pump: asyncio.Task[None] | None) -> None:
         self.state = "stopping"
         self.notifier.stopping(f"stopping ({self._shutdown_reason or 'start-up failed'})")
+        engine_stopped = False
+        if self.link is not None and self.engine_lost is not None:
+            if pump is not None:
+                pump.cancel()  # nothing left to pump; it must not read a closed link
+            await self._stop_engine()  # the actuator first: before any socket work
+            engine_stopped = True
         await self.server.close()
         final_map: dict[str, Any] | None = None
         if self.link is not None:
@@ -458,7 +465,7 @@ class Supervisor:
             pump.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await pump
-        if self.link is not None:
+        if self.link is not None and not engine_stopped:
             await self._stop_engine()
         if self.beat is not None:
             self.beat.stop()
@@ -659,6 +666,16 @@ class Supervisor:
         self._fail_all(rpc.ENGINE_FAULT, why)
         self.queue.fail_waiting(rpc.RpcError(rpc.ENGINE_FAULT, why))
         self.request_shutdown(why, code=1)
+
+    async def _preload_driver(self) -> None:
+        """Import the driver's module now, so that a safe stop after the engine's death
+        spends no time importing it (seconds for numba-compiled plants)."""
+        from drivers.registry import DriverLoadError, load
+
+        try:
+            await asyncio.to_thread(load, self.loaded.config.driver.name)
+        except DriverLoadError as exc:
+            log.warning("driver not importable here; a safe stop would fail", error=str(exc))
 
     async def _stop_engine(self) -> None:
         """Stop the engine and make sure the output is zero, saying only what is known."""

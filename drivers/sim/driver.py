@@ -127,6 +127,19 @@ class SimDriver(Driver):
             if latch is not None and not latch.closed:
                 latch.set(0.0)
 
+    @classmethod
+    def zero_before_build(cls, params: DriverParams) -> bool:
+        """The latch alone is the simulated DAC: zero it without building a plant."""
+        key = params.output_latch if isinstance(params, SimParams) else None
+        if not key:
+            return False
+        latch = OutputLatch(key)
+        try:
+            latch.set(0.0)
+        finally:
+            latch.close()
+        return True
+
     def read_output(self) -> float | None:
         """The effort the latch holds (what a meter on the DAC would show); None: no latch."""
         latch = getattr(self, "_latch", None)

@@ -53,6 +53,9 @@ class Daemon:
         self.config = root / "sim-e2e.yaml"
         raw = yaml.safe_load(DEFAULT_CONFIG.read_text())
         raw["engine"]["watchdog_ms"] = WATCHDOG_MS
+        # the simulated DAC's output in shared memory: it outlives the engine process
+        self.latch_key = f"e2e-{os.getpid()}-{root.name[-8:]}"
+        raw["driver"]["params"]["output_latch"] = self.latch_key
         self.config.write_text(yaml.safe_dump(raw))
         self.proc: subprocess.Popen[bytes] | None = None
         self.log = root / "aicd.log"
@@ -395,16 +398,37 @@ def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> 
     assert MapStore(daemon.state_dir, belongs_to(loaded)).load().status == "loaded"
 
 
-def test_e2e_kill_9_of_the_engine(daemon: Daemon) -> None:
+def test_e2e_kill_9_of_the_engine_mid_pulse(daemon: Daemon) -> None:
+    from drivers.latch import OutputLatch
+
     daemon.start()
     engine_pid = int(daemon.status()["engine"]["engine_pid"])
     assert daemon.proc is not None
-    os.kill(engine_pid, signal.SIGKILL)
-    # the supervisor notices the engine's counter stopped and exits 1 (systemd restarts
-    # the unit and ExecStopPost runs safe-stop); the map on disk stays valid
-    assert daemon.proc.wait(30) == 1
+    dac = OutputLatch(daemon.latch_key)
+    try:
+        c = AicdClient(daemon.socket, timeout_s=300)
+        c.send("run", {"references": [40000, -40000], "tolerance": 0})
+        deadline = time.monotonic() + 60
+        while dac.get() == 0.0:  # wait until a pulse is on
+            assert time.monotonic() < deadline, "no pulse seen"
+        os.kill(engine_pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        on_at_kill = dac.get()
+        # the supervisor sees the engine process gone, zeroes through the driver's own
+        # safe stop (reading the latch back) and exits 1; systemd would restart it
+        while dac.get() != 0.0 and time.monotonic() - t_kill < 30:
+            time.sleep(0.001)
+        t_zero = time.monotonic() - t_kill
+        assert daemon.proc.wait(60) == 1
+        c.close()
+        assert on_at_kill != 0.0
+        assert dac.get() == 0.0, "the actuator was left on"
+        print(f"output zero {t_zero * 1e3:.0f} ms after kill -9 of the engine")
+    finally:
+        dac.close()
     log = daemon.log.read_text()
-    assert "engine heartbeat stopped" in log
+    assert "engine process ended" in log
+    assert "output zero (read back 0.0)" in log
     loaded = load_config(daemon.config)
     assert MapStore(daemon.state_dir, belongs_to(loaded)).load().status == "loaded"
     r = subprocess.run(
@@ -412,3 +436,5 @@ def test_e2e_kill_9_of_the_engine(daemon: Daemon) -> None:
         timeout=120,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
+    assert "output zero (read back 0.0)" in r.stdout
+    OutputLatch(daemon.latch_key).unlink()
