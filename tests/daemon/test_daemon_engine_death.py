@@ -87,3 +87,53 @@ def test_a_safe_stop_that_cannot_build_the_driver_is_a_failure(
     assert _wait_exit(harness) == 1
     out = capsys.readouterr().out
     assert "safe stop FAILED" in out and "output zero" not in out
+
+
+def test_can_servo_left_on_by_a_dead_engine_is_quick_stopped_by_the_safe_stop() -> None:
+    """CiA 402 on the virtual bus: the drive lives outside the 'engine' (as a real one
+    does); the engine's driver dies without a word (its heartbeat and SYNC stop, nothing
+    is zeroed); the drive's own host-loss stop is set 10 s out, so only the supervisor's
+    safe stop (aicd.safestop: a fresh driver's quick-stop SDOs) can stop it in time."""
+    import time
+
+    from aicd.safestop import safe_stop_driver
+    from drivers.can_servo.driver import CanServoDriver, CanServoParams
+    from drivers.can_servo.sim_drive import SimulatedDrive
+
+    channel = f"death-{uuid.uuid4().hex[:8]}"
+    params = CanServoParams(
+        interface="virtual", channel=channel, sync_period_us=2000, host_heartbeat_ms=10,
+        drive_heartbeat_ms=10, drive_consumer_timeout_ms=10_000,
+        drive_heartbeat_timeout_ms=500, tpdo_timeout_ms=500,
+    )  # fmt: skip
+    drive = SimulatedDrive(channel)
+
+    class Mono:
+        def now_ns(self) -> int:
+            return time.monotonic_ns()
+
+    engine_driver = CanServoDriver(params, Mono())
+    try:
+        engine_driver.configure()
+        engine_driver.activate()
+        engine_driver.write_effort(0.9)
+        deadline = time.monotonic() + 5
+        while drive.status()["applied_permille"] != 900:
+            assert time.monotonic() < deadline, "the pulse never reached the drive"
+            time.sleep(0.005)
+        # the engine process dies: its threads stop mid-air, nothing zeroes
+        engine_driver._stop_task(engine_driver._hb_task)
+        engine_driver._stop_task(engine_driver.network.sync._task)
+        engine_driver.network.disconnect()
+        time.sleep(0.1)
+        assert drive.status()["applied_permille"] == 900, "the drive stopped by itself"
+        t0 = time.monotonic()
+        report = safe_stop_driver("can-servo", params)
+        assert report.zeroed, report.message
+        assert report.readback is None and "cannot read its output back" in report.message
+        while drive.status()["applied_permille"] != 0:
+            assert time.monotonic() - t0 < 2, "the drive kept its torque"
+            time.sleep(0.005)
+        assert drive.status()["state"] != "OPERATION ENABLED"
+    finally:
+        drive.close()
