@@ -12,8 +12,11 @@ posted (the engine re-checks ranges and answers ``error`` events, never crashes)
 =============  ================================================================
 ``cmd``        other keys
 =============  ================================================================
-move           id, reference (counts, int), tolerance (counts, >= 0), method (str|None)
-run            id, references (list of int counts), tolerance, method (str|None)
+move           id, reference (counts, int), tolerance (counts, >= 0), method (str|None),
+               max_pulse_us (a cap below engine.max_pulse_us; 0/absent = none)
+run            id, references (list of int counts), tolerance, method, max_pulse_us
+jog            id, counts (nonzero int: the target is y + counts at the job's start),
+               tolerance, method, max_pulse_us
 pulses         id, pulses_us (list of signed µs), edge_phase (bool, default true: place
                ends by the phase map; false: start at once)  -- open loop, one settle each
 stop           id                      -- zero output now, abort the queue
@@ -21,6 +24,11 @@ method.set     id, method              -- refused while a move runs
 map.set        id, map (AICMap dict | None)   -- import / reset (None = cold start)
 map.train      id, method (default aic)  -- run the open-loop training pulses
 reset          id                      -- leave FAULT: re-activate the driver, idle
+               (ack has was_fault: false when there was none)
+disable        id                      -- zero, abort, driver INACTIVE; motion refused
+enable         id                      -- driver ACTIVE again (not in FAULT), idle
+position.set   id, position | offset (counts, int) -- idle only: reported position =
+               driver count + offset (ack: offset_counts, position_counts)
 shutdown       id                      -- zero output, deactivate, exit
 =============  ================================================================
 
@@ -39,7 +47,12 @@ Events are dicts with ``ev`` one of (every event also has ``t``: engine time in 
 * ``fault``: reason (encoder_jump, watchdog, soft_limit, runaway, max_pulse, driver,
   exception, start), detail, y -- the engine has zeroed the output and deactivated
 * ``error``: cmd_id, message -- a command was refused; nothing changed
-* ``ack``: cmd_id, cmd -- stop, method.set, map.set, reset, shutdown took effect
+* ``ack``: cmd_id, cmd -- stop, method.set, map.set, reset, enable, disable,
+  position.set, shutdown took effect
+
+A motion command is refused (``error``) before it is queued when its law cannot be built
+(e.g. ``fixed`` with no ``controller.fixed.b`` and no AIC map to derive it from), when the
+actuator is disabled, in a fault, or (training, pulses) outside the soft limits.
 * ``map``: map (AICMap dict) -- after an update (throttled by the engine)
 * ``state``: state -- engine state changes (idle, moving, training, pulsing, fault,
   stopped (with reason))
