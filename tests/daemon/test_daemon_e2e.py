@@ -19,7 +19,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -114,8 +114,15 @@ class Daemon:
                 pass
             time.sleep(0.2)
 
-    def notifications(self) -> list[dict[str, str]]:
-        time.sleep(0.3)  # let the listener catch up
+    def notifications(
+        self, until: Callable[[dict[str, str]], bool] | None = None
+    ) -> list[dict[str, str]]:
+        """What the daemon sent to sd_notify; with ``until``, wait (10 s at most) for a
+        message that satisfies it first (the listener thread may not have read it yet)."""
+        deadline = time.monotonic() + 10
+        while until is not None and not any(until(m) for m in list(self.notes)):
+            assert time.monotonic() < deadline, "the expected sd_notify message never came"
+            time.sleep(0.01)
         return list(self.notes)
 
     def status(self) -> dict[str, Any]:
@@ -386,7 +393,8 @@ def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> 
             assert time.monotonic() < deadline, "no pulse seen"
         daemon.proc.send_signal(signal.SIGTERM)
         assert daemon.proc.wait(30) == 0
-        assert daemon.notifications()[-1].get("STOPPING") == "1"
+        notes = daemon.notifications(until=lambda n: n.get("STOPPING") == "1")
+        assert notes[-1].get("STOPPING") == "1"
         c.close()
         assert ch.sf[K.F_OUT_W] == 0.0
     finally:

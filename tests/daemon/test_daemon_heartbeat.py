@@ -27,10 +27,12 @@ def test_beats_cross_process_and_stop_when_the_loop_stalls() -> None:
     try:
         assert hb.pid is not None and hb.pid != os.getpid()
         _wait(lambda: link.heartbeats >= 5)  # written by the helper, seen here
-        # the loop stops reporting: within loop_stall_s the beats stop
+        # the loop stops reporting: within loop_stall_s the beats stop. Positive signal:
+        # the helper keeps running and counts the beats it withholds
         _wait(lambda: hb.status()["withheld"] > 0)
         n = link.heartbeats
-        time.sleep(0.1)
+        w = hb.status()["withheld"]
+        _wait(lambda: hb.status()["withheld"] >= w + 5)
         assert link.heartbeats == n
         hb.loop_alive()
         _wait(lambda: link.heartbeats > n)

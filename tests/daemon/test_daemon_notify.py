@@ -108,12 +108,24 @@ def test_daemon_ready_status_watchdog_stopping(
     # nothing but STATUS before READY, and READY came after the engine had started
     assert all(set(m) == {"STATUS"} for m in msgs[: ready[0]])
     assert harness.link.started
-    # the engine's loop stops: no more WATCHDOG, whatever the timer says
+    # the engine's loop stops: no more WATCHDOG, whatever the timer says. Positive
+    # signal: the gate withholds pings (it was offered them and said no) several times
+    # after the last ping that could still have been in flight
     harness.link.frozen = True
-    time.sleep(0.1)
+    gate = harness.sup.watchdog if harness.sup is not None else None
+    assert gate is not None
+    w0 = gate.withheld
+    deadline = time.monotonic() + 10
+    while gate.withheld < w0 + 1:
+        assert time.monotonic() < deadline, "the gate was never offered a ping"
+        time.sleep(0.005)
     listener.drain()
     listener.messages.clear()
-    time.sleep(0.4)
+    pings = gate.pings
+    while gate.withheld < w0 + 4:
+        assert time.monotonic() < deadline, "the gate stopped being offered pings"
+        time.sleep(0.005)
+    assert gate.pings == pings
     assert not [m for m in listener.drain() if m.get("WATCHDOG")]
     harness.link.frozen = False
     harness.stop()
