@@ -27,3 +27,6 @@ controller:
 daemon:
   socket_path: /run/aicd/aicd.sock
   state_dir: /var/lib/aicd
+  # the simulated demo trains its AIC map at the first start (the hardware configs do not:
+  # there, `aicctl map train` when the axis is ready)
+  train_on_cold_start: true
