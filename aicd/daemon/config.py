@@ -7,9 +7,34 @@ sees commands that already passed these checks.
 
 from __future__ import annotations
 
-from typing import Literal
+import re
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+
+_OCTAL_STRING = re.compile(r"0[oO]?([0-7]{1,4})|0")
+
+
+def parse_octal_mode(value: Any) -> Any:
+    """A file mode written in octal: an int (YAML reads ``0660`` as octal already, and
+    ``0o660`` in Python), or a string ``"0o660"``/``"0660"`` (leading 0 required; a
+    string without it, such as ``"444"``, is refused as ambiguous). Range 0 .. 0o777."""
+    if isinstance(value, bool | float):
+        raise ValueError(f"expected an octal file mode such as 0660 or '0o660', got {value!r}")
+    if isinstance(value, str):
+        m = _OCTAL_STRING.fullmatch(value.strip())
+        if m is None:
+            raise ValueError(
+                f"expected an octal file mode: a string needs the leading 0 and digits 0-7, "
+                f"such as '0660' or '0o660' (got {value!r}; without the 0 it is ambiguous)"
+            )
+        value = int(m.group(1) or "0", 8)
+    if isinstance(value, int) and not 0 <= value <= 0o777:
+        raise ValueError(f"expected a file mode 0 .. 0o777, got 0o{value:o} ({value})")
+    return value
+
+
+OctalMode = Annotated[int, BeforeValidator(parse_octal_mode)]
 
 
 class DaemonConfig(BaseModel):
@@ -19,7 +44,12 @@ class DaemonConfig(BaseModel):
     socket_path: str = Field(
         "/run/aicd/aicd.sock", min_length=1, max_length=107, description="the Unix socket"
     )
-    socket_mode: int = Field(0o660, ge=0, le=0o777, description="octal file mode of the socket")
+    socket_mode: OctalMode = Field(
+        0o660,
+        ge=0,
+        le=0o777,
+        description="file mode of the socket, octal: 0660 (YAML int) or '0o660'/'0660'",
+    )
     socket_group: str | None = Field(
         "aicd", description="group owning the socket; null = the daemon's own group"
     )
@@ -32,6 +62,27 @@ class DaemonConfig(BaseModel):
         description="groups (names or gids) whose members may connect; socket_group is "
         "always included",
     )
+    observer_uids: list[int] = Field(
+        default_factory=list,
+        description="peer uids with the read-only observe role (status, watch, map.get, "
+        "map.export); allowed_uids/groups win",
+    )
+    observer_groups: list[str | int] = Field(
+        default_factory=list,
+        description="groups (names or gids) whose members get the observe role",
+    )
+    client_idle_timeout_s: float = Field(
+        300.0,
+        ge=0,
+        le=86_400,
+        description="close a connection silent this long (no request, nothing sent, "
+        "nothing running, no subscription); 0 = off",
+    )
+    device_lock_dir: str | None = Field(
+        None,
+        description="where per-device locks live; null = /run/lock/aicd if writable, "
+        "else <temp dir>/aicd-locks",
+    )
 
     # --- state and map persistence -----------------------------------------------------
     state_dir: str = Field(
@@ -39,6 +90,13 @@ class DaemonConfig(BaseModel):
     )
     map_save_interval_s: float = Field(5.0, gt=0, le=3600, description="throttle of map saves")
     map_backups: int = Field(3, ge=0, le=100, description="rotated backups kept beside the map")
+    map_backup_interval_s: float = Field(
+        3600.0,
+        ge=0,
+        le=30 * 86_400,
+        description="rotate the backups at most this often, across restarts (so a crash "
+        "loop cannot overwrite the history); 0 = on every save",
+    )
     on_bad_map: Literal["train", "refuse"] = Field(
         "train",
         description="a corrupt or mismatched map file: set aside, then train from cold "

@@ -1,11 +1,22 @@
-"""The asyncio Unix-socket server: connections, peer checks, framing, fair output.
+"""The asyncio Unix-socket server: connections, peer checks, roles, framing, fair output.
 
 Per connection:
 
-* **Access.** ``SO_PEERCRED`` gives the peer's pid/uid/gid. Allowed: root, the daemon's
-  own uid, ``allowed_uids``, and members (primary gid, supplementary groups from
-  ``/proc/<pid>/status``, or the group database) of ``socket_group`` and
-  ``allowed_groups``. Anyone else gets one error line (-32000) and is disconnected.
+* **Access.** ``SO_PEERCRED`` gives the peer's pid/uid/gid; :mod:`aicd.daemon.roles` maps
+  it to a role (``control`` or ``observe``) or refuses it: one error line (-32000) and
+  the connection is closed. A request for a method the peer's role may not call gets a
+  -32000 error naming the method, the role needed and the peer's role; nothing runs.
+* **The e-stop always gets through.** ``stop`` bypasses ``max_inflight_per_client``. At
+  ``max_clients`` a new connection is not refused outright: it is read for one request
+  (at most :data:`OVERFLOW_FIRST_LINE_S`, at most :data:`OVERFLOW_MAX` such connections at
+  once). If that request is ``stop`` (and the peer may call it) it is run and answered;
+  anything else gets a -32005 "too many clients" error with the request's id. Either way
+  the connection is then closed. Reading first means the client's write never meets a
+  closed socket (no ``Broken pipe``): it always reads the answer.
+* **Idle connections time out.** A connection that sent nothing, was sent nothing, has no
+  request running and no subscription for ``idle_timeout_s`` (0 = off) gets a
+  ``closing`` notification and is closed. Subscribers are never idle: they wait for
+  events on purpose.
 * **Input.** Lines up to ``max_line_bytes``; a longer line gets a -32006 error and the
   connection is closed (the stream cannot be resynchronised). At most
   ``max_inflight_per_client`` requests run at once per client (-32005 beyond that).
@@ -20,155 +31,38 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import grp
-import itertools
 import os
 import socket
 import stat
-import struct
-from collections.abc import Awaitable, Callable, Iterable
+import time
+from collections.abc import Awaitable, Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import structlog
 
 from aicd.daemon import rpc
+from aicd.daemon.connection import Client, first_line, write_and_close
+from aicd.daemon.roles import (
+    AccessPolicy,
+    may_call,
+    peer_credentials,
+    required_role,
+    resolve_gid,
+)
+
+__all__ = ["PERMISSION_DENIED", "AccessPolicy", "Client", "RpcServer", "socket_in_use"]
 
 log = structlog.get_logger("aicd.server")
 
 Dispatch = Callable[["Client", rpc.Request], Awaitable[Any]]
-PERMISSION_DENIED = -32000
-
-
-def peer_credentials(sock: socket.socket) -> tuple[int, int, int]:
-    """(pid, uid, gid) of the peer of a connected AF_UNIX socket (SO_PEERCRED)."""
-    creds = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
-    pid, uid, gid = struct.unpack("3i", creds)
-    return pid, uid, gid
-
-
-def supplementary_gids(pid: int) -> set[int]:
-    try:
-        with open(f"/proc/{pid}/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Groups:"):
-                    return {int(g) for g in line.split()[1:]}
-    except (OSError, ValueError):
-        pass
-    return set()
-
-
-def resolve_gid(group: str | int) -> int | None:
-    if isinstance(group, int):
-        return group
-    try:
-        return grp.getgrnam(group).gr_gid
-    except KeyError:
-        return None
-
-
-class AccessPolicy:
-    def __init__(self, uids: Iterable[int], groups: Iterable[str | int]) -> None:
-        self.uids = {0, os.getuid(), *uids}
-        self.gids: set[int] = set()
-        self.members: set[str] = set()
-        self.unknown_groups: list[str] = []
-        for g in groups:
-            gid = resolve_gid(g)
-            if gid is None:
-                self.unknown_groups.append(str(g))
-                continue
-            self.gids.add(gid)
-            with contextlib.suppress(KeyError):
-                self.members.update(grp.getgrgid(gid).gr_mem)
-
-    def allows(self, pid: int, uid: int, gid: int) -> bool:
-        if uid in self.uids or gid in self.gids:
-            return True
-        if self.gids & supplementary_gids(pid):
-            return True
-        try:
-            import pwd
-
-            return pwd.getpwuid(uid).pw_name in self.members
-        except KeyError:
-            return False
-
-
-class Client:
-    """One connection. ``send`` never blocks; a full queue disconnects the client."""
-
-    _ids = itertools.count(1)
-
-    def __init__(
-        self,
-        server: RpcServer,
-        reader: asyncio.StreamReader,
-        writer: asyncio.StreamWriter,
-        creds: tuple[int, int, int],
-    ) -> None:
-        self.id = next(self._ids)
-        self.server = server
-        self.reader = reader
-        self.writer = writer
-        self.pid, self.uid, self.gid = creds
-        self.queue: asyncio.Queue[bytes | None] = asyncio.Queue(server.queue_max)
-        self.subscriptions: frozenset[str] = frozenset()
-        self.status_interval_s = 0.0
-        self.last_status_s = 0.0
-        self.inflight: set[asyncio.Task[None]] = set()
-        self.writer_task: asyncio.Task[None] | None = None
-        self.closed = False
-        self.close_reason: str | None = None
-        self.sent = 0
-
-    def send(self, message: dict[str, Any]) -> bool:
-        if self.closed:
-            return False
-        try:
-            self.queue.put_nowait(rpc.dumps_line(message))
-        except asyncio.QueueFull:
-            self.server.slow_disconnects += 1
-            self.abort("output queue full (client reads too slowly)")
-            return False
-        self.sent += 1
-        return True
-
-    def close_after_flush(self, reason: str) -> None:
-        if not self.closed:
-            self.close_reason = reason
-            with contextlib.suppress(asyncio.QueueFull):
-                self.queue.put_nowait(None)
-
-    def abort(self, reason: str) -> None:
-        if self.closed:
-            return
-        self.closed = True
-        self.close_reason = reason
-        log.info("client dropped", client=self.id, uid=self.uid, reason=reason)
-        for task in list(self.inflight):
-            task.cancel()
-        if self.writer_task is not None:
-            self.writer_task.cancel()
-        with contextlib.suppress(Exception):
-            self.writer.transport.abort()
-
-    async def writer_loop(self) -> None:
-        try:
-            while True:
-                data = await self.queue.get()
-                if data is None:
-                    break
-                self.writer.write(data)
-                await self.writer.drain()
-        except (ConnectionError, OSError):
-            pass
-        finally:
-            self.closed = True
-            for task in list(self.inflight):
-                task.cancel()
-            with contextlib.suppress(Exception):
-                self.writer.close()
+PERMISSION_DENIED: Final = -32000
+#: the method an over-the-limit connection may still call
+ESTOP_METHOD: Final = "stop"
+#: over-the-limit connections read for a stop at once; more are refused at once
+OVERFLOW_MAX: Final = 8
+#: how long an over-the-limit connection has to send its one request (s)
+OVERFLOW_FIRST_LINE_S: Final = 2.0
 
 
 class RpcServer:
@@ -180,6 +74,7 @@ class RpcServer:
         queue_max: int = 1000,
         max_clients: int = 64,
         max_inflight: int = 16,
+        idle_timeout_s: float = 0.0,
         on_connect: Callable[[Client], None] | None = None,
         on_disconnect: Callable[[Client], None] | None = None,
     ) -> None:
@@ -189,6 +84,7 @@ class RpcServer:
         self.queue_max = queue_max
         self.max_clients = max_clients
         self.max_inflight = max_inflight
+        self.idle_timeout_s = idle_timeout_s
         self.on_connect = on_connect
         self.on_disconnect = on_disconnect
         self.clients: dict[int, Client] = {}
@@ -199,6 +95,11 @@ class RpcServer:
         self.slow_disconnects = 0
         self.requests = 0
         self.errors = 0
+        self.role_refusals = 0
+        self.idle_disconnects = 0
+        self.overflow_now = 0
+        self.overflow_stops = 0
+        self._reaper: asyncio.Task[None] | None = None
 
     # --- lifecycle ---------------------------------------------------------------------
 
@@ -231,8 +132,11 @@ class RpcServer:
             else:
                 os.chown(p, -1, gid)
         os.chmod(p, mode)
+        self._reaper = asyncio.create_task(self._reap_idle())
 
     async def close(self) -> None:
+        if self._reaper is not None:
+            self._reaper.cancel()
         if self._server is not None:
             self._server.close()
             with contextlib.suppress(Exception):
@@ -253,8 +157,8 @@ class RpcServer:
             creds = peer_credentials(sock)
         except OSError:
             creds = (0, -1, -1)
-        client = Client(self, reader, writer, creds)
-        if not self.policy.allows(*creds):
+        role = self.policy.role(*creds)
+        if role is None:
             self.refused += 1
             log.warning("connection refused", pid=creds[0], uid=creds[1], gid=creds[2])
             msg = rpc.RpcError(
@@ -262,14 +166,11 @@ class RpcServer:
                 f"permission denied: uid {creds[1]} gid {creds[2]} may not use aicd "
                 "(ask an admin to add you to the socket group)",
             ).to_response()
-            await _write_and_close(writer, rpc.dumps_line(msg))
+            await write_and_close(writer, rpc.dumps_line(msg))
             return
+        client = Client(self, reader, writer, creds, role)
         if len(self.clients) >= self.max_clients:
-            self.refused += 1
-            msg = rpc.RpcError(
-                rpc.TOO_MANY_REQUESTS, f"too many clients (limit {self.max_clients})"
-            ).to_response()
-            await _write_and_close(writer, rpc.dumps_line(msg))
+            await self._over_the_limit(client)
             return
         self.accepted += 1
         self.clients[client.id] = client
@@ -283,15 +184,86 @@ class RpcServer:
             self.clients.pop(client.id, None)
             if self.on_disconnect is not None:
                 self.on_disconnect(client)
-            if not client.closed:
-                client.close_after_flush(client.close_reason or "client closed")
-            try:
-                await asyncio.wait_for(wtask, 2.0)
-            except TimeoutError:
-                client.abort("could not flush on close")
-            except asyncio.CancelledError:
-                if not client.closed:  # we were cancelled, not the writer
-                    raise
+            await self._finish(client)
+
+    async def _finish(self, client: Client) -> None:
+        """Flush what is queued to the client (at most 2 s), then close it."""
+        wtask = client.writer_task
+        if not client.closed:
+            client.close_after_flush(client.close_reason or "client closed")
+        if wtask is None:
+            return
+        try:
+            await asyncio.wait_for(wtask, 2.0)
+        except TimeoutError:
+            client.abort("could not flush on close")
+        except asyncio.CancelledError:
+            if not client.closed:  # we were cancelled, not the writer
+                raise
+
+    async def _over_the_limit(self, client: Client) -> None:
+        """A connection beyond ``max_clients``: run its first request if it is ``stop``,
+        else answer "too many clients"; then close (see the module docstring)."""
+        self.refused += 1
+        too_many = rpc.RpcError(
+            rpc.TOO_MANY_REQUESTS,
+            f"too many clients (limit {self.max_clients}); over the limit only "
+            f"{ESTOP_METHOD!r} is accepted, then the connection is closed",
+        )
+        if self.overflow_now >= OVERFLOW_MAX:
+            await write_and_close(client.writer, rpc.dumps_line(too_many.to_response()))
+            return
+        self.overflow_now += 1
+        try:
+            line = await first_line(client.reader, OVERFLOW_FIRST_LINE_S)
+            req: rpc.Request | None = None
+            answer: dict[str, Any] = too_many.to_response()
+            if line is not None:
+                try:
+                    req = rpc.parse_request(line)
+                    answer = too_many.to_response(req.id)
+                except rpc.RpcError as exc:
+                    answer = exc.to_response()
+            if req is not None and req.method == ESTOP_METHOD and may_call(client.role, req.method):
+                self.overflow_stops += 1
+                log.warning("stop accepted over the client limit", uid=client.uid)
+                client.writer_task = asyncio.create_task(client.writer_loop())
+                await self._run_request(client, req)
+                await self._finish(client)
+                return
+            if req is not None and req.method == ESTOP_METHOD:
+                answer = self._role_error(client, req.method).to_response(req.id)
+            await write_and_close(client.writer, rpc.dumps_line(answer))
+        finally:
+            self.overflow_now -= 1
+
+    async def _reap_idle(self) -> None:
+        """Close connections idle for ``idle_timeout_s`` (0 = off; see the docstring)."""
+        while True:
+            timeout = self.idle_timeout_s
+            await asyncio.sleep(min(1.0, timeout / 4) if timeout > 0 else 1.0)
+            if timeout <= 0:
+                continue
+            now = time.monotonic()
+            for client in list(self.clients.values()):
+                if client.closed or client.subscriptions or client.inflight:
+                    continue
+                if now - client.last_activity_s >= timeout:
+                    self.idle_disconnects += 1
+                    reason = f"idle for {timeout:g} s (daemon.client_idle_timeout_s)"
+                    client.send(rpc.notification_message("closing", {"reason": reason}))
+                    client.close_after_flush(reason)
+
+    def _role_error(self, client: Client, method: str) -> rpc.RpcError:
+        self.role_refusals += 1
+        need = required_role(method)
+        return rpc.RpcError(
+            PERMISSION_DENIED,
+            f"permission denied: {method} needs the {need} role; uid {client.uid} has the "
+            f"{client.role} role (observers may call status, subscribe, unsubscribe, "
+            "map.get, map.export)",
+            {"method": method, "role": client.role, "required": need},
+        )
 
     async def _read_loop(self, client: Client) -> None:
         reader = client.reader
@@ -329,13 +301,20 @@ class RpcServer:
 
     def _handle_line(self, client: Client, line: bytes) -> None:
         self.requests += 1
+        client.last_activity_s = time.monotonic()
         try:
             req = rpc.parse_request(line)
         except rpc.RpcError as exc:
             self.errors += 1
             client.send(exc.to_response())
             return
-        if len(client.inflight) >= self.max_inflight:
+        if not may_call(client.role, req.method):
+            self.errors += 1
+            log.warning("method refused by role", method=req.method, uid=client.uid)
+            if not req.is_notification:
+                client.send(self._role_error(client, req.method).to_response(req.id))
+            return
+        if len(client.inflight) >= self.max_inflight and req.method != ESTOP_METHOD:
             self.errors += 1
             if not req.is_notification:
                 client.send(
@@ -392,7 +371,31 @@ class RpcServer:
             "slow_disconnects": self.slow_disconnects,
             "requests": self.requests,
             "errors": self.errors,
+            "role_refusals": self.role_refusals,
+            "idle_timeout_s": self.idle_timeout_s,
+            "idle_disconnects": self.idle_disconnects,
+            "stops_over_limit": self.overflow_stops,
         }
+
+
+def socket_in_use(path: str | Path, timeout_s: float = 0.5) -> bool:
+    """True if a live listener answers ``connect()`` on the Unix socket ``path`` (another
+    daemon serves it); False if there is no file, it is not a socket, or nobody listens."""
+    p = Path(path)
+    try:
+        if not stat.S_ISSOCK(p.lstat().st_mode):
+            return False
+    except OSError:
+        return False
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    probe.settimeout(timeout_s)
+    try:
+        probe.connect(str(p))
+    except OSError:
+        return False
+    finally:
+        probe.close()
+    return True
 
 
 def _remove_stale_socket(path: Path) -> None:
@@ -403,26 +406,6 @@ def _remove_stale_socket(path: Path) -> None:
         return
     if not stat.S_ISSOCK(st.st_mode):
         raise OSError(f"{path} exists and is not a socket; refusing to replace it")
-    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    probe.settimeout(0.5)
-    try:
-        probe.connect(str(path))
-    except (ConnectionRefusedError, FileNotFoundError):
-        path.unlink(missing_ok=True)
-        return
-    except OSError:
-        path.unlink(missing_ok=True)
-        return
-    finally:
-        probe.close()
-    raise OSError(f"{path}: another aicd is already listening there")
-
-
-async def _write_and_close(writer: asyncio.StreamWriter, data: bytes) -> None:
-    try:
-        writer.write(data)
-        await asyncio.wait_for(writer.drain(), 1.0)
-    except (TimeoutError, ConnectionError, OSError):
-        pass
-    finally:
-        writer.close()
+    if socket_in_use(path):
+        raise OSError(f"{path}: another aicd is already listening there")
+    path.unlink(missing_ok=True)

@@ -138,3 +138,20 @@ def test_edge_phase_bins_must_divide_the_period(test_plugins: object) -> None:
     [msg] = problems(text)
     assert msg.startswith("t.yaml:7: engine.realtime: ")
     assert "edge_phase_period_us 4000.0 must be a whole multiple of edge_phase_bin_us 30.0" in msg
+
+
+@pytest.mark.parametrize(
+    ("written", "mode"),
+    [('"0444"', 0o444), ('"0o660"', 0o660), ("0640", 0o640), ("'0O600'", 0o600), ('"0"', 0)],
+)
+def test_socket_mode_is_octal(written: str, mode: int) -> None:
+    """Failure 7 of issue 11: a quoted "0444" was read as decimal 444 (= 0o674)."""
+    loaded = load_config_text(f"driver:\n  name: sim\ndaemon:\n  socket_mode: {written}\n")
+    assert loaded.config.daemon.socket_mode == mode
+
+
+@pytest.mark.parametrize("written", ['"444"', '"0x1b6"', '"08"', '"0o1000"', "true", "4.5", "0o"])
+def test_socket_mode_refuses_what_is_not_octal(written: str) -> None:
+    [msg] = problems(f"driver:\n  name: sim\ndaemon:\n  socket_mode: {written}\n")
+    assert msg.startswith("t.yaml:4: daemon.socket_mode: ")
+    assert "octal" in msg or "0 .. 0o777" in msg

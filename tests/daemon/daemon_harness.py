@@ -4,6 +4,9 @@ the in-process EngineLink test double (fake_engine.py) or any other EngineLink."
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
+import socket
 import threading
 import time
 from pathlib import Path
@@ -96,3 +99,46 @@ class Harness:
             self.thread.join(15)
             assert not self.thread.is_alive(), "daemon did not stop"
         return self.exit_code
+
+
+def wait_for(pred: Any, timeout_s: float = 10.0) -> None:
+    """Poll ``pred`` until it is true; fail after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        assert time.monotonic() < deadline, "condition not reached"
+        time.sleep(0.01)
+
+
+NOBODY = 65534
+
+
+def exchange_as_nobody(path: str, data: bytes, lines: int = 1) -> bytes:
+    """Fork a child that becomes uid/gid nobody, connects to ``path``, sends ``data`` and
+    reads until ``lines`` lines came (or the daemon closed); return what it read."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.close(r)
+            os.setgid(NOBODY)
+            os.setgroups([])
+            os.setuid(NOBODY)
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.settimeout(5)
+            s.connect(path)
+            got = b""
+            with contextlib.suppress(OSError):  # a refusal may close the socket first
+                s.sendall(data)
+            with contextlib.suppress(OSError):
+                while got.count(b"\n") < lines and (chunk := s.recv(65536)):
+                    got += chunk
+            os.write(w, got)
+        finally:
+            os._exit(0)
+    os.close(w)
+    out = b""
+    while chunk := os.read(r, 65536):
+        out += chunk
+    os.close(r)
+    os.waitpid(pid, 0)
+    return out

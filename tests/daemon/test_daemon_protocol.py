@@ -4,16 +4,14 @@ posted to the engine, the daemon still serving."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import socket
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from daemon_harness import Harness
+from daemon_harness import Harness, exchange_as_nobody, wait_for
 from fake_engine import FakeEngineLink
 
 from aicd.client import AicdClient, RemoteError
@@ -40,13 +38,6 @@ def raw_exchange(path: str, data: bytes, timeout_s: float = 5.0) -> list[dict[st
         buf += chunk
     s.close()
     return [json.loads(line) for line in buf.splitlines() if line.strip()]
-
-
-def wait_for(pred: Any, timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        assert time.monotonic() < deadline, "condition not reached"
-        time.sleep(0.01)
 
 
 def motion_posts(link: FakeEngineLink) -> list[dict[str, Any]]:
@@ -337,28 +328,7 @@ def test_unknown_uid_is_refused(harness: Harness) -> None:
     harness.daemon["socket_mode"] = 0o666  # let the file mode pass; SO_PEERCRED must refuse
     os.chmod(harness.root, 0o755)
     harness.start()
-    r, w = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # child: become nobody, connect, report the answer
-        try:
-            os.close(r)
-            os.setgid(65534)
-            os.setgroups([])
-            os.setuid(65534)
-            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-            s.settimeout(5)
-            s.connect(harness.socket)
-            with contextlib.suppress(OSError):  # the refusal may close the socket first
-                s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"stop"}\n')
-            data = s.recv(4096)
-            os.write(w, data)
-        finally:
-            os._exit(0)
-    os.close(w)
-    data = b""
-    while chunk := os.read(r, 4096):
-        data += chunk
-    os.waitpid(pid, 0)
+    data = exchange_as_nobody(harness.socket, b'{"jsonrpc":"2.0","id":1,"method":"stop"}\n')
     answer = json.loads(data.splitlines()[0])
     assert answer["error"]["code"] == -32000 and "permission denied" in answer["error"]["message"]
     assert not any(c["cmd"] == "stop" for c in harness.link.posted)
