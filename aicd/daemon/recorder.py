@@ -3,7 +3,7 @@
 One recording = two files in the record directory, named after the recording:
 
 * ``<name>.h5``: dataset ``samples`` (float64, shape ``(n, 6)``, columns
-  :data:`aicd.engine.api.SAMPLE_COLUMNS`, chunked ``(chunk_rows, 6)``, extended as data
+  :data:`aicd.engine.api.SAMPLE_COLUMNS`, chunked ``(BLOCK_ROWS, 6)``, extended as data
   comes); attributes ``columns``, ``config`` (the running config as JSON), ``map_start``
   and ``map_end`` (the AIC map as JSON, ``"null"`` if none), ``started_at``/``stopped_at``
   (UTC ISO 8601), ``samples_written``, ``samples_dropped``, ``events_dropped``.
@@ -13,16 +13,30 @@ One recording = two files in the record directory, named after the recording:
 Nothing the caller does can block on the disk: :meth:`Recorder.add_samples` and
 :meth:`Recorder.add_event` only ``put_nowait`` onto a bounded queue drained by one writer
 thread; when the queue is full the data is dropped and counted (reported in ``status``).
-The writer gathers sample blocks and appends them in blocks of ``BLOCK_ROWS`` rows (or
-every ``FLUSH_S``), flushing both files as often.
+The writer thread gathers sample blocks of at least ``BLOCK_ROWS`` rows (or every
+``FLUSH_S``) and hands them to the HDF5 writer, a child process
+(:mod:`aicd.daemon.h5writer`: libhdf5 crashes the process that holds a file whose write
+failed, so it never runs in the supervisor); it writes the events file itself, flushed
+every ``FLUSH_S``.
+
+Failing soft: on the first error (the HDF5 writer reports one, or ends, or an OS error
+on the events file: a full disk, EIO, ...) writing stops for both files. ``status()``
+shows ``error``; every sample from then on (queued, sent but not confirmed written, or
+still arriving) is counted in ``samples_dropped``, every event in ``events_dropped``;
+``stop()`` still returns its summary. The files keep what was written before.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import queue
 import re
+import select
+import signal
+import subprocess
+import sys
 import threading
 import time
 from datetime import UTC, datetime
@@ -31,6 +45,7 @@ from typing import IO, Any, Final
 
 import numpy as np
 
+from aicd.daemon import h5writer
 from aicd.engine.api import SAMPLE_COLUMNS
 
 NAME_PATTERN: Final = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
@@ -39,6 +54,8 @@ _NAME_RE = re.compile(NAME_PATTERN)
 BLOCK_ROWS: Final = 8192
 #: ... or at least this often (s); files are flushed as often
 FLUSH_S: Final = 0.5
+#: the HDF5 writer has this long to close the file after the stop (s), then it is killed
+WRITER_EXIT_S: Final = 30.0
 
 
 class RecordError(RuntimeError):
@@ -46,64 +63,132 @@ class RecordError(RuntimeError):
 
 
 class _Recording:
-    def __init__(
-        self, h5_path: Path | None, events_path: Path | None, config_json: str, map_json: str
-    ) -> None:
-        import h5py
+    """The files of one recording: the events file (written here) and the HDF5 writer
+    process (fed through its stdin, answering on its stdout)."""
 
+    def __init__(self, h5_path: Path | None, events_path: Path | None) -> None:
         self.h5_path = h5_path
         self.events_path = events_path
-        self.h5: Any = None
-        self.dset: Any = None
         self.events: IO[str] | None = None
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.samples_sent = 0
         self.samples_written = 0
         self.events_written = 0
+        self._out = b""
+        self.writer_exited = False  # its output ended (it exited or was killed)
+        self.ended = False  # it said its last word (the file is closed or given up)
         if h5_path is not None:
-            self.h5 = h5py.File(h5_path, "x")
-            ncol = len(SAMPLE_COLUMNS)
-            self.dset = self.h5.create_dataset(
-                "samples",
-                shape=(0, ncol),
-                maxshape=(None, ncol),
-                dtype="f8",
-                chunks=(BLOCK_ROWS, ncol),
-            )
-            self.h5.attrs["columns"] = json.dumps(list(SAMPLE_COLUMNS))
-            self.h5.attrs["config"] = config_json
-            self.h5.attrs["map_start"] = map_json
-            self.h5.attrs["started_at"] = datetime.now(UTC).isoformat()
-        if events_path is not None:
-            self.events = open(events_path, "x", encoding="utf-8")  # noqa: SIM115
+            # an empty placeholder: exists/permission errors are the caller's, at once
+            os.close(os.open(h5_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o640))
+        try:
+            if events_path is not None:
+                self.events = open(events_path, "x", encoding="utf-8")  # noqa: SIM115
+            if h5_path is not None:
+                self.proc = _spawn_writer(h5_path)
+        except BaseException:
+            self.discard()
+            raise
 
-    def write_samples(self, arr: np.ndarray) -> None:
-        if self.dset is None:
-            return
-        n = self.dset.shape[0]
-        self.dset.resize(n + arr.shape[0], axis=0)
-        self.dset[n:] = arr
-        self.samples_written += arr.shape[0]
+    def discard(self) -> None:
+        """Undo a start that failed half-way (remove what it created)."""
+        if self.events is not None:
+            self.events.close()
+        for p in (self.h5_path, self.events_path):
+            if p is not None:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+
+    def send(self, kind: bytes, payload: bytes) -> None:
+        assert self.proc is not None and self.proc.stdin is not None
+        self.proc.stdin.write(h5writer.frame(kind, payload))
+        self.proc.stdin.flush()
+
+    def poll(self, wait_s: float = 0.0) -> list[dict[str, Any]]:
+        """The writer's messages so far; with ``wait_s`` > 0, up to its end of output
+        (its exit) but at most ``wait_s``."""
+        if self.proc is None or self.proc.stdout is None or self.proc.stdout.closed:
+            return []
+        fd = self.proc.stdout.fileno()
+        deadline = time.monotonic() + wait_s
+        while True:
+            ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+            if not ready:
+                break
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                self.writer_exited = True
+                break
+            self._out += chunk
+        *lines, self._out = self._out.split(b"\n")
+        msgs = []
+        for line in lines:
+            with contextlib.suppress(ValueError):
+                msg = json.loads(line)
+                if isinstance(msg, dict):
+                    msgs.append(msg)
+                    if isinstance(msg.get("written"), int):
+                        self.samples_written = msg["written"]
+                    self.ended = self.ended or msg.get("end") is True
+        return msgs
+
+    def exit_reason(self) -> str:
+        assert self.proc is not None
+        try:
+            code = self.proc.wait(1.0)
+        except subprocess.TimeoutExpired:
+            return "output closed, still running"
+        return f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
 
     def write_event(self, line: str) -> None:
         if self.events is not None:
             self.events.write(line)
             self.events_written += 1
 
-    def flush(self) -> None:
-        if self.h5 is not None:
-            self.h5.flush()
+    def flush_events(self) -> None:
         if self.events is not None:
             self.events.flush()
 
-    def close(self, map_json: str, dropped: tuple[int, int]) -> None:
-        if self.h5 is not None:
-            self.h5.attrs["map_end"] = map_json
-            self.h5.attrs["stopped_at"] = datetime.now(UTC).isoformat()
-            self.h5.attrs["samples_written"] = self.samples_written
-            self.h5.attrs["samples_dropped"] = dropped[0]
-            self.h5.attrs["events_dropped"] = dropped[1]
-            self.h5.close()
+    def end_writer(self, stop: dict[str, Any] | None) -> list[dict[str, Any]]:
+        """Send the stop frame (None: just close its input), collect its last messages,
+        wait for its exit (killed after WRITER_EXIT_S); an abnormal end is a message."""
+        if self.proc is None:
+            return []
+        assert self.proc.stdin is not None
+        with contextlib.suppress(OSError, ValueError):
+            if stop is not None:
+                self.send(h5writer.STOP, json.dumps(stop).encode())
+        with contextlib.suppress(OSError):
+            self.proc.stdin.close()
+        msgs = self.poll(wait_s=WRITER_EXIT_S)
+        try:
+            code = self.proc.wait(WRITER_EXIT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            code = self.proc.wait()
+            msgs.append({"error": f"the HDF5 writer did not finish in {WRITER_EXIT_S:g} s"})
+        if code < 0:
+            msgs.append({"error": f"the HDF5 writer process was {self.exit_reason()}"})
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        return msgs
+
+    def close_events(self) -> None:
         if self.events is not None:
             self.events.close()
+
+
+def _spawn_writer(path: Path) -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    pkg_root = str(Path(__file__).resolve().parents[2])  # the tree this aicd came from
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (pkg_root, env.get("PYTHONPATH")) if p)
+    return subprocess.Popen(
+        [sys.executable, "-m", "aicd.daemon.h5writer", str(path),
+         str(len(SAMPLE_COLUMNS)), str(BLOCK_ROWS)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        env=env,
+        close_fds=True,
+    )  # fmt: skip
 
 
 class Recorder:
@@ -120,6 +205,7 @@ class Recorder:
         self.events_dropped = 0
         self.samples_queued = 0
         self.error: str | None = None
+        self.error_at: str | None = None
         self._last: dict[str, Any] | None = None
 
     @property
@@ -152,14 +238,22 @@ class Recorder:
             if p is not None and p.exists():
                 raise RecordError(f"{p} exists already (choose another name)")
         try:
-            self._rec = _Recording(h5, ev, config_json, map_json)
-        except (OSError, ValueError) as exc:
+            self._rec = _Recording(h5, ev)
+        except OSError as exc:
             raise RecordError(f"cannot create recording {name!r}: {exc}") from None
+        header = {
+            "columns": json.dumps(list(SAMPLE_COLUMNS)),
+            "config": config_json,
+            "map_start": map_json,
+            "started_at": datetime.now(UTC).isoformat(),
+        }
         self.name = name
         self.samples_dropped = self.events_dropped = self.samples_queued = 0
-        self.error = None
+        self.error = self.error_at = None
         self._q = queue.Queue(maxsize=self.queue_chunks)
-        self._thread = threading.Thread(target=self._writer, name="aicd-recorder", daemon=True)
+        self._thread = threading.Thread(
+            target=self._writer, args=(header,), name="aicd-recorder", daemon=True
+        )
         self._thread.start()
         return {
             "name": name,
@@ -169,16 +263,23 @@ class Recorder:
 
     def add_samples(self, arr: np.ndarray) -> None:
         """Queue a block of samples (never blocks; a full queue drops and counts them)."""
-        if self._thread is None or arr.size == 0:
+        rec = self._rec
+        if self._thread is None or rec is None or rec.proc is None or arr.size == 0:
+            return  # not recording samples
+        if self.error is not None:
+            self.samples_dropped += arr.shape[0]
             return
         try:
-            self._q.put_nowait(("s", np.array(arr, dtype=np.float64, copy=True)))
+            self._q.put_nowait(("s", np.array(arr, dtype="<f8", order="C", copy=True)))
             self.samples_queued += arr.shape[0]
         except queue.Full:
             self.samples_dropped += arr.shape[0]
 
     def add_event(self, event: dict[str, Any]) -> None:
         if self._thread is None:
+            return
+        if self.error is not None:
+            self.events_dropped += 1
             return
         from aicd.daemon.rpc import to_jsonable
 
@@ -188,22 +289,22 @@ class Recorder:
         except queue.Full:
             self.events_dropped += 1
 
-    def stop(self, map_json: str, timeout_s: float = 30.0) -> dict[str, Any]:
-        """End the recording (blocks until the writer has closed the files: call it from
-        a worker thread in async code)."""
+    def stop(self, map_json: str, timeout_s: float = WRITER_EXIT_S + 10) -> dict[str, Any]:
+        """End the recording (blocks until the files are closed: call it from a worker
+        thread in async code)."""
         thread = self._thread
-        if thread is None or self._rec is None:
+        rec = self._rec
+        if thread is None or rec is None:
             raise RecordError("no recording is running")
         self._q.put(("stop", map_json))  # blocking put: the writer is draining
         thread.join(timeout_s)
-        rec = self._rec
         summary = {
             "name": self.name,
             "samples_file": str(rec.h5_path) if rec.h5_path else None,
             "events_file": str(rec.events_path) if rec.events_path else None,
             "samples_written": rec.samples_written,
             "events_written": rec.events_written,
-            "samples_dropped": self.samples_dropped,
+            "samples_dropped": self._samples_dropped(),
             "events_dropped": self.events_dropped,
             "error": self.error,
         }
@@ -213,57 +314,106 @@ class Recorder:
         self.name = None
         return summary
 
-    def _writer(self) -> None:
-        """Drain the queue; samples are gathered and appended in blocks of at least
+    def _fail(self, message: str) -> None:
+        if self.error is None:
+            self.error = message
+            self.error_at = datetime.now(UTC).isoformat()
+
+    def _samples_dropped(self) -> int:
+        """Dropped here, plus (after an error) what the writer got but did not write."""
+        rec = self._rec
+        unwritten = 0
+        if rec is not None and self.error is not None:
+            unwritten = max(0, rec.samples_sent - rec.samples_written)
+        return self.samples_dropped + unwritten
+
+    def _take(self, msgs: list[dict[str, Any]]) -> None:
+        for msg in msgs:
+            if isinstance(msg.get("error"), str):
+                self._fail(f"HDF5: {msg['error']}")
+        rec = self._rec
+        if rec is not None and rec.writer_exited and not rec.ended and self.error is None:
+            self._fail(f"the HDF5 writer process ended early ({rec.exit_reason()})")
+
+    def _writer(self, header: dict[str, str]) -> None:
+        """Drain the queue; samples go to the HDF5 writer in blocks of at least
         ``BLOCK_ROWS`` rows (or every ``FLUSH_S``), so HDF5 sees few large writes."""
         rec = self._rec
         assert rec is not None
         pending: list[np.ndarray] = []
         rows = 0
         last_flush = time.monotonic()
+        if rec.proc is not None:
+            try:
+                rec.send(h5writer.HEADER, json.dumps(header).encode())
+            except OSError as exc:
+                self._fail(f"the HDF5 writer process is gone: {exc.strerror or exc}")
         while True:
             try:
                 item = self._q.get(timeout=FLUSH_S)
             except queue.Empty:
                 item = ("tick",)
             kind = item[0]
-            try:
+            self._take(rec.poll())
+            if self.error is not None:  # writing has stopped: count, never write
                 if kind == "s":
-                    pending.append(item[1])
-                    rows += item[1].shape[0]
-                elif kind == "e" and self.error is None:
-                    rec.write_event(item[1])
-                due = time.monotonic() - last_flush >= FLUSH_S
-                if pending and (rows >= BLOCK_ROWS or due or kind == "stop"):
-                    block = np.concatenate(pending)
+                    self.samples_dropped += item[1].shape[0]
+                elif kind == "e":
+                    self.events_dropped += 1
+                if pending:
+                    self.samples_dropped += rows
                     pending, rows = [], 0
-                    if self.error is None:
-                        rec.write_samples(block)
-                if due:
-                    rec.flush()
-                    last_flush = time.monotonic()
-                if kind == "stop":
-                    rec.close(item[1], (self.samples_dropped, self.events_dropped))
-                    return
-            except Exception as exc:  # disk full, ...: keep draining, report, never stall
+            elif kind == "s":
+                pending.append(item[1])
+                rows += item[1].shape[0]
+            elif kind == "e":
+                self._guard(rec.write_event, item[1])
+            due = time.monotonic() - last_flush >= FLUSH_S
+            if self.error is None and pending and (rows >= BLOCK_ROWS or due or kind == "stop"):
+                block = np.concatenate(pending)
                 pending, rows = [], 0
+                if self._guard(rec.send, h5writer.SAMPLES, block.tobytes()):
+                    rec.samples_sent += block.shape[0]
+                else:
+                    self.samples_dropped += block.shape[0]
+            if due:
                 if self.error is None:
-                    self.error = f"{type(exc).__name__}: {exc}"
-                if kind == "stop":
-                    with contextlib.suppress(Exception):
-                        rec.close(item[1], (self.samples_dropped, self.events_dropped))
-                    return
+                    self._guard(rec.flush_events)
+                last_flush = time.monotonic()
+            if kind == "stop":
+                stop = {
+                    "map_end": item[1],
+                    "samples_dropped": self.samples_dropped,
+                    "events_dropped": self.events_dropped,
+                }
+                self._take(rec.end_writer(stop))
+                self._guard(rec.close_events)
+                return
+
+    def _guard(self, fn: Any, *args: Any) -> bool:
+        """Run one write; the first OS error stops all writing (False)."""
+        try:
+            fn(*args)
+        except (OSError, ValueError) as exc:
+            if isinstance(exc, BrokenPipeError):
+                self._fail("the HDF5 writer process ended before the recording did")
+            else:
+                self._fail(f"{type(exc).__name__}: {exc}")
+            return False
+        return True
 
     def status(self) -> dict[str, Any]:
+        rec = self._rec
         return {
             "active": self.active,
             "name": self.name,
             "dir": str(self.dir),
             "queue": self._q.qsize() if self.active else 0,
             "samples_queued": self.samples_queued,
-            "samples_written": self._rec.samples_written if self._rec else 0,
-            "samples_dropped": self.samples_dropped,
+            "samples_written": rec.samples_written if rec else 0,
+            "samples_dropped": self._samples_dropped(),
             "events_dropped": self.events_dropped,
             "error": self.error,
+            "error_at": self.error_at,
             "last": self._last,
         }

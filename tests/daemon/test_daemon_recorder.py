@@ -4,13 +4,18 @@ when the writer falls behind (and the producer never waits)."""
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
 import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from daemon_harness import Harness
+from daemon_harness import Harness, wait_for
 
 from aicd.client import RemoteError
 from aicd.daemon.recorder import Recorder, RecordError
@@ -43,9 +48,9 @@ def test_full_queue_drops_and_counts(tmp_path: Path, monkeypatch: pytest.MonkeyP
     gate = threading.Event()
     real = Recorder._writer
 
-    def stuck(self: Recorder) -> None:
+    def stuck(self: Recorder, header: dict[str, str]) -> None:
         gate.wait(30)  # a disk that does not keep up
-        real(self)
+        real(self, header)
 
     monkeypatch.setattr(Recorder, "_writer", stuck)
     rec = Recorder(tmp_path, queue_chunks=4)
@@ -92,3 +97,92 @@ def test_record_over_the_socket(daemon: Harness) -> None:
     with pytest.raises(RemoteError) as exc:
         daemon.call("record.stop")
     assert exc.value.code == -32009
+
+
+# --- failing soft (failure 3 of issue 11: a full disk crashed the supervisor in libhdf5) ---
+
+
+@pytest.fixture
+def tiny_tmpfs(tmp_path: Path) -> Iterator[Path]:
+    """A 64 KiB tmpfs (needs root and a kernel that lets us mount)."""
+    d = tmp_path / "tiny"
+    d.mkdir()
+    proc = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", "-l", str(d)], check=False)
+
+
+def feed_until_error(rec: Recorder, rows: int = 500, limit: int = 20_000) -> int:
+    """Add sample blocks until the recorder reports an error; return the rows given."""
+    given = 0
+    for _ in range(limit):
+        rec.add_samples(np.random.default_rng(given).random((rows, len(SAMPLE_COLUMNS))))
+        rec.add_event({"ev": "pulse", "n": given})
+        given += rows
+        if rec.status()["error"] is not None:
+            return given
+        time.sleep(0.002)  # about the supervisor's poll rate
+    raise AssertionError("the recorder never reported an error")
+
+
+def test_full_disk_stops_writing_counts_drops_and_never_crashes(tiny_tmpfs: Path) -> None:
+    rec = Recorder(tiny_tmpfs)
+    rec.start("fill", '{"a": 1}', "null")
+    given = feed_until_error(rec)
+    st = rec.status()
+    assert "No space left on device" in st["error"] or "errno = 28" in st["error"]
+    assert st["error_at"] is not None
+    for _ in range(10):  # what comes after the error is counted, not written
+        rec.add_samples(np.zeros((100, len(SAMPLE_COLUMNS))))
+        rec.add_event({"ev": "late"})
+    given += 1000
+    summary = rec.stop("null")  # returns
+    assert summary["error"] == st["error"]
+    assert summary["samples_dropped"] > 0
+    # every sample is accounted for: written or dropped
+    assert summary["samples_written"] + summary["samples_dropped"] == given
+    assert summary["events_dropped"] >= 10
+    assert rec.status()["active"] is False and os.getpid() > 0  # this process lives on
+    rec.dir = tiny_tmpfs.parent  # a disk with room: recording works again
+    rec.start("after", "{}", "null")
+    rec.add_samples(np.ones((10, len(SAMPLE_COLUMNS))))
+    again = rec.stop("null")
+    assert again["error"] is None and again["samples_written"] == 10
+    with h5py.File(tiny_tmpfs.parent / "after.h5") as f:
+        assert f["samples"].shape == (10, len(SAMPLE_COLUMNS))
+
+
+def test_a_crashing_hdf5_writer_is_reported_not_fatal(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path)
+    rec.start("crash", "{}", "null")
+    assert rec._rec is not None and rec._rec.proc is not None
+    os.kill(rec._rec.proc.pid, signal.SIGSEGV)  # what libhdf5 does to a failed file
+    feed_until_error(rec)
+    assert rec.status()["error"] == ("the HDF5 writer process ended early (killed by SIGSEGV)")
+    summary = rec.stop("null")
+    assert summary["samples_dropped"] > 0 and summary["error"] is not None
+
+
+def test_supervisor_stays_up_recording_onto_a_full_disk(harness: Harness, tiny_tmpfs: Path) -> None:
+    """The issue's drill: state dir on a 64 KiB tmpfs, record, move, stop recording."""
+    harness.daemon["state_dir"] = str(tiny_tmpfs)
+    harness.daemon["train_on_cold_start"] = False
+    harness.start()
+    harness.call("record.start", {"name": "fill"})
+    harness.call("move", {"reference": 2000, "method": "pid"})
+    wait_for(lambda: harness.call("status")["recording"]["error"] is not None, timeout_s=30)
+    rec = harness.call("status")["recording"]
+    assert rec["samples_dropped"] > 0
+    summary = harness.call("record.stop")
+    assert summary["error"] == rec["error"] and summary["samples_dropped"] >= rec["samples_dropped"]
+    assert harness.call("status")["state"] == "ready"  # the supervisor is alive
+    assert harness.thread is not None and harness.thread.is_alive()
