@@ -18,8 +18,19 @@ match the running config, else the file is *mismatched*. ``map`` is what
 Write (crash-safe at every instant, after the first save there is always a valid
 ``map.json``): write ``map.json.tmp-<pid>``, ``fsync`` it; rotate backups by
 hard-linking (``map.json`` -> ``map.json.1`` via a temporary link and ``rename``, the
-older ones shifted up first) at most every ``backup_interval_s``; ``rename`` the temp
-file over ``map.json``; ``fsync`` the directory.
+older ones shifted up first) at most every ``backup_interval_s`` (0 = every save);
+``rename`` the temp file over ``map.json``; ``fsync`` the directory.
+
+The rotation clock survives restarts: ``map.json.rotated`` holds the UNIX time (wall
+clock, s) of the last rotation, so a daemon in a crash loop (a save on every start)
+cannot push the whole history out. A missing or unreadable stamp, or one in the future
+(the clock was set back), counts as due. The first save of a fresh state directory
+starts the clock (there is nothing to back up yet).
+
+A failed save (``ENOSPC``, ``EIO``, ...) removes its temp file, leaves ``map.json`` as
+it was, raises :class:`MapSaveError` (an ``OSError``) naming the directory and the
+cause, and is kept in ``status()``: ``last_error``, ``last_error_at`` (UTC ISO 8601),
+``failed_saves``. A later good save clears ``last_error``.
 
 Read: a file that is not JSON, has the wrong schema or version, a bad checksum, an
 invalid map, or a foreign fingerprint is *bad*: it is renamed to
@@ -51,8 +62,15 @@ VERSION: Final = 1
 MAP_FILE: Final = "map.json"
 
 
+ROTATED_STAMP: Final = f"{MAP_FILE}.rotated"
+
+
 class MapFileError(ValueError):
     """A map file or an imported map document is unusable; the message says why."""
+
+
+class MapSaveError(OSError):
+    """The map could not be written; ``map.json`` is unchanged, no temp file is left."""
 
 
 def canonical(value: Any) -> bytes:
@@ -166,7 +184,7 @@ class MapStore:
         state_dir: str | Path,
         belongs: Mapping[str, Any],
         backups: int = 3,
-        backup_interval_s: float = 600.0,
+        backup_interval_s: float = 3600.0,
     ) -> None:
         self.dir = Path(state_dir)
         self.path = self.dir / MAP_FILE
@@ -174,10 +192,11 @@ class MapStore:
         self.fingerprint = sha256_hex(self.belongs)
         self.backups = backups
         self.backup_interval_s = backup_interval_s
-        self._last_backup_s = -math.inf
         self.saves = 0
         self.last_save_s: float | None = None
         self.last_error: str | None = None
+        self.last_error_at: str | None = None
+        self.failed_saves = 0
         self._write_lock = threading.Lock()  # saves come from worker threads
 
     def backup_path(self, n: int) -> Path:
@@ -255,35 +274,79 @@ class MapStore:
 
     # --- writing -----------------------------------------------------------------------
 
-    def save(self, map_dict: Mapping[str, Any], now_s: float | None = None) -> Path:
-        """Write the map atomically (see the module docstring). Raises OSError/MapFileError."""
+    def save(
+        self, map_dict: Mapping[str, Any], now_s: float | None = None, wall_s: float | None = None
+    ) -> Path:
+        """Write the map atomically (see the module docstring). ``now_s`` (monotonic) is
+        when, for ``last_save_s``; ``wall_s`` (UNIX time) the rotation clock. Raises
+        MapFileError (an invalid map) or MapSaveError (the disk refused)."""
         with self._write_lock:
-            return self._save(map_dict, now_s)
+            doc = make_document(map_dict, self.belongs, saves=self.saves + 1)
+            try:
+                return self._save(doc, now_s, time.time() if wall_s is None else wall_s)
+            except OSError as exc:
+                self.failed_saves += 1
+                self.last_error = (
+                    f"cannot save the map in {self.dir}: {exc.strerror or exc}"
+                    f"{f' (errno {exc.errno})' if exc.errno else ''}; "
+                    f"{self.path.name} is unchanged"
+                )
+                self.last_error_at = datetime.now(UTC).isoformat()
+                err = MapSaveError(self.last_error)
+                err.errno = exc.errno  # str(err) stays the message, without "[Errno N]"
+                raise err from None
 
-    def _save(self, map_dict: Mapping[str, Any], now_s: float | None) -> Path:
+    def _save(self, doc: dict[str, Any], now_s: float | None, wall_s: float) -> Path:
         now = time.monotonic() if now_s is None else now_s
-        doc = make_document(map_dict, self.belongs, saves=self.saves + 1)
         self.dir.mkdir(parents=True, exist_ok=True)
         tmp = self.dir / f"{MAP_FILE}.tmp-{os.getpid()}"
         data = json.dumps(doc, indent=1, sort_keys=True, allow_nan=False).encode() + b"\n"
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o640)
         try:
-            view = memoryview(data)
-            while view:
-                n = os.write(fd, view)
-                view = view[n:]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        if self.backups > 0 and now - self._last_backup_s >= self.backup_interval_s:
-            self._rotate()
-            self._last_backup_s = now
-        os.replace(tmp, self.path)
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o640)
+            try:
+                view = memoryview(data)
+                while view:
+                    n = os.write(fd, view)
+                    view = view[n:]
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            if self.backups > 0 and self._rotation_due(wall_s):
+                self._rotate()
+                self._write_stamp(wall_s)
+            os.replace(tmp, self.path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
         _fsync_dir(self.dir)
         self.saves += 1
         self.last_save_s = now
         self.last_error = None
         return self.path
+
+    def _rotation_due(self, wall_s: float) -> bool:
+        last = self.last_rotation_s()
+        if last is None:
+            if not self.path.exists():  # a fresh directory: start the clock, nothing to keep
+                self._write_stamp(wall_s)
+                return False
+            return True
+        age = wall_s - last
+        return age < 0 or age >= self.backup_interval_s
+
+    def last_rotation_s(self) -> float | None:
+        """UNIX time of the last backup rotation (from ``map.json.rotated``), if known."""
+        try:
+            value = float((self.dir / ROTATED_STAMP).read_text(encoding="ascii").strip())
+        except (OSError, ValueError, UnicodeDecodeError):
+            return None
+        return value if math.isfinite(value) else None
+
+    def _write_stamp(self, wall_s: float) -> None:
+        # best effort: a stamp that cannot be written must not fail the save itself
+        with contextlib.suppress(OSError):
+            (self.dir / ROTATED_STAMP).write_text(f"{wall_s!r}\n", encoding="ascii")
 
     def _rotate(self) -> None:
         if not self.path.exists():
@@ -299,11 +362,19 @@ class MapStore:
         os.replace(link, self.backup_path(1))
 
     def status(self) -> dict[str, Any]:
+        last_rotation = self.last_rotation_s()
         return {
             "path": str(self.path),
             "fingerprint": self.fingerprint,
             "saves": self.saves,
+            "failed_saves": self.failed_saves,
             "last_error": self.last_error,
+            "last_error_at": self.last_error_at,
+            "backups": self.backups,
+            "backup_interval_s": self.backup_interval_s,
+            "last_backup_rotation_at": None
+            if last_rotation is None
+            else datetime.fromtimestamp(last_rotation, UTC).isoformat(),
         }
 
 

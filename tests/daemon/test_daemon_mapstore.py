@@ -3,6 +3,8 @@ crash), and a real writer process killed with SIGKILL at random moments."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import random
@@ -17,7 +19,7 @@ import pytest
 from daemon_harness import Harness, make_loaded
 from fake_engine import default_map
 
-from aicd.daemon.mapstore import MapFileError, MapStore, belongs_to, make_document
+from aicd.daemon.mapstore import MapFileError, MapSaveError, MapStore, belongs_to, make_document
 
 BELONGS = {"driver.name": "sim", "driver.params": {"seed": 1}, "controller.aic.d_grid": [0, 1]}
 
@@ -168,6 +170,7 @@ def test_kill_9_during_writes_leaves_a_valid_map(tmp_path: Path) -> None:
         text=True,
     )
     assert zygote.stdin is not None and zygote.stdout is not None
+    saved = False
     try:
         for round_ in range(20):
             zygote.stdin.write(f"{round_ * 1000 + 1}\n")
@@ -176,8 +179,9 @@ def test_kill_9_during_writes_leaves_a_valid_map(tmp_path: Path) -> None:
             time.sleep(rng.uniform(0.0, 0.05))
             os.kill(pid, signal.SIGKILL)
             assert zygote.stdout.readline().strip() == "reaped"
-            if round_ == 0 and not (tmp_path / "map.json").exists():
-                continue  # killed before its first save completed: no map yet, also fine
+            if not saved and not (tmp_path / "map.json").exists():
+                continue  # killed before any first save completed (a loaded CPU): fine
+            saved = True  # from the first save on, there is always a valid map.json
             res = MapStore(tmp_path, {"k": 1}).load()
             assert res.status == "loaded", res.problems
             assert res.path == str(tmp_path / "map.json"), res.problems
@@ -298,3 +302,64 @@ def test_stale_temp_files_are_removed_live_ones_kept(tmp_path: Path) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+# --- a full disk, and backups across restarts (issue 11) -------------------------------
+
+
+def fill_up(d: Path) -> Path:
+    """Fill the filesystem of ``d`` to the last byte; return the filler file."""
+    filler = d / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (4096, 1):
+            with contextlib.suppress(OSError):
+                while os.write(fd, b"\0" * size):
+                    pass
+    finally:
+        os.close(fd)
+    return filler
+
+
+def test_failed_save_leaves_no_temp_file_and_is_reported(tiny_tmpfs: Path) -> None:
+    store = MapStore(tiny_tmpfs, BELONGS, backups=2, backup_interval_s=0.0)
+    store.save(a_map(1.0))
+    filler = fill_up(tiny_tmpfs)
+    with pytest.raises(MapSaveError) as exc:
+        store.save(a_map(2.0))
+    assert exc.value.errno == errno.ENOSPC
+    assert str(tiny_tmpfs) in str(exc.value) and "No space left on device" in str(exc.value)
+    assert "map.json is unchanged" in str(exc.value)
+    assert not list(tiny_tmpfs.glob("map.json.tmp-*"))
+    st = store.status()
+    assert st["last_error"] == str(exc.value) and st["last_error_at"] is not None
+    assert st["failed_saves"] == 1 and st["saves"] == 1
+    assert MapStore(tiny_tmpfs, BELONGS).read(tiny_tmpfs / "map.json") == a_map(1.0)
+    filler.unlink()  # room again: the next save works and clears the error
+    store.save(a_map(3.0))
+    assert store.status()["last_error"] is None
+    assert MapStore(tiny_tmpfs, BELONGS).read(tiny_tmpfs / "map.json") == a_map(3.0)
+
+
+def test_backups_rotate_at_most_once_per_interval_across_restarts(tmp_path: Path) -> None:
+    def restart_and_save(scale: float, wall_s: float) -> None:
+        MapStore(tmp_path, BELONGS, backups=3, backup_interval_s=3600).save(
+            a_map(scale), wall_s=wall_s
+        )
+
+    def backups() -> list[float]:
+        store = MapStore(tmp_path, BELONGS)
+        return [store.read(store.backup_path(n))["p_us"][-1] for n in (1, 2, 3)]
+
+    unit = a_map(1.0)["p_us"][-1]
+    for k in range(4):  # a history: one save every 4000 s
+        restart_and_save(float(k + 1), wall_s=4000.0 * k)
+    assert backups() == [3 * unit, 2 * unit, 1 * unit]
+    for i in range(20):  # a crash loop: a restart and a save every second
+        restart_and_save(100.0 + i, wall_s=12_001.0 + i)
+    assert backups() == [3 * unit, 2 * unit, 1 * unit]  # the history survived
+    restart_and_save(200.0, wall_s=12_000.0 + 3600)  # an interval later: one rotation
+    assert backups() == [119 * unit, 3 * unit, 2 * unit]
+    restart_and_save(300.0, wall_s=0.0)  # the clock was set back: rotate, restart the clock
+    assert backups() == [200 * unit, 119 * unit, 3 * unit]
+    assert MapStore(tmp_path, BELONGS).last_rotation_s() == 0.0

@@ -6,10 +6,8 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
@@ -100,25 +98,6 @@ def test_record_over_the_socket(daemon: Harness) -> None:
 
 
 # --- failing soft (failure 3 of issue 11: a full disk crashed the supervisor in libhdf5) ---
-
-
-@pytest.fixture
-def tiny_tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 64 KiB tmpfs (needs root and a kernel that lets us mount)."""
-    d = tmp_path / "tiny"
-    d.mkdir()
-    proc = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    if proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here (needs root): {proc.stderr.strip()}")
-    try:
-        yield d
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
 
 
 def feed_until_error(rec: Recorder, rows: int = 500, limit: int = 20_000) -> int:
