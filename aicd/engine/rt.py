@@ -1,6 +1,8 @@
 """Real-time process set-up for the engine, degrading cleanly where the OS refuses.
 
-Steps (each reported in the returned dict; a refused step is a warning, never fatal):
+Steps (each reported in the returned dict; a refused step is a warning, never fatal;
+the report says ``degraded: true`` with ``degraded_reasons`` when pinning (1), locking
+memory (2) or SCHED_FIFO (3) was asked for and refused, or no RT set-up was asked for):
 
 1. ``sched_setaffinity`` to the configured CPU (``cpu: null`` = no pinning).
 2. ``mlockall(MCL_CURRENT | MCL_FUTURE)`` (no page faults in the loop).
@@ -52,15 +54,18 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
         "priority": 0,
         "dma_latency_zero": False,
         "degraded": False,
+        "degraded_reasons": [],
         "warnings": [],
     }
     warnings: list[str] = report["warnings"]
+    reasons: list[str] = report["degraded_reasons"]
     libc = _libc()
     with contextlib.suppress(AttributeError, OSError):
         libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)  # needs no privilege
     if not realtime:
         report["degraded"] = True
         warnings.append("real-time set-up not requested (virtual time or --no-realtime)")
+        reasons.append(warnings[-1])
         return report
     if cfg.cpu is not None:
         try:
@@ -68,6 +73,7 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
             report["cpu"] = cfg.cpu
         except OSError as exc:
             warnings.append(f"pinning to CPU {cfg.cpu} refused: {exc}")
+            reasons.append(warnings[-1])
     if cfg.lock_memory:
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
             report["mlockall"] = True
@@ -76,6 +82,7 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
             warnings.append(
                 f"mlockall refused: {os.strerror(err)} (raise LimitMEMLOCK / RLIMIT_MEMLOCK)"
             )
+            reasons.append(warnings[-1])
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.sched_fifo_priority))
         report["sched"] = f"SCHED_FIFO:{cfg.sched_fifo_priority}"
@@ -85,10 +92,10 @@ def setup_realtime(cfg: RealtimeConfig, *, realtime: bool = True) -> dict[str, A
             f"SCHED_FIFO priority {cfg.sched_fifo_priority} refused: {exc} "
             "(needs CAP_SYS_NICE or LimitRTPRIO); running SCHED_OTHER"
         )
+        reasons.append(warnings[-1])
     if cfg.dma_latency_zero:
         report["dma_latency_zero"] = hold_dma_latency_zero(warnings)
-    if not report["sched"].startswith("SCHED_FIFO") or (cfg.lock_memory and not report["mlockall"]):
-        report["degraded"] = True
+    report["degraded"] = bool(reasons)
     return report
 
 
