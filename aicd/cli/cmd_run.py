@@ -41,6 +41,13 @@ def run(args: argparse.Namespace) -> int:
         print(str(exc), file=sys.stderr)
         print(f"aicd run: {args.config}: invalid config", file=sys.stderr)
         return 2
+    from aicd.cli.preflight import preflight, print_findings
+
+    findings = preflight(loaded)  # the checks of `aicd check`: what it passes, run starts
+    print_findings("aicd run", findings)
+    if findings.errors:
+        print(f"aicd run: {args.config}: refused by the start-up checks", file=sys.stderr)
+        return 2
     dcfg = loaded.config.daemon
     configure_logging(dcfg.log_format, dcfg.log_level)
 
