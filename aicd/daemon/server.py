@@ -44,6 +44,7 @@ import structlog
 from aicd.daemon import rpc
 from aicd.daemon.connection import Client, first_line, write_and_close
 from aicd.daemon.roles import (
+    OBSERVE_METHODS,
     AccessPolicy,
     may_call,
     peer_credentials,
@@ -260,8 +261,7 @@ class RpcServer:
         return rpc.RpcError(
             PERMISSION_DENIED,
             f"permission denied: {method} needs the {need} role; uid {client.uid} has the "
-            f"{client.role} role (observers may call status, subscribe, unsubscribe, "
-            "map.get, map.export)",
+            f"{client.role} role (observers may call {', '.join(sorted(OBSERVE_METHODS))})",
             {"method": method, "role": client.role, "required": need},
         )
 
