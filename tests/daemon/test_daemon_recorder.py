@@ -130,7 +130,7 @@ def test_full_disk_stops_writing_counts_drops_and_never_crashes(tiny_tmpfs: Path
     # every sample is accounted for: written or dropped
     assert summary["samples_written"] + summary["samples_dropped"] == given
     assert summary["events_dropped"] >= 10
-    assert rec.status()["active"] is False and os.getpid() > 0  # this process lives on
+    assert rec.status()["active"] is False  # and this process, which held it, lives on
     rec.dir = tiny_tmpfs.parent  # a disk with room: recording works again
     rec.start("after", "{}", "null")
     rec.add_samples(np.ones((10, len(SAMPLE_COLUMNS))))
@@ -165,3 +165,15 @@ def test_supervisor_stays_up_recording_onto_a_full_disk(harness: Harness, tiny_t
     assert summary["error"] == rec["error"] and summary["samples_dropped"] >= rec["samples_dropped"]
     assert harness.call("status")["state"] == "ready"  # the supervisor is alive
     assert harness.thread is not None and harness.thread.is_alive()
+
+
+def test_events_only_recording_counts_no_sample_drops(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path)
+    info = rec.start("ev", "{}", "null", samples=False)
+    for i in range(5):
+        rec.add_samples(np.zeros((100, len(SAMPLE_COLUMNS))))  # not recorded, not "dropped"
+        rec.add_event({"ev": "pulse", "i": i})
+    summary = rec.stop("null")
+    assert summary["samples_file"] is None and summary["samples_dropped"] == 0
+    assert summary["events_written"] == 5 and summary["error"] is None
+    assert len(Path(info["events_file"]).read_text().splitlines()) == 5
