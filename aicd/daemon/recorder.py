@@ -131,6 +131,10 @@ class _Recording:
                     self.ended = self.ended or msg.get("end") is True
         return msgs
 
+    def kill_writer(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+
     def exit_reason(self) -> str:
         assert self.proc is not None
         try:
@@ -296,8 +300,19 @@ class Recorder:
         rec = self._rec
         if thread is None or rec is None:
             raise RecordError("no recording is running")
-        self._q.put(("stop", map_json))  # blocking put: the writer is draining
-        thread.join(timeout_s)
+        stop_item = ("stop", map_json)
+        with contextlib.suppress(queue.Full):
+            self._q.put(stop_item, timeout=timeout_s)  # the writer is draining
+            thread.join(timeout_s)
+        if thread.is_alive():  # stuck on a stalled writer: kill it, the thread then drains
+            self._fail(
+                f"the recorder's writer was stuck for {timeout_s:g} s (a stalled disk?); "
+                "the HDF5 writer process was killed"
+            )
+            rec.kill_writer()
+            with contextlib.suppress(queue.Full):
+                self._q.put(stop_item, timeout=5.0)
+            thread.join(5.0)
         summary = {
             "name": self.name,
             "samples_file": str(rec.h5_path) if rec.h5_path else None,

@@ -177,3 +177,17 @@ def test_events_only_recording_counts_no_sample_drops(tmp_path: Path) -> None:
     assert summary["samples_file"] is None and summary["samples_dropped"] == 0
     assert summary["events_written"] == 5 and summary["error"] is None
     assert len(Path(info["events_file"]).read_text().splitlines()) == 5
+
+
+def test_stop_returns_when_the_writer_is_stuck(tmp_path: Path) -> None:
+    rec = Recorder(tmp_path, queue_chunks=4)
+    rec.start("stall", "{}", "null", events=False)
+    assert rec._rec is not None and rec._rec.proc is not None
+    proc = rec._rec.proc
+    os.kill(proc.pid, signal.SIGSTOP)  # a writer that never returns (a stalled disk)
+    block = np.zeros((10_000, len(SAMPLE_COLUMNS)))
+    wait_for(lambda: rec.add_samples(block) or rec.samples_dropped > 0)  # the queue is full
+    summary = rec.stop("null", timeout_s=1.0)
+    assert summary["error"].startswith("the recorder's writer was stuck for 1 s")
+    assert summary["samples_dropped"] > 0
+    assert proc.wait(10) == -signal.SIGKILL and rec.status()["active"] is False
