@@ -8,8 +8,8 @@ Framing: one JSON value per line (``\\n``-terminated, UTF-8). A request is an ob
 Strictness (each rejection raises :class:`RpcError` and changes nothing):
 
 * not UTF-8, not JSON, trailing garbage, duplicate keys    -> -32700 parse error
-* ``NaN``, ``Infinity``, ``-Infinity`` literals, and numbers that overflow a double
-  (``1e999``)                                               -> -32700 parse error
+* ``NaN``, ``Infinity``, ``-Infinity`` literals, numbers that overflow a double
+  (``1e999``), integers longer than 100 digits              -> -32700 parse error
 * not an object, wrong ``jsonrpc``, bad ``id`` or ``method`` -> -32600 invalid request
 * ``params`` not an object, unknown, missing, wrongly typed or out-of-range
   parameters (the message names the parameter and what was expected) -> -32602
@@ -48,6 +48,7 @@ IO_ERROR: Final = -32009
 RequestId = int | str | None
 _MISSING: Final = object()
 _MAX_REPR = 80
+MAX_INT_DIGITS: Final = 100
 
 
 class RpcError(Exception):
@@ -107,6 +108,18 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _bounded_int(text: str) -> int:
+    # int() itself refuses more than 4300 digits with advice about Python's settings;
+    # no aicd parameter or id needs more than 16 digits, so long ones are refused here.
+    digits = len(text.lstrip("-"))
+    if digits > MAX_INT_DIGITS:
+        raise ValueError(
+            f"integer literal of {digits} digits is too long "
+            f"(expected at most {MAX_INT_DIGITS} digits)"
+        )
+    return int(text)
+
+
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
@@ -119,6 +132,7 @@ def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 _DECODER = json.JSONDecoder(
     parse_constant=_reject_constant,
     parse_float=_finite_float,
+    parse_int=_bounded_int,
     object_pairs_hook=_no_duplicates,
     strict=True,
 )
@@ -136,7 +150,7 @@ def loads_strict(data: bytes | str) -> Any:
         raise RpcError(PARSE_ERROR, f"parse error: {exc.msg} at column {exc.colno}") from None
     except RecursionError:
         raise RpcError(PARSE_ERROR, "parse error: nested too deeply") from None
-    except ValueError as exc:  # our hooks, or int() digit limits
+    except ValueError as exc:  # our hooks
         raise RpcError(PARSE_ERROR, f"parse error: {exc}") from None
 
 

@@ -53,6 +53,41 @@ def test_parse_errors(line: bytes) -> None:
     assert exc.value.code == rpc.PARSE_ERROR
 
 
+@pytest.mark.parametrize("digits", [101, 5001, 100_000])
+def test_huge_integer_is_a_clean_parse_error(digits: int) -> None:
+    line = b'{"jsonrpc":"2.0","id":1,"method":"move","params":{"reference":-' + b"7" * digits
+    with pytest.raises(RpcError) as exc:
+        parse_request(line + b"}}")
+    assert exc.value.code == rpc.PARSE_ERROR
+    assert exc.value.message == (
+        f"parse error: integer literal of {digits} digits is too long (expected at most 100 digits)"
+    )
+
+
+def test_longest_allowed_integer_reaches_the_param_check() -> None:
+    req = parse_request(
+        b'{"jsonrpc":"2.0","id":1,"method":"move","params":{"reference":' + b"9" * 100 + b"}}"
+    )
+    with pytest.raises(RpcError, match=r"param 'reference': expected an integer in \[-10, 10\]"):
+        req.params.get_int("reference", minval=-10, maxval=10)
+
+
+def test_huge_integer_on_the_live_socket(daemon: Harness) -> None:
+    before = len(daemon.link.posted)
+    with daemon.client() as c:
+        c.sock.sendall(
+            b'{"jsonrpc":"2.0","id":1,"method":"move","params":{"reference":'
+            + b"1" * 5001
+            + b"}}\n"
+        )
+        answer = c.read_message()
+        assert answer["error"]["code"] == rpc.PARSE_ERROR
+        assert "5001 digits is too long" in answer["error"]["message"]
+        assert "set_int_max_str_digits" not in json.dumps(answer)
+        assert c.call("status")["state"] == "ready"  # the connection still works
+    assert len(daemon.link.posted) == before
+
+
 def test_error_id_is_kept_when_readable() -> None:
     with pytest.raises(RpcError) as exc:
         parse_request(b'{"jsonrpc":"2.0","id":"abc","method":5}')
