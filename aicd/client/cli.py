@@ -2,78 +2,43 @@
 
 Exit codes scripts can rely on: 0 done / reference met; 1 not met, engine fault, or the
 daemon refused the request (busy, no map, ...); 2 usage error (bad arguments, bad
-trajectory file, a request the daemon calls invalid) or no connection. Every failure
-prints one line ``aicctl: <command>: <reason>`` on stderr.
+trajectory file, a request the daemon calls invalid) or no connection / no answer in
+time; 130 interrupted (Ctrl-C; a waiting motion is stopped first). Every failure prints
+one line on stderr: ``aicctl: <message>`` for the daemon's answers (they name what they
+are about), ``aicctl: <command>: <reason>`` for aicctl's own.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from aicd.client import DEFAULT_SOCKET, AicdClient, ConnectionFailed, RemoteError
+from aicd.client import AicdClient, ConnectionFailed, NoAnswer, RemoteError
+from aicd.client.fmt import fmt_done, fmt_event, fmt_map, fmt_run, fmt_status, num, one_prefix
+from aicd.client.motion import (
+    Interrupted,
+    Motion,
+    confirm_training,
+    motion_params,
+    print_detached,
+    run_motion,
+)
+from aicd.client.output import (
+    EXIT_INTERRUPTED,
+    EXIT_NOT_MET,
+    EXIT_OK,
+    EXIT_USAGE,
+    Output,
+    UsageError,
+)
+from aicd.client.parser import METHODS, build_parser
 
-EXIT_OK, EXIT_NOT_MET, EXIT_USAGE = 0, 1, 2
-METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
-
-
-class UsageError(Exception):
-    pass
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="aicctl",
-        description="Command client for aicd.",
-        epilog="exit codes: 0 met/done, 1 not met/fault/refused, 2 usage or connection error",
-    )
-    parser.add_argument(
-        "--socket",
-        default=os.environ.get("AICD_SOCKET") or DEFAULT_SOCKET,
-        help=f"daemon socket path (default: $AICD_SOCKET or {DEFAULT_SOCKET})",
-    )
-    parser.add_argument("--json", action="store_true", help="machine-readable output")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.add_parser("status", help="show the daemon's status")
-    p = sub.add_parser("move", help="move to a reference with a tolerance")
-    p.add_argument("reference", type=int, help="reference, load encoder counts")
-    p.add_argument("--tol", type=int, default=0, help="tolerance, counts (default 0)")
-    p.add_argument("--method", choices=METHODS, default=None, help="method for this move")
-    p.add_argument("--no-wait", action="store_true", help="return once accepted")
-    p = sub.add_parser("run", help="run a trajectory file (one reference per line) or stdin")
-    p.add_argument("file", help="trajectory file, or - for stdin")
-    p.add_argument("--tol", type=int, default=0, help="tolerance, counts (default 0)")
-    p.add_argument("--method", choices=METHODS, default=None)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p = sub.add_parser("map", help="show, reset, train, export or import the learned map")
-    msub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    msub.add_parser("show", help="print the map")
-    msub.add_parser("reset", help="forget the learned map and retrain from cold")
-    msub.add_parser("train", help="run the training pulses now")
-    q = msub.add_parser("export", help="write the map document to FILE (- = stdout)")
-    q.add_argument("file")
-    q = msub.add_parser("import", help="load a map document from FILE (- = stdin)")
-    q.add_argument("file")
-    q.add_argument("--force", action="store_true", help="accept a map of another config")
-    p = sub.add_parser("method", help="show or switch the control method")
-    p.add_argument("name", nargs="?", choices=METHODS)
-    p = sub.add_parser("record", help="start or stop recording")
-    rsub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    q = rsub.add_parser("start")
-    q.add_argument("--name", default=None, help="recording name (default: rec-<UTC time>)")
-    q.add_argument("--no-samples", action="store_true", help="no 10 kS/s HDF5 stream")
-    q.add_argument("--no-events", action="store_true", help="no JSONL event records")
-    rsub.add_parser("stop")
-    p = sub.add_parser("watch", help="print live events until interrupted")
-    p.add_argument("--events", default=None, help="comma-separated kinds (default all)")
-    sub.add_parser("stop", help="emergency stop: zero output, abort the queue")
-    sub.add_parser("reset", help="leave an engine fault (after fixing its cause)")
-    return parser
+__all__ = ["METHODS", "build_parser", "main", "read_trajectory"]
+MOTIONS = ("move", "run", "jog")
 
 
 def read_trajectory(source: str, stdin: TextIO | None = None) -> list[int]:
@@ -101,181 +66,59 @@ def read_trajectory(source: str, stdin: TextIO | None = None) -> list[int]:
     return refs
 
 
-class Output:
-    def __init__(self, as_json: bool, out: TextIO, err: TextIO) -> None:
-        self.as_json = as_json
-        self.out = out
-        self.err = err
-
-    def result(self, value: Any, human: Callable[[Any], str]) -> None:
-        if self.as_json:
-            self.out.write(json.dumps(value) + "\n")
-        else:
-            self.out.write(human(value) + "\n")
-        self.out.flush()
-
-
-def _fmt_done(r: dict[str, Any]) -> str:
-    met = "met" if r.get("met") else f"NOT met ({r.get('reason')})"
-    settle = r.get("settling_s")
-    settle_txt = f", {settle:.3f} s" if isinstance(settle, int | float) else ""
-    return f"{met}: y={r.get('y')} r={r.get('reference')} in {r.get('pulses')} pulses{settle_txt}"
+def _motion_command(args: argparse.Namespace, out: Output) -> int:
+    cmd = args.command
+    if cmd == "move":
+        motion = Motion("move", "move", motion_params(args, {"reference": args.reference}))
+    elif cmd == "jog":
+        motion = Motion("jog", "jog", motion_params(args, {"counts": args.counts}))
+    else:
+        refs = read_trajectory(args.file, out.stdin)
+        motion = Motion("run", "run", motion_params(args, {"references": refs}), len(refs))
+    motion.detach = bool(args.detach)
+    r = run_motion(args, out, motion)
+    if motion.detach:
+        print_detached(out, motion, r)
+        return EXIT_OK
+    out.result(r, fmt_run if cmd == "run" else fmt_done)
+    return EXIT_OK if r.get("met") else EXIT_NOT_MET
 
 
-def _fmt_status(s: dict[str, Any]) -> str:
-    eng = s.get("engine") or {}
-    mp = s.get("map") or {}
-    rec = s.get("recording") or {}
-    lines = [
-        f"state      {s.get('state')} (engine {s.get('engine_state')})",
-        f"method     {s.get('method')}",
-        f"position   {s.get('position_counts')} counts",
-    ]
-    if s.get("fault"):
-        f = s["fault"]
-        lines.append(f"FAULT      {f.get('reason')}: {f.get('detail', '')}")
-    m = s.get("motion")
-    lines.append(
-        "motion     "
-        + ("idle" if not m else f"{m['kind']} #{m['cmd_id']} {m['done']}/{m['count']}")
-    )
-    age = mp.get("last_save_age_s")
-    age_txt = f", saved {age:.1f} s ago" if isinstance(age, int | float) else ""
-    lines.append(
-        f"map        {mp.get('source')}{age_txt}"
-        + (f", REFUSED: {mp['refused']}" if mp.get("refused") else "")
-    )
-    for problem in mp.get("problems") or []:
-        lines.append(f"  problem  {problem}")
-    lines.append(
-        "recording  "
-        + (
-            f"{rec.get('name')} ({rec.get('samples_written')} samples, "
-            f"{rec.get('samples_dropped')} dropped)"
-            if rec.get("active")
-            else "off"
-        )
-    )
-    for key in ("late_fraction", "overruns", "sched", "drops"):
-        if key in eng:
-            lines.append(f"{key:<10} {eng[key]}")
-    srv = s.get("server") or {}
-    lines.append(f"clients    {srv.get('clients')}")
-    reload = (s.get("config") or {}).get("reload") or {}
-    if reload.get("ok") is False:
-        lines.append(f"reload     FAILED: {str(reload.get('message')).splitlines()[0]}")
-    return "\n".join(lines)
+def _training(args: argparse.Namespace, out: Output) -> int:
+    label = f"map {args.action}"
+    if not confirm_training(args, out):
+        out.err.write(f"aicctl: {label}: not confirmed, nothing done (--yes skips the question)\n")
+        return EXIT_NOT_MET
+    r = run_motion(args, out, Motion(label, f"map.{args.action}"))
 
+    def human(v: dict[str, Any]) -> str:
+        if v.get("met") is False:
+            return f"{label}: NOT trained ({v.get('reason')}) (#{v.get('cmd_id')})"
+        pulses = f" in {v['pulses']} pulses" if v.get("pulses") is not None else ""
+        return f"{label}: {v.get('reason') or 'done'}{pulses} (#{v.get('cmd_id')})"
 
-def _fmt_map(r: dict[str, Any]) -> str:
-    m = r.get("map")
-    if not m:
-        return f"no map (source {r.get('source')})"
-    rows = [f"map ({r.get('source')}, interp {m.get('interp')}, A={m.get('a'):.4g})"]
-    rows.append(f"{'d [counts]':>14} {'p [us]':>14} {'d/p^2':>12}")
-    for d, p in zip(m.get("d_counts", []), m.get("p_us", []), strict=False):
-        ratio = d / (p * p) if p else 0.0
-        rows.append(f"{d:>14.6g} {p:>14.6g} {ratio:>12.4g}")
-    return "\n".join(rows)
-
-
-def _fmt_event(ev: dict[str, Any]) -> str:
-    kind = ev.get("kind")
-    if kind == "pulse":
-        late = " LATE" if ev.get("late") else ""
-        return (
-            f"pulse  r={ev.get('r')} y_i={ev.get('y_i')} e_i={ev.get('e_i')} "
-            f"p={ev.get('p_us')}us e_f={ev.get('e_f')} t_f={ev.get('t_f_s')}s{late}"
-        )
-    if kind == "done":
-        return "done   " + _fmt_done(ev)
-    if kind == "fault":
-        return f"FAULT  {ev.get('reason')}: {ev.get('detail')}"
-    if kind == "status":
-        return (
-            f"status {ev.get('state')} engine={ev.get('engine_state')} "
-            f"y={ev.get('position_counts')}"
-        )
-    rest = {k: v for k, v in ev.items() if k != "kind"}
-    return f"{kind:<6} {json.dumps(rest)[:200]}"
-
-
-class Progress:
-    """A plain-text progress bar on a terminal (nothing when not a terminal)."""
-
-    def __init__(self, total: int, stream: TextIO, enabled: bool) -> None:
-        self.total = total
-        self.stream = stream
-        self.enabled = enabled and stream.isatty()
-        self.done = 0
-        self.met = 0
-
-    def update(self, ev: dict[str, Any]) -> None:
-        if ev.get("kind") != "done":
-            return
-        self.done += 1
-        self.met += bool(ev.get("met"))
-        if self.enabled:
-            width = 30
-            filled = width * self.done // max(self.total, 1)
-            bar = "#" * filled + "-" * (width - filled)
-            self.stream.write(
-                f"\r[{bar}] {self.done}/{self.total} met {self.met} (y={ev.get('y')})"
-            )
-            self.stream.flush()
-
-    def finish(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+    out.result(r, human)
+    return EXIT_NOT_MET if r.get("met") is False else EXIT_OK
 
 
 def run_command(args: argparse.Namespace, out: Output) -> int:
     cmd = args.command
-    long = cmd in ("move", "run", "map", "watch")
-    with AicdClient(args.socket, timeout_s=None if long else 30.0) as c:
+    if cmd in MOTIONS:
+        return _motion_command(args, out)
+    if cmd == "map" and args.action in ("reset", "train"):
+        return _training(args, out)
+    with AicdClient(args.socket, timeout_s=args.timeout or None) as c:
         if cmd == "status":
-            out.result(c.call("status"), _fmt_status)
+            out.result(c.call("status"), fmt_status)
             return EXIT_OK
-        if cmd == "move":
-            params: dict[str, Any] = {
-                "reference": args.reference,
-                "tolerance": args.tol,
-                "wait": not args.no_wait,
-            }
-            if args.method:
-                params["method"] = args.method
-            r = c.call("move", params)
-            if args.no_wait:
-                out.result(r, lambda v: f"accepted: move #{v['cmd_id']}")
-                return EXIT_OK
-            out.result(r, _fmt_done)
-            return EXIT_OK if r.get("met") else EXIT_NOT_MET
-        if cmd == "run":
-            refs = read_trajectory(args.file)
-            c.call("subscribe", {"events": ["done", "fault"], "status_interval_s": 0})
-            bar = Progress(len(refs), out.err, not args.no_progress and not out.as_json)
-            params = {"references": refs, "tolerance": args.tol}
-            if args.method:
-                params["method"] = args.method
-            try:
-                r = c.call("run", params, on_event=bar.update)
-            finally:
-                bar.finish()
-            out.result(
-                r,
-                lambda v: (
-                    f"{v['met_count']}/{v['count']} met"
-                    + (
-                        ""
-                        if v.get("met")
-                        else f" (not all met{', ' + v['reason'] if v.get('reason') else ''})"
-                    )
-                ),
-            )
-            return EXIT_OK if r.get("met") else EXIT_NOT_MET
         if cmd == "map":
             return _map_command(c, args, out)
+        if cmd == "position":
+            return _position(c, args, out)
+        if cmd in ("enable", "disable"):
+            r = c.call(cmd)
+            out.result(r, _fmt_enabled)
+            return EXIT_OK if bool(r.get("enabled")) == (cmd == "enable") else EXIT_NOT_MET
         if cmd == "method":
             if args.name is None:
                 s = c.call("status")
@@ -288,81 +131,109 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
             )
             return EXIT_OK
         if cmd == "record":
-            if args.action == "start":
-                r = c.call(
-                    "record.start",
-                    {
-                        "name": args.name,
-                        "samples": not args.no_samples,
-                        "events": not args.no_events,
-                    },
-                )
-                out.result(
-                    r,
-                    lambda v: (
-                        f"recording {v['name']}: {v['samples_file'] or ''} "
-                        f"{v['events_file'] or ''}".rstrip()
-                    ),
-                )
-                return EXIT_OK
-            r = c.call("record.stop")
-            out.result(
-                r,
-                lambda v: (
-                    f"stopped {v['name']}: {v['samples_written']} samples "
-                    f"({v['samples_dropped']} dropped), {v['events_written']} events"
-                ),
-            )
-            return EXIT_OK if not r.get("error") else EXIT_NOT_MET
+            return _record(c, args, out)
         if cmd == "watch":
-            params = {}
-            if args.events:
-                params["events"] = [e.strip() for e in args.events.split(",") if e.strip()]
-            c.call("subscribe", params)
-            try:
-                for ev in c.events():
-                    out.result(ev, _fmt_event)
-            except KeyboardInterrupt:
-                return EXIT_OK
-            return EXIT_OK
+            return _watch(c, args, out)
         if cmd == "stop":
             r = c.call("stop")
             out.result(r, lambda v: "stopped (output zero, queue aborted)")
             return EXIT_OK
         if cmd == "reset":
-            r = c.call("reset")
-            out.result(
-                r, lambda v: "fault cleared" if v.get("confirmed") else "reset not confirmed"
-            )
-            return EXIT_OK if r.get("confirmed") else EXIT_NOT_MET
+            return _reset(c, out)
     raise UsageError(f"unknown command {cmd!r}")
+
+
+def _fmt_enabled(v: dict[str, Any]) -> str:
+    return "enabled" if v.get("enabled") else "disabled (driver inactive, output zero)"
+
+
+def _position(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
+    if args.action is None:
+        s = c.call("status")
+        offset = s.get("offset_counts")
+        v = {"position_counts": s.get("position_counts"), "offset_counts": offset}
+    else:
+        target = 0 if args.action == "zero" else args.position
+        v = c.call("position.set", {"position": target})
+    out.result(
+        v,
+        lambda r: (
+            f"position {num(r.get('position_counts'))} counts"
+            + (f" (offset {num(r['offset_counts'])})" if r.get("offset_counts") else "")
+        ),
+    )
+    return EXIT_OK
+
+
+def _reset(c: AicdClient, out: Output) -> int:
+    before = c.call("status").get("fault")  # for daemons that do not say was_fault
+    r = c.call("reset")
+    was_fault = r.get("was_fault", before is not None)
+
+    def human(v: dict[str, Any]) -> str:
+        if not v.get("confirmed"):
+            return "reset not confirmed"
+        return "fault cleared" if was_fault else "no fault to clear"
+
+    out.result(r, human)
+    return EXIT_OK if r.get("confirmed") else EXIT_NOT_MET
+
+
+def _record(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
+    if args.action == "start":
+        params = {"name": args.name, "samples": not args.no_samples, "events": not args.no_events}
+        r = c.call("record.start", params)
+        out.result(
+            r,
+            lambda v: (
+                f"recording {v['name']}: {v['samples_file'] or ''} {v['events_file'] or ''}"
+            ).rstrip(),
+        )
+        return EXIT_OK
+    r = c.call("record.stop")
+    out.result(
+        r,
+        lambda v: (
+            f"stopped {v['name']}: {v['samples_written']} samples "
+            f"({v['samples_dropped']} dropped), {v['events_written']} events"
+            + (f"; error: {v['error']}" if v.get("error") else "")
+        ),
+    )
+    return EXIT_OK if not r.get("error") else EXIT_NOT_MET
+
+
+def _watch(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
+    params: dict[str, Any] = {}
+    if args.events:
+        params["events"] = [e.strip() for e in args.events.split(",") if e.strip()]
+    c.call("subscribe", params)
+    try:
+        for ev in c.events(idle_s=args.timeout or None):
+            out.result(ev, fmt_event)
+    except KeyboardInterrupt:
+        return EXIT_OK
+    return EXIT_OK
 
 
 def _map_command(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
     if args.action == "show":
-        out.result(c.call("map.get"), _fmt_map)
-        return EXIT_OK
-    if args.action in ("reset", "train"):
-        r = c.call(f"map.{args.action}")
-        out.result(r, lambda v: f"map {args.action}: done (#{v.get('cmd_id')})")
+        out.result(c.call("map.get"), fmt_map)
         return EXIT_OK
     if args.action == "export":
         doc = c.call("map.export")
         text = json.dumps(doc, indent=1, sort_keys=True) + "\n"
         if args.file == "-":
             out.out.write(text)
-        else:
-            try:
-                Path(args.file).write_text(text, encoding="utf-8")
-            except OSError as exc:
-                raise UsageError(f"{args.file}: cannot write: {exc.strerror or exc}") from None
-            if not out.as_json:
-                out.out.write(f"exported to {args.file}\n")
-            else:
-                out.out.write(json.dumps({"file": args.file}) + "\n")
+            return EXIT_OK
+        try:
+            Path(args.file).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            raise UsageError(f"{args.file}: cannot write: {exc.strerror or exc}") from None
+        out.result({"file": args.file}, lambda v: f"exported to {v['file']}")
         return EXIT_OK
-    src = sys.stdin.read() if args.file == "-" else None
-    if src is None:
+    if args.file == "-":
+        src = out.stdin.read()
+    else:
         try:
             src = Path(args.file).read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
@@ -377,7 +248,10 @@ def _map_command(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
 
 
 def main(
-    argv: Sequence[str] | None = None, out: TextIO | None = None, err: TextIO | None = None
+    argv: Sequence[str] | None = None,
+    out: TextIO | None = None,
+    err: TextIO | None = None,
+    stdin: TextIO | None = None,
 ) -> int:
     out = out or sys.stdout
     err = err or sys.stderr
@@ -391,16 +265,23 @@ def main(
         return EXIT_USAGE
     what = args.command + (f" {args.action}" if getattr(args, "action", None) else "")
     try:
-        return run_command(args, Output(args.json, out, err))
+        return run_command(args, Output(args.json, out, err, stdin or sys.stdin))
+    except Interrupted as exc:
+        return exc.code
     except UsageError as exc:
-        err.write(f"aicctl: {what}: {exc}\n")
+        err.write(f"aicctl: {what}: {one_prefix(str(exc))}\n")
+        return EXIT_USAGE
+    except NoAnswer as exc:
+        waited = args.command in MOTIONS or what in ("map train", "map reset")
+        hint = " (a motion may go on; aicctl stop stops it)" if waited else ""
+        err.write(f"aicctl: {what}: {one_prefix(str(exc))}{hint}\n")
         return EXIT_USAGE
     except ConnectionFailed as exc:
-        err.write(f"aicctl: {what}: {exc}\n")
+        err.write(f"aicctl: {what}: {one_prefix(str(exc))}\n")
         return EXIT_USAGE
     except RemoteError as exc:
-        err.write(f"aicctl: {what}: {exc.message}\n")
+        err.write(f"aicctl: {one_prefix(exc.message)}\n")
         return EXIT_USAGE if -32700 <= exc.code <= -32600 else EXIT_NOT_MET
     except KeyboardInterrupt:
-        err.write(f"aicctl: {what}: interrupted (a motion goes on; aicctl stop stops it)\n")
-        return EXIT_NOT_MET
+        err.write(f"aicctl: {what}: interrupted\n")
+        return EXIT_INTERRUPTED

@@ -1,4 +1,8 @@
-"""aicctl against a live daemon on a real socket: output, --json, exit codes."""
+"""aicctl against a live daemon on a real socket: output, --json, exit codes.
+
+The tests of the motion queue (``queue``/``detach``) run only when the daemon speaks it:
+:func:`speaks_queue` asks the daemon for ``jog`` with a zero count, which a daemon that
+has the queue refuses as a bad parameter and an older one as an unknown method."""
 
 from __future__ import annotations
 
@@ -6,11 +10,14 @@ import io
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from daemon_harness import Harness
 
+from aicd.client import RemoteError
 from aicd.client.cli import main, read_trajectory
 
 
@@ -18,6 +25,14 @@ def ctl(h: Harness, *args: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     rc = main(["--socket", h.socket, *args], out=out, err=err)
     return rc, out.getvalue(), err.getvalue()
+
+
+def speaks_queue(h: Harness) -> bool:
+    try:
+        h.call("jog", {"counts": 0})
+    except RemoteError as exc:
+        return exc.code != -32601
+    raise AssertionError("jog with counts 0 was accepted")
 
 
 def test_status_human_and_json(daemon: Harness) -> None:
@@ -34,8 +49,35 @@ def test_move_met_and_not_met(harness: Harness) -> None:
     harness.link.miss = True
     rc, out, _ = ctl(harness, "move", "3000")
     assert rc == 1 and "NOT met" in out
-    rc, out, _ = ctl(harness, "--json", "move", "-10", "--no-wait")
+
+
+def test_options_after_the_subcommand(daemon: Harness) -> None:
+    out, err = io.StringIO(), io.StringIO()
+    rc = main(["status", "--json", "--socket", daemon.socket, "--timeout", "5"], out=out, err=err)
+    assert rc == 0 and json.loads(out.getvalue())["state"] == "ready"
+
+
+def test_default_requests_work_with_the_daemon_in_this_tree(daemon: Harness) -> None:
+    """Without --no-wait or --detach aicctl sends no option a daemon may not know."""
+    f = daemon.root / "t.txt"
+    f.write_text("5\n-5\n")
+    assert ctl(daemon, "move", "20")[0] == 0
+    assert ctl(daemon, "run", str(f))[0] == 0
+    assert ctl(daemon, "map", "train")[0] == 0  # stdin is no terminal here: no question
+    posted = [c for c in daemon.link.posted if c["cmd"] in ("move", "run", "map.train")]
+    assert [c["cmd"] for c in posted[-3:]] == ["move", "run", "map.train"]
+
+
+def test_detach_and_no_wait(harness: Harness) -> None:
+    harness.link.pulses_per_move = 500
+    harness.start()
+    if not speaks_queue(harness):
+        pytest.skip("this daemon has no motion queue yet (queue/detach params)")
+    rc, out, _ = ctl(harness, "--json", "move", "-10", "--detach")
     assert rc == 0 and json.loads(out)["accepted"] is True
+    rc, _, err = ctl(harness, "move", "200", "--no-wait")
+    assert rc == 1 and err.startswith("aicctl: busy") and err.count("busy") == 1
+    ctl(harness, "stop")
 
 
 def test_run_file_with_comments(daemon: Harness, tmp_path: Path) -> None:
@@ -82,10 +124,16 @@ def test_connection_error_exits_2(short_dir: Path) -> None:
 def test_daemon_refusal_exits_1_invalid_exits_2(harness: Harness) -> None:
     harness.link.pulses_per_move = 500
     harness.start()
-    ctl(harness, "move", "100", "--no-wait")
-    rc, _, err = ctl(harness, "move", "200")
-    assert rc == 1 and "busy" in err
-    ctl(harness, "stop")
+    no_wait = ["--no-wait"] if speaks_queue(harness) else []  # an older daemon never queues
+    with harness.client() as running:
+        running.send("move", {"reference": 100})  # waits on this open connection
+        deadline = time.monotonic() + 10
+        while harness.call("status")["motion"] is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        rc, _, err = ctl(harness, "move", "200", *no_wait)
+        assert rc == 1 and err.startswith("aicctl: busy: move #") and err.count("\n") == 1
+        ctl(harness, "stop")
     rc, _, err = ctl(harness, "move", str(10**9))
     assert rc == 2 and "reference" in err
 
@@ -140,15 +188,18 @@ def test_watch_prints_events(daemon: Harness) -> None:
     )  # fmt: skip
     try:
         assert p.stdout is not None
-        import time
-
         deadline = time.monotonic() + 10
         while daemon.call("status")["server"]["subscribers"] < 1:
             assert time.monotonic() < deadline
             time.sleep(0.02)
         daemon.call("move", {"reference": 55})
-        lines = [p.stdout.readline() for _ in range(2)]
-        assert lines[0].startswith("pulse  r=55")
+        lines = [p.stdout.readline()]
+        while not lines[-1].startswith("done "):
+            assert lines[-1], "aicctl watch ended"
+            lines.append(p.stdout.readline())
+        assert lines[0].startswith("pulse    r=55 ")
+        assert all(line.startswith("pulse    r=55 ") for line in lines[:-1])
+        assert lines[-1].startswith("done     #") and " met: y=55 r=55 in " in lines[-1]
     finally:
         p.terminate()
         p.wait(10)
@@ -160,7 +211,7 @@ class _Tty(io.StringIO):
 
 
 def test_progress_bar_on_a_terminal_only() -> None:
-    from aicd.client.cli import Progress
+    from aicd.client.motion import Progress
 
     tty = _Tty()
     bar = Progress(4, tty, enabled=True)
@@ -181,3 +232,28 @@ def test_socket_from_environment(daemon: Harness, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setenv("AICD_SOCKET", daemon.socket)
     out, err = io.StringIO(), io.StringIO()
     assert main(["status"], out=out, err=err) == 0, err.getvalue()
+
+
+def test_one_prefix_and_reset_without_a_fault(daemon: Harness) -> None:
+    rc, _, err = ctl(daemon, "record", "stop")
+    assert rc == 1 and err == "aicctl: record.stop: no recording is running\n"
+    rc, out, _ = ctl(daemon, "reset")
+    assert rc == 0 and out == "no fault to clear\n"
+
+
+def test_status_warns_of_a_failed_training(harness: Harness) -> None:
+    def failing_train(command: dict[str, Any]) -> None:
+        harness.link.events.append(
+            {"ev": "done", "cmd_id": command["id"], "met": False, "reason": "fault", "pulses": 3}
+        )
+
+    harness.link.train_hook = failing_train
+    harness.start()
+    deadline = time.monotonic() + 10
+    while harness.call("status")["map"]["source"] != "none":
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    rc, out, _ = ctl(harness, "status")
+    lines = out.splitlines()
+    assert rc == 0 and "warning: no map: aicctl map train to train" in lines
+    assert "  problem  training failed: fault" in lines
