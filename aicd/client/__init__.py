@@ -19,6 +19,7 @@ handed to ``on_event``. Every read is bounded:
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import socket
@@ -98,8 +99,23 @@ class AicdClient:
                 f"{self.path}: send timed out after {self.timeout_s:g} s (daemon not reading)"
             ) from None
         except OSError as exc:
+            self._raise_parting_error()
             raise ConnectionFailed(f"{self.path}: send failed: {exc.strerror or exc}") from None
         return rid
+
+    def _raise_parting_error(self) -> None:
+        """A daemon that refuses a connection (too many clients, permission) answers one
+        error line and closes; if that line is here, it says more than a broken pipe."""
+        self.sock.settimeout(0.0)
+        with contextlib.suppress(OSError):
+            while chunk := self.sock.recv(65536):
+                self._buf += chunk
+        end = self._buf.find(b"\n")
+        if end >= 0:
+            with contextlib.suppress(ValueError):
+                msg = json.loads(bytes(self._buf[:end]))
+                if isinstance(msg, dict) and "error" in msg:
+                    _result(msg)
 
     def read_message(self, timeout_s: float | None = -1.0) -> dict[str, Any]:
         """The next message; ``timeout_s`` bounds the silence (default: the client's)."""

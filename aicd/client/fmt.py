@@ -207,7 +207,7 @@ def fmt_status(s: dict[str, Any]) -> str:
             if isinstance(lat, dict) and lat
             else ""
         )
-        lines.append(f"late       {percent(eng['late_fraction'])} of samples{lat_txt}")
+        lines.append(f"late_fraction {percent(eng['late_fraction'])}{lat_txt}")
     for key in ("overruns", "sched", "drops", "sample_drops"):
         if key in eng:
             lines.append(f"{key:<10} {num(eng[key])}")

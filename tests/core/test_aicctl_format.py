@@ -90,7 +90,7 @@ def base_status(**kw: Any) -> dict[str, Any]:
 def test_a_quiet_status_has_no_warnings() -> None:
     text = fmt_status(base_status())
     assert "warning" not in text
-    assert "late       0.0076 % of samples (lateness p99 39.9 us, max 57941 us)" in text
+    assert "late_fraction 0.0076 % (lateness p99 39.9 us, max 57941 us)" in text
     assert "map        disk, saved 3.8 s ago" in text
     assert "enabled" not in text and "queue" not in text and "offset" not in text
 

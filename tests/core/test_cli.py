@@ -103,6 +103,7 @@ class Peer:
         self.script: dict[str, Handler] = {"status": answer_status}
         self.requests: list[tuple[int, Request]] = []  # (connection number, request)
         self.closed: set[int] = set()
+        self.refuse: dict[str, Any] | None = None
         self._cond = threading.Condition()
         self._conns = 0
         self._ready = threading.Event()
@@ -121,6 +122,15 @@ class Peer:
     async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         conn = Conn(self._conns, writer)
         self._conns += 1
+        if self.refuse is not None:  # as the daemon at max_clients: one error line, close
+            conn.send({"jsonrpc": "2.0", "id": None, "error": self.refuse})
+            await writer.drain()
+            writer.close()
+            await writer.wait_closed()
+            with self._cond:
+                self.closed.add(conn.number)
+                self._cond.notify_all()
+            return
         tasks = []
         while line := await reader.readline():
             req = json.loads(line)
@@ -294,6 +304,22 @@ def test_daemon_errors_print_one_prefix_once(peer: Peer) -> None:
     assert rc == 1 and err == "aicctl: busy: train #1 is running (stop it or wait)\n"
     rc, _, err = ctl(peer, "record", "start")
     assert rc == 1 and err == "aicctl: record.start: a recording is already running\n"
+
+
+TOO_MANY = {"code": -32005, "message": "too many clients (64); closing"}
+
+
+def test_a_refused_connection_reports_the_daemons_reason(peer: Peer) -> None:
+    from aicd.client import AicdClient, RemoteError
+
+    peer.refuse = TOO_MANY
+    rc, _, err = ctl(peer, "stop")
+    assert rc == 1 and err == "aicctl: too many clients (64); closing\n"
+    c = AicdClient(peer.path)  # the send comes after the close: a broken pipe
+    peer.wait_for(lambda: len(peer.closed) == 2)
+    with pytest.raises(RemoteError, match="too many clients"):
+        c.call("stop")
+    c.close()
 
 
 @pytest.mark.parametrize(
