@@ -112,9 +112,9 @@ def fmt_motion(m: dict[str, Any]) -> str:
     """Status ``motion``: ``train #1: training pulse 3/10``, ``run #8: reference 2/5: 1500``."""
     me = f"{m.get('kind')} #{m.get('cmd_id')}"
     progress = m.get("progress")
-    if not isinstance(progress, dict) and m.get("count") is not None:
-        what = "training pulse" if m.get("kind") == "train" else "reference"
-        progress = {"what": what, "done": m.get("done", 0), "count": m.get("count")}
+    if not isinstance(progress, dict) and m.get("count") is not None and m.get("kind") != "train":
+        # a daemon without progress counts a training as one step: say nothing of it
+        progress = {"what": "reference", "done": m.get("done", 0), "count": m.get("count")}
     part = progress_part(progress, m.get("reference"))
     return f"{me}: {part}" if part else me
 
@@ -208,9 +208,11 @@ def fmt_status(s: dict[str, Any]) -> str:
             else ""
         )
         lines.append(f"late_fraction {percent(eng['late_fraction'])}{lat_txt}")
-    for key in ("overruns", "sched", "drops", "sample_drops"):
+    for key in ("overruns", "sched"):
         if key in eng:
             lines.append(f"{key:<10} {num(eng[key])}")
+    if "sample_drops" in eng:
+        lines.append(f"drops      {num(eng['sample_drops'])} samples")
     srv = s.get("server") or {}
     lines.append(f"clients    {srv.get('clients')}")
     reload = (s.get("config") or {}).get("reload") or {}

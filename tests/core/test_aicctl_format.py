@@ -159,7 +159,7 @@ def test_status_motion_queue_enabled_offset() -> None:
 @pytest.mark.parametrize(
     ("motion", "text"),
     [
-        ({"kind": "train", "cmd_id": 1, "done": 3, "count": 10}, "train #1: training pulse 3/10"),
+        ({"kind": "train", "cmd_id": 1, "done": 0, "count": 1}, "train #1"),
         ({"kind": "move", "cmd_id": 4, "done": 0, "count": 1}, "move #4: reference 0/1"),
         ({"kind": "move", "cmd_id": 4, "done": 0, "count": 1, "reference": 2000},
          "move #4: reference 0/1: 2000"),

@@ -257,3 +257,26 @@ def test_status_warns_of_a_failed_training(harness: Harness) -> None:
     lines = out.splitlines()
     assert rc == 0 and "warning: no map: aicctl map train to train" in lines
     assert "  problem  training failed: fault" in lines
+
+
+def test_ctrl_c_on_a_waiting_move_stops_it_output_zero(harness: Harness) -> None:
+    import signal
+
+    harness.link.pulses_per_move = 100_000
+    harness.start()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "aicd.cli.aicctl_main", "--socket", harness.socket,
+         "move", "5000"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 20
+    while harness.link.active is None:  # the move is under way in the engine
+        assert p.poll() is None and time.monotonic() < deadline
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    assert out == "stopped\n"
+    assert harness.link.posted[-1]["cmd"] == "stop" and harness.link.effort == 0.0
+    assert harness.link.active is None
+    assert harness.call("status")["motion"] is None
