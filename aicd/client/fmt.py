@@ -166,14 +166,14 @@ def fmt_status(s: dict[str, Any]) -> str:
     eng = s.get("engine") or {}
     mp = s.get("map") or {}
     rec = s.get("recording") or {}
-    offset = s.get("offset_counts", s.get("position_offset_counts"))
+    offset = s.get("offset_counts", eng.get("offset_counts"))
     lines = [
         f"state      {s.get('state')} (engine {s.get('engine_state')})",
         f"method     {s.get('method')}",
         f"position   {num(s.get('position_counts'))} counts"
         + (f" (offset {num(offset)})" if offset else ""),
     ]
-    if s.get("enabled") is False:
+    if s.get("enabled", eng.get("enabled")) is False:
         lines.append("enabled    no (output zero; aicctl enable)")
     if s.get("fault"):
         f = s["fault"]

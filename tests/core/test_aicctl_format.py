@@ -216,3 +216,10 @@ def test_progress(ev: dict[str, Any], text: str) -> None:
 def test_events_are_one_consistent_line(ev: dict[str, Any], text: str) -> None:
     assert fmt_event(ev) == text
     assert "\n" not in text
+
+
+def test_enabled_and_offset_may_come_from_the_engine_block() -> None:
+    s = base_status(engine={"enabled": False, "offset_counts": 250})
+    lines = fmt_status(s).splitlines()
+    assert "enabled    no (output zero; aicctl enable)" in lines
+    assert "position   12 counts (offset 250)" in lines
