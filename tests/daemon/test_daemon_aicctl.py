@@ -1,8 +1,4 @@
-"""aicctl against a live daemon on a real socket: output, --json, exit codes.
-
-The tests of the motion queue (``queue``/``detach``) run only when the daemon speaks it:
-:func:`speaks_queue` asks the daemon for ``jog`` with a zero count, which a daemon that
-has the queue refuses as a bad parameter and an older one as an unknown method."""
+"""aicctl against a live daemon on a real socket: output, --json, exit codes."""
 
 from __future__ import annotations
 
@@ -17,7 +13,6 @@ from typing import Any
 import pytest
 from daemon_harness import Harness
 
-from aicd.client import RemoteError
 from aicd.client.cli import main, read_trajectory
 
 
@@ -25,14 +20,6 @@ def ctl(h: Harness, *args: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     rc = main(["--socket", h.socket, *args], out=out, err=err)
     return rc, out.getvalue(), err.getvalue()
-
-
-def speaks_queue(h: Harness) -> bool:
-    try:
-        h.call("jog", {"counts": 0})
-    except RemoteError as exc:
-        return exc.code != -32601
-    raise AssertionError("jog with counts 0 was accepted")
 
 
 def test_status_human_and_json(daemon: Harness) -> None:
@@ -71,8 +58,6 @@ def test_default_requests_work_with_the_daemon_in_this_tree(daemon: Harness) -> 
 def test_detach_and_no_wait(harness: Harness) -> None:
     harness.link.pulses_per_move = 500
     harness.start()
-    if not speaks_queue(harness):
-        pytest.skip("this daemon has no motion queue yet (queue/detach params)")
     rc, out, _ = ctl(harness, "--json", "move", "-10", "--detach")
     assert rc == 0 and json.loads(out)["accepted"] is True
     rc, _, err = ctl(harness, "move", "200", "--no-wait")
@@ -122,20 +107,31 @@ def test_connection_error_exits_2(short_dir: Path) -> None:
 
 
 def test_daemon_refusal_exits_1_invalid_exits_2(harness: Harness) -> None:
-    harness.link.pulses_per_move = 500
     harness.start()
-    no_wait = ["--no-wait"] if speaks_queue(harness) else []  # an older daemon never queues
+    harness.link.inject_fault("runaway", "test")
+    deadline = time.monotonic() + 10
+    while harness.call("status")["fault"] is None:
+        assert time.monotonic() < deadline, "the fault never showed"
+        time.sleep(0.01)
+    rc, _, err = ctl(harness, "move", "200")
+    assert rc == 1 and "fault" in err
+    ctl(harness, "reset")
+    rc, _, err = ctl(harness, "move", str(10**9))
+    assert rc == 2 and "reference" in err
+
+
+def test_no_wait_is_busy_behind_a_running_move(harness: Harness) -> None:
+    harness.link.pulses_per_move = 100_000
+    harness.start()
     with harness.client() as running:
         running.send("move", {"reference": 100})  # waits on this open connection
         deadline = time.monotonic() + 10
         while harness.call("status")["motion"] is None:
             assert time.monotonic() < deadline
             time.sleep(0.01)
-        rc, _, err = ctl(harness, "move", "200", *no_wait)
+        rc, _, err = ctl(harness, "move", "200", "--no-wait")
         assert rc == 1 and err.startswith("aicctl: busy: move #") and err.count("\n") == 1
         ctl(harness, "stop")
-    rc, _, err = ctl(harness, "move", str(10**9))
-    assert rc == 2 and "reference" in err
 
 
 def test_map_show_export_import(daemon: Harness, tmp_path: Path) -> None:
