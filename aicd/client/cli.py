@@ -89,7 +89,12 @@ def _training(args: argparse.Namespace, out: Output) -> int:
     if not confirm_training(args, out):
         out.err.write(f"aicctl: {label}: not confirmed, nothing done (--yes skips the question)\n")
         return EXIT_NOT_MET
-    r = run_motion(args, out, Motion(label, f"map.{args.action}"))
+    motion = Motion(label, f"map.{args.action}", motion_params(args, {}))
+    motion.detach = bool(getattr(args, "detach", False))
+    r = run_motion(args, out, motion)
+    if motion.detach:
+        print_detached(out, motion, r)
+        return EXIT_OK
 
     def human(v: dict[str, Any]) -> str:
         if v.get("met") is False:
@@ -150,7 +155,7 @@ def _fmt_enabled(v: dict[str, Any]) -> str:
 def _position(c: AicdClient, args: argparse.Namespace, out: Output) -> int:
     if args.action is None:
         s = c.call("status")
-        offset = s.get("offset_counts")
+        offset = s.get("position_offset_counts", s.get("offset_counts"))
         v = {"position_counts": s.get("position_counts"), "offset_counts": offset}
     else:
         target = 0 if args.action == "zero" else args.position

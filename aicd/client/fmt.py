@@ -96,14 +96,16 @@ def progress_part(progress: Any, reference: Any = None) -> str:
 
 
 def fmt_progress(ev: dict[str, Any], label: str = "") -> str:
-    """One line for a waiting request's ``progress`` notification."""
+    """One line for a waiting request's ``progress`` notification. ``ahead`` counts the
+    motions before this one, the running one (``waiting_for``) included."""
     part = progress_part(ev.get("progress"), ev.get("reference"))
-    me = f"{label} #{ev.get('cmd_id')}" if label else f"#{ev.get('cmd_id')}"
+    kind = ev.get("motion") or label
+    me = f"{kind} #{ev.get('cmd_id')}" if kind else f"#{ev.get('cmd_id')}"
     if ev.get("state") == "queued":
         ahead = ev.get("ahead") or 0
         text = f"waiting for {ev['waiting_for']}" if ev.get("waiting_for") else f"{me} queued"
-        if ahead:
-            text += f" (+{ahead} ahead)"
+        if isinstance(ahead, int) and ahead > 1:
+            text += f" ({ahead} ahead)"
         return f"{text}: {part}" if part else text
     return f"{me}: {part}" if part else f"{me} running"
 
@@ -112,9 +114,12 @@ def fmt_motion(m: dict[str, Any]) -> str:
     """Status ``motion``: ``train #1: training pulse 3/10``, ``run #8: reference 2/5: 1500``."""
     me = f"{m.get('kind')} #{m.get('cmd_id')}"
     progress = m.get("progress")
-    if not isinstance(progress, dict) and m.get("count") is not None and m.get("kind") != "train":
-        # a daemon without progress counts a training as one step: say nothing of it
-        progress = {"what": "reference", "done": m.get("done", 0), "count": m.get("count")}
+    if not isinstance(progress, dict) and m.get("count") is not None:
+        what = m.get("what") or ("reference" if m.get("kind") != "train" else None)
+        # (an older daemon counts a training as one step and says no "what": nothing shown)
+        progress = (
+            {"what": what, "done": m.get("done", 0), "count": m.get("count")} if what else None
+        )
     part = progress_part(progress, m.get("reference"))
     return f"{me}: {part}" if part else me
 
@@ -129,44 +134,44 @@ def _queue_item(item: Any) -> str:
 
 
 def status_warnings(s: dict[str, Any]) -> list[str]:
-    """Every warning: the daemon's ``warnings`` list, then what the JSON shows that the list
-    does not already say (older daemons have no list at all)."""
-    given = [str(w) for w in s.get("warnings") or []]
+    """Every warning: the daemon's ``warnings`` list when it sends one, else (an older
+    daemon) what its status shows: failing saves, a map from a backup, no map, recording
+    errors, real time degraded, a reload that needs a restart."""
+    if isinstance(s.get("warnings"), list):
+        return [str(w) for w in s["warnings"]]
     eng = s.get("engine") or {}
     mp = s.get("map") or {}
     rec = s.get("recording") or {}
     rt: dict[str, Any] = eng["rt"] if isinstance(eng.get("rt"), dict) else {}
     reload = (s.get("config") or {}).get("reload") or {}
-    derived: list[tuple[str, str]] = []  # (detail a daemon warning would contain, text)
+    derived: list[str] = []
     if mp.get("last_error"):
-        derived.append((str(mp["last_error"]), f"map save failing: {mp['last_error']}"))
+        derived.append(f"map save failing: {mp['last_error']}")
     path = mp.get("path")
     if isinstance(path, str) and path and not path.endswith("map.json"):
-        derived.append((path, f"map loaded from a backup: {path}"))
+        derived.append(f"map loaded from a backup: {path}")
     if mp.get("source") == "none" and s.get("method") == "aic":
-        derived.append(("no map", "no map: aicctl map train to train"))
+        derived.append("no map: aicctl map train to train")
     if rec.get("error"):
-        derived.append((str(rec["error"]), f"recording error: {rec['error']}"))
+        derived.append(f"recording error: {rec['error']}")
     if rt.get("degraded"):
         reasons = (
             [str(rt["reason"])] if rt.get("reason") else list(map(str, rt.get("warnings") or []))
         )
         why = "; ".join(reasons) or "see the daemon log"
-        derived.append((reasons[0] if reasons else "real-time", f"real-time degraded: {why}"))
+        derived.append(f"real-time degraded: {why}")
     needed = reload.get("restart_needed")
     if needed:
         keys = ", ".join(map(str, needed)) if isinstance(needed, list) else str(needed)
-        derived.append((keys, f"config reload: restart needed for {keys}"))
-    lowered = [w.lower() for w in given]
-    extra = [text for key, text in derived if not any(key.lower() in w for w in lowered)]
-    return given + extra
+        derived.append(f"config reload: restart needed for {keys}")
+    return derived
 
 
 def fmt_status(s: dict[str, Any]) -> str:
     eng = s.get("engine") or {}
     mp = s.get("map") or {}
     rec = s.get("recording") or {}
-    offset = s.get("offset_counts", eng.get("offset_counts"))
+    offset = s.get("position_offset_counts", s.get("offset_counts", eng.get("offset_counts")))
     lines = [
         f"state      {s.get('state')} (engine {s.get('engine_state')})",
         f"method     {s.get('method')}",
@@ -189,8 +194,10 @@ def fmt_status(s: dict[str, Any]) -> str:
         f"map        {mp.get('source')}{age_txt}"
         + (f", REFUSED: {mp['refused']}" if mp.get("refused") else "")
     )
+    warnings = status_warnings(s)
     for problem in mp.get("problems") or []:
-        lines.append(f"  problem  {problem}")
+        if str(problem) not in warnings:  # a daemon's warnings repeat its recent ones
+            lines.append(f"  problem  {problem}")
     lines.append(
         "recording  "
         + (
@@ -218,7 +225,7 @@ def fmt_status(s: dict[str, Any]) -> str:
     reload = (s.get("config") or {}).get("reload") or {}
     if reload.get("ok") is False:
         lines.append(f"reload     FAILED: {str(reload.get('message')).splitlines()[0]}")
-    lines += [f"warning: {w}" for w in status_warnings(s)]
+    lines += [f"warning: {w}" for w in warnings]
     return "\n".join(lines)
 
 

@@ -76,6 +76,10 @@ def _motion_options(p: argparse.ArgumentParser, tol_default: int | None = 0) -> 
         + ("the daemon's" if tol_default is None else str(tol_default))
         + ")",
     )
+    _queue_options(p)
+
+
+def _queue_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--no-wait", action="store_true", help="refuse (busy) instead of queueing behind a motion"
     )
@@ -122,13 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = add(sub, "map", "show, reset, train, export or import the learned map")
     msub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     add(msub, "show", "print the map")
-    for name, text in (
-        ("reset", "forget the learned map and retrain from cold"),
-        ("train", "run the training pulses now"),
-    ):
-        q = add(msub, name, text)
-        q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
-        q.add_argument("--no-progress", action="store_true", help="no progress line")
+    q = add(msub, "reset", "forget the learned map and retrain from cold (when idle)")
+    q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
+    q.add_argument("--no-progress", action="store_true", help="no progress line on a terminal")
+    q = add(msub, "train", "run the training pulses (waits its turn)")
+    q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
+    _queue_options(q)
     q = add(msub, "export", "write the map document to FILE (- = stdout)")
     q.add_argument("file")
     q = add(msub, "import", "load a map document from FILE (- = stdin)")

@@ -120,19 +120,26 @@ def test_rt_reason_is_preferred_over_the_warning_list() -> None:
     assert status_warnings(s) == ["real-time degraded: SCHED_FIFO refused"]
 
 
-def test_daemon_warnings_come_first_and_are_not_repeated() -> None:
+def test_a_daemons_warning_list_is_printed_as_it_is() -> None:
     s = base_status(
-        warnings=["map save failed: OSError: [Errno 28] No space left on device",
-                  "no map: aicctl map train to train", "something new"],
-        map={"source": "none", "last_error": "OSError: [Errno 28] No space left on device"},
-        recording={"active": False, "error": "disk full"},
+        warnings=["map save failing: OSError: [Errno 28] No space left on device",
+                  "training failed: fault", "no map: aicctl map train to train"],
+        map={"source": "none", "problems": ["training failed: fault"],
+             "last_error": "OSError: [Errno 28] No space left on device"},
+        recording={"active": False, "error": None},
     )  # fmt: skip
-    assert status_warnings(s) == [
-        "map save failed: OSError: [Errno 28] No space left on device",
-        "no map: aicctl map train to train",
-        "something new",
-        "recording error: disk full",
+    lines = fmt_status(s).splitlines()
+    assert [line for line in lines if "warning" in line or "problem" in line] == [
+        "warning: map save failing: OSError: [Errno 28] No space left on device",
+        "warning: training failed: fault",
+        "warning: no map: aicctl map train to train",
     ]
+    assert status_warnings({**s, "warnings": []}) == []  # the daemon says all is well
+
+
+def test_problems_not_in_the_warnings_stay_under_the_map() -> None:
+    s = base_status(map={"source": "disk", "problems": ["old.json: bad checksum"]})
+    assert "  problem  old.json: bad checksum" in fmt_status(s).splitlines()
 
 
 def test_no_map_line_when_the_method_needs_one() -> None:
@@ -147,7 +154,7 @@ def test_status_motion_queue_enabled_offset() -> None:
                 "progress": {"done": 2, "count": 5, "what": "reference"}, "reference": 1500},
         queue=[{"kind": "move", "cmd_id": 9}, {"kind": "jog", "cmd_id": 10}],
         enabled=False,
-        offset_counts=-2000,
+        position_offset_counts=-2000,
     )  # fmt: skip
     lines = fmt_status(s).splitlines()
     assert "motion     run #8: reference 2/5: 1500" in lines
@@ -160,6 +167,8 @@ def test_status_motion_queue_enabled_offset() -> None:
     ("motion", "text"),
     [
         ({"kind": "train", "cmd_id": 1, "done": 0, "count": 1}, "train #1"),
+        ({"kind": "train", "cmd_id": 1, "done": 3, "count": 10, "what": "training pulse",
+          "reference": None}, "train #1: training pulse 3/10"),
         ({"kind": "move", "cmd_id": 4, "done": 0, "count": 1}, "move #4: reference 0/1"),
         ({"kind": "move", "cmd_id": 4, "done": 0, "count": 1, "reference": 2000},
          "move #4: reference 0/1: 2000"),
@@ -178,8 +187,11 @@ def test_motion(motion: dict[str, Any], text: str) -> None:
         ({"state": "queued", "cmd_id": 7, "waiting_for": "train #1", "ahead": 0,
           "progress": {"done": 3, "count": 10, "what": "training pulse"}},
          "waiting for train #1: training pulse 3/10"),
-        ({"state": "queued", "cmd_id": 7, "waiting_for": None, "ahead": 2, "progress": None},
-         "move #7 queued (+2 ahead)"),
+        ({"state": "queued", "cmd_id": 7, "waiting_for": None, "ahead": 0, "progress": None},
+         "move #7 queued"),
+        ({"state": "queued", "cmd_id": 7, "motion": "jog", "waiting_for": "run #5", "ahead": 3,
+          "progress": {"done": 1, "count": 4, "what": "reference"}},
+         "waiting for run #5 (3 ahead): reference 1/4"),
         ({"state": "running", "cmd_id": 7, "progress": {"done": 1, "count": 3,
           "what": "reference"}, "reference": -50.0},
          "move #7: reference 1/3: -50"),

@@ -244,6 +244,7 @@ def test_usage_errors_exit_2_and_send_nothing(
         (["disable"], "disable", None),
         (["map", "train"], "map.train", {}),  # stdin is not a terminal: no question
         (["map", "reset", "--yes"], "map.reset", {}),
+        (["map", "train", "--no-wait"], "map.train", {"queue": False}),
     ],
 )  # fmt: skip
 def test_what_aicctl_sends(
@@ -277,6 +278,10 @@ def test_detach_is_answered_at_once(peer: Peer) -> None:
     assert peer.sent("move")[0]["params"] == {"reference": 100, "tolerance": 0, "detach": True}
     rc, out, _ = ctl(peer, "--json", "move", "100", "--detach")
     assert json.loads(out) == {"cmd_id": 9, "accepted": True, "queued": True}
+    peer.script["map.train"] = answers({"cmd_id": 10, "accepted": True, "queued": False})
+    rc, out, _ = ctl(peer, "map", "train", "--detach", "--yes")
+    assert rc == 0 and out == "accepted: map train #10\n"
+    assert peer.sent("map.train")[0]["params"] == {"detach": True}
 
 
 def test_answers_for_position_enable_disable(peer: Peer) -> None:
@@ -284,6 +289,8 @@ def test_answers_for_position_enable_disable(peer: Peer) -> None:
     assert ctl(peer, "position", "zero")[1] == "position 0 counts (offset -2000)\n"
     peer.script["status"] = answers({**STATUS, "position_counts": 17, "offset_counts": 0})
     assert ctl(peer, "position")[1] == "position 17 counts\n"
+    peer.script["status"] = answers({**STATUS, "position_counts": 9, "position_offset_counts": 4})
+    assert ctl(peer, "position")[1] == "position 9 counts (offset 4)\n"
     peer.script["disable"] = answers({"enabled": False})
     rc, out, _ = ctl(peer, "disable")
     assert rc == 0 and out == "disabled (driver inactive, output zero)\n"
@@ -373,8 +380,8 @@ def test_a_waiting_motion_waits_as_long_as_the_daemon_answers_probes(peer: Peer)
 
 
 def progress(state: str, **kw: Any) -> dict[str, Any]:
-    return {"kind": "progress", "cmd_id": 12, "state": state, "waiting_for": None, "ahead": 0,
-            "progress": None, "reference": None, **kw}  # fmt: skip
+    return {"kind": "progress", "cmd_id": 12, "motion": "move", "state": state,
+            "waiting_for": None, "ahead": 0, "progress": None, "reference": None, **kw}  # fmt: skip
 
 
 TRAINING_3_OF_10 = {"done": 3, "count": 10, "what": "training pulse"}
@@ -383,7 +390,7 @@ TRAINING_3_OF_10 = {"done": 3, "count": 10, "what": "training pulse"}
 def test_progress_is_one_updating_line_on_a_terminal_only(peer: Peer) -> None:
     async def queued_move(req: Request, conn: Conn) -> None:
         conn.notify(progress("queued", waiting_for="train #1", progress=TRAINING_3_OF_10))
-        conn.notify(progress("queued", waiting_for="train #1", ahead=1, progress=None))
+        conn.notify(progress("queued", waiting_for="train #1", ahead=2, progress=None))
         run = {"done": 0, "count": 1, "what": "reference"}
         conn.notify(progress("running", progress=run, reference=2000))
         conn.answer(req, MET)
@@ -393,7 +400,7 @@ def test_progress_is_one_updating_line_on_a_terminal_only(peer: Peer) -> None:
     assert rc == 0 and out.startswith("met: y=2000")
     assert err == (
         "\rwaiting for train #1: training pulse 3/10\x1b[K"
-        "\rwaiting for train #1 (+1 ahead)\x1b[K"
+        "\rwaiting for train #1 (2 ahead)\x1b[K"
         "\rmove #12: reference 0/1: 2000\x1b[K\n"
     )
     assert ctl(peer, "move", "2000")[2] == ""  # not a terminal: quiet

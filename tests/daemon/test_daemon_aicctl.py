@@ -252,7 +252,7 @@ def test_status_warns_of_a_failed_training(harness: Harness) -> None:
     rc, out, _ = ctl(harness, "status")
     lines = out.splitlines()
     assert rc == 0 and "warning: no map: aicctl map train to train" in lines
-    assert "  problem  training failed: fault" in lines
+    assert "warning: training failed: fault" in lines
 
 
 def test_ctrl_c_on_a_waiting_move_stops_it_output_zero(harness: Harness) -> None:
@@ -276,3 +276,90 @@ def test_ctrl_c_on_a_waiting_move_stops_it_output_zero(harness: Harness) -> None
     assert harness.link.posted[-1]["cmd"] == "stop" and harness.link.effort == 0.0
     assert harness.link.active is None
     assert harness.call("status")["motion"] is None
+
+
+def _read_terminal(fd: int, needle: bytes, proc: subprocess.Popen[str]) -> bytes:
+    import os
+    import select
+
+    buf = b""
+    deadline = time.monotonic() + 30
+    while needle not in buf:
+        assert proc.poll() is None, f"aicctl exited {proc.returncode}: {buf!r}"
+        assert time.monotonic() < deadline, f"never saw {needle!r}: {buf!r}"
+        if select.select([fd], [], [], 0.1)[0]:
+            buf += os.read(fd, 4096)
+    return buf
+
+
+def _aicctl_on_a_terminal(h: Harness, *args: str) -> tuple[subprocess.Popen[str], int]:
+    """aicctl with its stderr on a pseudo-terminal (so it draws its progress line)."""
+    import os
+
+    master, slave = os.openpty()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "aicd.cli.aicctl_main", "--socket", h.socket, *args],
+        stdout=subprocess.PIPE, stderr=slave, text=True,
+    )  # fmt: skip
+    os.close(slave)
+    return p, master
+
+
+def test_move_right_after_start_waits_for_the_training_and_shows_it(harness: Harness) -> None:
+    import os
+
+    from test_daemon_motion_queue import _finish_training, _training_that_waits
+
+    pending = _training_that_waits(harness)
+    harness.start()
+    p, term = _aicctl_on_a_terminal(harness, "move", "700", "--tol", "0")
+    try:
+        _read_terminal(term, b"waiting for train #", p)
+        _finish_training(harness, pending[0])
+        out, _ = p.communicate(timeout=30)
+    finally:
+        os.close(term)
+    assert p.returncode == 0 and out.startswith("met: y=700 r=700")
+
+
+def test_ctrl_c_on_a_queued_move_takes_only_it_off_the_queue(harness: Harness) -> None:
+    import os
+    import signal
+
+    from test_daemon_motion_queue import _training_that_waits
+
+    _training_that_waits(harness)
+    harness.start()
+    p, term = _aicctl_on_a_terminal(harness, "move", "5")
+    try:
+        _read_terminal(term, b"waiting for train #", p)
+        assert len(harness.call("status")["queue"]) == 1
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=30)
+    finally:
+        os.close(term)
+    assert p.returncode == 130 and out == "stopped\n"
+    st = harness.call("status")
+    assert st["queue"] == [] and st["motion"]["kind"] == "train"  # the training goes on
+    assert not any(c["cmd"] in ("move", "stop") for c in harness.link.posted)
+
+
+def test_jog_position_enable_disable(daemon: Harness) -> None:
+    rc, out, err = ctl(daemon, "jog", "100", "--tol", "0")
+    assert rc == 0 and out.startswith("met: y=100 r=100"), err
+    assert [c for c in daemon.link.posted if c["cmd"] == "jog"]
+    rc, out, _ = ctl(daemon, "position", "set", "1000")
+    assert rc == 0 and out == "position 1000 counts (offset 900)\n"
+    assert ctl(daemon, "position")[1] == "position 1000 counts (offset 900)\n"
+    assert ctl(daemon, "position", "zero")[1] == "position 0 counts (offset -100)\n"
+    rc, out, _ = ctl(daemon, "disable")
+    assert rc == 0 and out == "disabled (driver inactive, output zero)\n"
+    lines = ctl(daemon, "status")[1].splitlines()
+    assert "enabled    no (output zero; aicctl enable)" in lines
+    assert "position   0 counts (offset -100)" in lines
+    assert any(line.startswith("warning: ") and "disabled" in line for line in lines)
+    rc, _, err = ctl(daemon, "move", "5")
+    assert rc == 1 and err.startswith("aicctl: ") and "disabled" in err and err.count("\n") == 1
+    rc, out, _ = ctl(daemon, "enable")
+    assert rc == 0 and out == "enabled\n"
+    assert ctl(daemon, "move", "5")[0] == 0
