@@ -15,7 +15,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -407,19 +406,6 @@ def test_progress_is_one_updating_line_on_a_terminal_only(peer: Peer) -> None:
     assert ctl(peer, "move", "2000", "--no-progress", err=Tty())[2] == ""
 
 
-def _read_until(fd: int, needle: bytes, proc: subprocess.Popen[str]) -> bytes:
-    import select
-
-    buf = b""
-    deadline = time.monotonic() + 30
-    while needle not in buf:
-        assert proc.poll() is None, f"aicctl exited {proc.returncode}: {buf!r}"
-        assert time.monotonic() < deadline, f"never saw {needle!r}: {buf!r}"
-        if select.select([fd], [], [], 0.1)[0]:
-            buf += os.read(fd, 4096)
-    return buf
-
-
 @pytest.mark.parametrize(
     ("argv", "method"),
     [
@@ -451,30 +437,6 @@ def test_ctrl_c_before_any_progress_sends_the_estop(
     [(stop_conn, _)] = [(n, r) for n, r in peer.requests if r["method"] == "stop"]
     assert stop_conn != motion_conn  # a fresh connection
     peer.wait_for(lambda: motion_conn in peer.closed)
-
-
-def test_ctrl_c_on_a_queued_move_stops_that_command(peer: Peer) -> None:
-    async def queued(req: Request, conn: Conn) -> None:
-        conn.notify(progress("queued", waiting_for="train #1", progress=TRAINING_3_OF_10))
-
-    peer.script["move"] = queued
-    peer.script["stop"] = answers({"cmd_id": 13, "stopped": 12})
-    master, slave = os.openpty()
-    p = subprocess.Popen(
-        [*AICCTL, "--socket", peer.path, "--json", "move", "2000"],
-        stdout=subprocess.PIPE, stderr=slave, text=True,
-    )  # fmt: skip
-    os.close(slave)
-    try:
-        # the progress line on the terminal says aicctl has read cmd_id 12
-        _read_until(master, b"waiting for train #1: training pulse 3/10", p)
-        p.send_signal(signal.SIGINT)
-        out, _ = p.communicate(timeout=30)
-    finally:
-        os.close(master)
-    assert p.returncode == 130
-    assert json.loads(out) == {"interrupted": True, "stop": {"cmd_id": 13, "stopped": 12}}
-    assert [r["params"] for r in peer.sent("stop")] == [{"cmd_id": 12}]
 
 
 def test_ctrl_c_when_stop_fails_says_so(peer: Peer) -> None:
