@@ -141,11 +141,18 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
             return _watch(c, args, out)
         if cmd == "stop":
             r = c.call("stop")
-            out.result(r, lambda v: "stopped (output zero, queue aborted)")
+            out.result(r, _fmt_stopped)
             return EXIT_OK
         if cmd == "reset":
             return _reset(c, out)
     raise UsageError(f"unknown command {cmd!r}")
+
+
+def _fmt_stopped(v: dict[str, Any]) -> str:
+    what = f"#{v['stopped']} stopped" if v.get("stopped") is not None else "nothing was running"
+    dequeued = v.get("dequeued") or []
+    queue = f", {len(dequeued)} queued dropped" if dequeued else ""
+    return f"stopped (output zero): {what}{queue}"
 
 
 def _fmt_enabled(v: dict[str, Any]) -> str:

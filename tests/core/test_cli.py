@@ -297,6 +297,23 @@ def test_answers_for_position_enable_disable(peer: Peer) -> None:
     assert ctl(peer, "enable")[0] == 1
 
 
+@pytest.mark.parametrize(
+    ("answer", "text"),
+    [
+        ({"cmd_id": 3, "stopped": 2, "dequeued": [4, 5]},
+         "stopped (output zero): #2 stopped, 2 queued dropped"),
+        ({"cmd_id": 3, "stopped": None, "dequeued": []},
+         "stopped (output zero): nothing was running"),
+        ({"cmd_id": 3, "stopped": 7}, "stopped (output zero): #7 stopped"),
+    ],
+)  # fmt: skip
+def test_stop_says_what_it_stopped(peer: Peer, answer: dict[str, Any], text: str) -> None:
+    peer.script["stop"] = answers(answer)
+    rc, out, _ = ctl(peer, "stop")
+    assert rc == 0 and out == text + "\n"
+    assert peer.sent("stop")[0].get("params") is None  # the e-stop: no cmd_id
+
+
 def test_daemon_errors_print_one_prefix_once(peer: Peer) -> None:
     async def busy(req: Request, conn: Conn) -> None:
         conn.error(req, -32001, "busy: train #1 is running (stop it or wait)")
