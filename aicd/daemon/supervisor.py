@@ -56,6 +56,7 @@ from aicd.configfile import ConfigError
 from aicd.control.config import Method
 from aicd.daemon import rpc
 from aicd.daemon.config import DaemonConfig
+from aicd.daemon.devicelock import DeviceLock, device_keys
 from aicd.daemon.heartbeat import Heartbeat
 from aicd.daemon.mapstore import (
     LoadResult,
@@ -70,7 +71,7 @@ from aicd.daemon.motion import MotionQueue, Ticket
 from aicd.daemon.notify import Notifier, WatchdogGate, watchdog_interval_s
 from aicd.daemon.positionstore import PositionFileError, load_offset, save_offset
 from aicd.daemon.recorder import NAME_PATTERN, Recorder, RecordError
-from aicd.daemon.server import AccessPolicy, Client, RpcServer
+from aicd.daemon.server import AccessPolicy, Client, RpcServer, socket_in_use
 from aicd.engine.api import CLEAN_EXITS, Command, EngineLink, Event
 
 log = structlog.get_logger("aicd.supervisor")
@@ -174,6 +175,7 @@ class Supervisor:
         self._shutdown = asyncio.Event()
         self._shutdown_reason = ""
         self._lock_fd: int | None = None
+        self.device_lock: DeviceLock | None = None
         self.store = MapStore(
             self.dcfg.state_dir, belongs_to(loaded), backups=self.dcfg.map_backups
         )
@@ -377,6 +379,7 @@ class Supervisor:
         pump: asyncio.Task[None] | None = None
         try:
             self._lock_state_dir()
+            self._claim_socket_and_device()
             self._load_map()
             self._set_status("starting engine")
             self.link = self.link_factory(self.loaded)
@@ -482,6 +485,8 @@ class Supervisor:
         if self.recorder.active:
             with contextlib.suppress(Exception):
                 await asyncio.to_thread(self.recorder.stop, self._map_json())
+        if self.device_lock is not None:
+            self.device_lock.release()
         self._unlock_state_dir()
         self.notifier.close()
         log.info("exit", code=self.exit_code)
@@ -521,6 +526,21 @@ class Supervisor:
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self._lock_fd = fd
+
+    def _claim_socket_and_device(self) -> None:
+        """Before the engine (and so the driver) starts: refuse a socket another daemon
+        serves, and take the per-device locks (aicd.daemon.devicelock), so that two
+        daemons never drive one card or node, and a second one never disturbs the first."""
+        path = self.dcfg.socket_path
+        if socket_in_use(path):
+            raise OSError(
+                f"another aicd is already listening on {path} (choose another with --socket)"
+            )
+        keys = device_keys(self.loaded)
+        self.device_lock = DeviceLock(keys, self.dcfg.device_lock_dir)
+        self.device_lock.acquire()  # DeviceLockError names the device and the holder's pid
+        if keys:
+            log.info("device locked", devices=keys, lock_dir=str(self.device_lock.dir))
 
     def _unlock_state_dir(self) -> None:
         if self._lock_fd is not None:
