@@ -8,7 +8,9 @@ it and sends this connection ``progress`` notifications); ``--no-wait`` sends
 are sent only when set, so a daemon that predates them still takes plain requests.
 
 While waiting, the progress is one updating line on stderr when that is a terminal.
-The wait has no overall limit, but silence does: see :meth:`AicdClient.wait`.
+The wait has no overall limit, but silence does: see :meth:`AicdClient.wait`. Before
+it is sent, a motion waits up to ``--wait-daemon`` s (60) for a daemon that is still
+coming up (no socket yet, or ``starting``), so ``aicd run ... & aicctl move 2000`` works.
 
 Ctrl-C (SIGINT) on a waiting request sends ``stop`` on a fresh connection -- with
 ``{"cmd_id": N}`` once a progress notification told N, else ``{}`` (the e-stop) -- then
@@ -18,6 +20,7 @@ prints ``stopped`` and exits 130. A detached request is not stopped.
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
@@ -25,6 +28,8 @@ from aicd.client import AicdClient, ConnectionFailed, RemoteError
 from aicd.client.fmt import fmt_detached, fmt_progress
 from aicd.client.output import EXIT_INTERRUPTED, EXIT_NOT_MET, EXIT_USAGE, Output
 
+#: the protocol's "not ready" error (docs/protocol.md): the daemon is starting or stopping
+NOT_READY = -32003
 CONFIRM_TRAINING = "this fires full-voltage training pulses and moves the axis; type yes: "
 
 
@@ -116,8 +121,33 @@ def confirm_training(args: argparse.Namespace, out: Output) -> bool:
     return answer.strip() == "yes"
 
 
+def wait_for_daemon(args: argparse.Namespace, out: Output) -> None:
+    """Until ``--wait-daemon`` runs out: wait while the socket is missing or refuses, or
+    the daemon says it is starting (a motion asked for right after ``aicd run``). Other
+    answers, and the last failure when the time is up, are left to the request itself."""
+    wait_s = float(getattr(args, "wait_daemon", 0.0) or 0.0)
+    deadline = time.monotonic() + wait_s
+    told = False
+    while time.monotonic() < deadline:
+        try:
+            with AicdClient(args.socket, timeout_s=args.timeout or None) as c:
+                if c.call("status").get("state") != "starting":
+                    return
+        except ConnectionFailed:
+            pass
+        except RemoteError as exc:
+            if exc.code != NOT_READY:
+                return
+        if not told and out.err.isatty():
+            out.err.write(f"aicctl: waiting for aicd at {args.socket} ...\n")
+            out.err.flush()
+            told = True
+        time.sleep(0.2)
+
+
 def run_motion(args: argparse.Namespace, out: Output, motion: Motion) -> Any:
     """Send the request and wait for its answer (see the module header); the result."""
+    wait_for_daemon(args, out)
     timeout = args.timeout or None
     show = not getattr(args, "no_progress", False)
     progress = Progress(motion.count, out.err, show, motion.label.split()[-1])

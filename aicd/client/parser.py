@@ -13,6 +13,8 @@ from aicd.client import DEFAULT_SOCKET
 
 METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
 DEFAULT_TIMEOUT_S = 10.0
+#: a motion asked for right after ``aicd run`` waits this long for the daemon to come up
+DEFAULT_WAIT_DAEMON_S = 60.0
 
 
 def _timeout(text: str) -> float:
@@ -67,6 +69,19 @@ def _common(top: bool) -> argparse.ArgumentParser:
     return p
 
 
+def _wait_daemon_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--wait-daemon",
+        type=_timeout,
+        default=DEFAULT_WAIT_DAEMON_S,
+        metavar="S",
+        help=(
+            "a motion waits up to S s for the daemon to come up (no socket yet, or "
+            f"starting) before it is sent (default {DEFAULT_WAIT_DAEMON_S:g}; 0 = not at all)"
+        ),
+    )
+
+
 def _motion_options(p: argparse.ArgumentParser, tol_default: int | None = 0) -> None:
     p.add_argument(
         "--tol",
@@ -77,6 +92,7 @@ def _motion_options(p: argparse.ArgumentParser, tol_default: int | None = 0) -> 
         + ")",
     )
     _queue_options(p)
+    _wait_daemon_option(p)
 
 
 def _queue_options(p: argparse.ArgumentParser) -> None:
@@ -132,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = add(msub, "train", "run the training pulses (waits its turn)")
     q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
     _queue_options(q)
+    _wait_daemon_option(q)
     q = add(msub, "export", "write the map document to FILE (- = stdout)")
     q.add_argument("file")
     q = add(msub, "import", "load a map document from FILE (- = stdin)")
