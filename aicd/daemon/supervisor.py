@@ -89,6 +89,10 @@ RELOADABLE_DAEMON_KEYS = frozenset(
     {
         "allowed_uids",
         "allowed_groups",
+        "observer_uids",
+        "observer_groups",
+        "client_idle_timeout_s",
+        "map_backup_interval_s",
         "map_save_interval_s",
         "map_backups",
         "on_bad_map",
@@ -177,7 +181,10 @@ class Supervisor:
         self._lock_fd: int | None = None
         self.device_lock: DeviceLock | None = None
         self.store = MapStore(
-            self.dcfg.state_dir, belongs_to(loaded), backups=self.dcfg.map_backups
+            self.dcfg.state_dir,
+            belongs_to(loaded),
+            backups=self.dcfg.map_backups,
+            backup_interval_s=self.dcfg.map_backup_interval_s,
         )
         self.map_info: dict[str, Any] = {"source": "none", "problems": [], "set_aside": []}
         self.map_refused: str | None = None
@@ -189,11 +196,12 @@ class Supervisor:
         self.recorder = Recorder(self._record_dir(), self.dcfg.record_queue_chunks)
         self.server = RpcServer(
             self.dispatch,
-            AccessPolicy(self.dcfg.allowed_uids, self._groups()),
+            AccessPolicy.from_config(self.dcfg),
             max_line_bytes=self.dcfg.max_line_bytes,
             queue_max=self.dcfg.client_queue_max,
             max_clients=self.dcfg.max_clients,
             max_inflight=self.dcfg.max_inflight_per_client,
+            idle_timeout_s=self.dcfg.client_idle_timeout_s,
         )
         wd = watchdog_interval_s()
         self.watchdog = WatchdogGate(wd) if wd is not None else None
@@ -230,12 +238,6 @@ class Supervisor:
         }
 
     # --- helpers ---------------------------------------------------------------------
-
-    def _groups(self) -> list[str | int]:
-        groups = list(self.dcfg.allowed_groups)
-        if self.dcfg.socket_group is not None:
-            groups.append(self.dcfg.socket_group)
-        return groups
 
     def _record_dir(self) -> Path:
         return Path(self.dcfg.record_dir or Path(self.dcfg.state_dir) / "recordings")
@@ -1366,7 +1368,9 @@ class Supervisor:
         d = self.dcfg
         self.store.backups = d.map_backups
         self.recorder.queue_chunks = d.record_queue_chunks
-        self.server.policy = AccessPolicy(d.allowed_uids, self._groups())
+        self.server.policy = AccessPolicy.from_config(d)
+        self.server.idle_timeout_s = d.client_idle_timeout_s
+        self.store.backup_interval_s = d.map_backup_interval_s
         self.server.queue_max = d.client_queue_max
         self.server.max_clients = d.max_clients
         self.server.max_inflight = d.max_inflight_per_client
