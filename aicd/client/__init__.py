@@ -6,7 +6,8 @@ and reads lines until the answer with the same id arrives; notifications that co
 handed to ``on_event``. Every read is bounded:
 
 * ``call``: the answer must come within ``timeout_s`` of the last message heard
-  (``NoAnswer`` otherwise). Connecting is bounded by ``timeout_s`` too.
+  (``NoAnswer`` otherwise). Connecting is bounded by ``timeout_s`` too; with
+  ``wait_daemon_s`` it is retried that long while no daemon listens yet.
 * ``wait``: for requests that legitimately take long (a motion, ``watch``). Any message
   resets the clock; after ``idle_s`` of silence a ``status`` request goes out on the same
   connection as a liveness probe (the daemon answers requests on one connection
@@ -23,10 +24,12 @@ import contextlib
 import itertools
 import json
 import socket
+import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
 DEFAULT_SOCKET = "/run/aicd/aicd.sock"
+CONNECT_RETRY_S = 0.1
 MAX_LINE_BYTES = 64 * 1024 * 1024  # far above any answer; guards memory against a bad peer
 
 EventHandler = Callable[[dict[str, Any]], None]
@@ -40,6 +43,10 @@ class NoAnswer(ConnectionFailed):
     """Nothing came from the daemon within the timeout."""
 
 
+class _NotThereYet(Exception):
+    """No daemon listens on the socket (yet): missing, or refusing."""
+
+
 class RemoteError(Exception):
     """The daemon answered with a JSON-RPC error."""
 
@@ -51,18 +58,40 @@ class RemoteError(Exception):
 
 
 class AicdClient:
-    def __init__(self, path: str = DEFAULT_SOCKET, timeout_s: float | None = 10.0) -> None:
+    def __init__(
+        self,
+        path: str = DEFAULT_SOCKET,
+        timeout_s: float | None = 10.0,
+        wait_daemon_s: float = 0.0,
+    ) -> None:
+        """Connect; ``wait_daemon_s`` > 0 retries (every 0.1 s) that long while the socket
+        is missing or refuses, as it does until a starting daemon is ready (0 = once)."""
         self.path = path
         self.timeout_s = timeout_s
         self._ids = itertools.count(1)
         self._buf = bytearray()
+        deadline = time.monotonic() + wait_daemon_s
+        while True:
+            try:
+                self.sock = self._connect()
+                return
+            except _NotThereYet as exc:
+                if time.monotonic() >= deadline:
+                    raise ConnectionFailed(str(exc)) from None
+                time.sleep(CONNECT_RETRY_S)
+
+    def _connect(self) -> socket.socket:
+        path = self.path
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        sock.settimeout(timeout_s)
+        sock.settimeout(self.timeout_s)
         try:
             sock.connect(path)
         except FileNotFoundError:
             sock.close()
-            raise ConnectionFailed(f"{path}: no such socket (is aicd running?)") from None
+            raise _NotThereYet(f"{path}: no such socket (is aicd running?)") from None
+        except ConnectionRefusedError:
+            sock.close()
+            raise _NotThereYet(f"{path}: connection refused (is aicd running?)") from None
         except PermissionError:
             sock.close()
             raise ConnectionFailed(
@@ -70,11 +99,11 @@ class AicdClient:
             ) from None
         except TimeoutError:
             sock.close()
-            raise NoAnswer(f"{path}: connect timed out after {timeout_s:g} s") from None
+            raise NoAnswer(f"{path}: connect timed out after {self.timeout_s:g} s") from None
         except OSError as exc:
             sock.close()
             raise ConnectionFailed(f"{path}: {exc.strerror or exc}") from None
-        self.sock = sock
+        return sock
 
     def close(self) -> None:
         self.sock.close()

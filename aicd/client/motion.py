@@ -122,7 +122,7 @@ def run_motion(args: argparse.Namespace, out: Output, motion: Motion) -> Any:
     show = not getattr(args, "no_progress", False)
     progress = Progress(motion.count, out.err, show, motion.label.split()[-1])
     sent = False
-    with AicdClient(args.socket, timeout_s=timeout) as c:
+    with AicdClient(args.socket, timeout, args.wait_daemon) as c:
         try:
             if motion.detach:
                 sent = True

@@ -64,6 +64,13 @@ def _common(top: bool) -> argparse.ArgumentParser:
             "a waiting motion waits as long as the daemon answers a probe after S s of silence"
         ),
     )
+    p.add_argument(
+        "--wait-daemon",
+        type=_timeout,
+        default=default(0.0),
+        metavar="S",
+        help="wait up to S s for a starting daemon's socket (default 0: fail at once)",
+    )
     return p
 
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -367,6 +368,42 @@ def test_reset_says_whether_there_was_a_fault(
 # --- waiting: timeouts, progress, Ctrl-C ---------------------------------------------
 
 
+def _waiting_to_connect(thread: threading.Thread) -> bool:
+    frame = sys._current_frames().get(thread.ident or 0)
+    while frame is not None:
+        if frame.f_code.co_name == "__init__" and "deadline" in frame.f_locals:
+            return True  # in AicdClient's retry loop
+        frame = frame.f_back
+    return False
+
+
+def test_wait_daemon_waits_for_a_starting_daemons_socket() -> None:
+    d = tempfile.mkdtemp(prefix="aicctl-")
+    path = os.path.join(d, "s")
+    err = io.StringIO()
+    assert main(["status", "--socket", path], out=io.StringIO(), err=err) == 2
+    assert err.getvalue() == f"aicctl: status: {path}: no such socket (is aicd running?)\n"
+    err = io.StringIO()
+    assert main(["--wait-daemon", "0.2", "status", "--socket", path], err=err) == 2
+    assert "no such socket" in err.getvalue()  # nobody came within 0.2 s
+    out, rc = io.StringIO(), []
+    argv = ["--wait-daemon", "60", "--json", "status", "--socket", path]
+    t = threading.Thread(target=lambda: rc.append(main(argv, out=out, err=io.StringIO())))
+    t.start()
+    deadline = time.monotonic() + 30
+    while not _waiting_to_connect(t):
+        assert t.is_alive() and time.monotonic() < deadline
+        time.sleep(0.01)
+    peer = Peer(path)  # the daemon is ready now
+    try:
+        t.join(30)
+        assert rc == [0] and json.loads(out.getvalue())["state"] == "ready"
+    finally:
+        peer.close()
+        os.unlink(path)
+        os.rmdir(d)
+
+
 def test_a_quick_call_times_out(peer: Peer) -> None:
     peer.script["status"] = never
     rc, _, err = ctl(peer, "--timeout", "0.2", "status")
@@ -551,3 +588,17 @@ def test_watch_json_prints_whole_lines_and_human_one_rounded_line(peer: Peer) ->
         "status   ready engine=idle y=55",
     ]
     assert peer.sent("subscribe")[-1]["params"] == {"events": ["pulse", "map", "status"]}
+
+
+def test_a_stale_socket_is_connection_refused() -> None:
+    import socket
+
+    path = tempfile.mkdtemp(prefix="aicctl-") + "/s"
+    stale = socket.socket(socket.AF_UNIX)
+    stale.bind(path)  # a socket file nobody listens on (a daemon that died)
+    stale.close()
+    err = io.StringIO()
+    assert main(["--wait-daemon", "0.2", "stop", "--socket", path], err=err) == 2
+    assert err.getvalue() == f"aicctl: stop: {path}: connection refused (is aicd running?)\n"
+    os.unlink(path)
+    os.rmdir(os.path.dirname(path))
