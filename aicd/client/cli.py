@@ -112,7 +112,7 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
         return _motion_command(args, out)
     if cmd == "map" and args.action in ("reset", "train"):
         return _training(args, out)
-    with AicdClient(args.socket, args.timeout or None, args.wait_daemon) as c:
+    with AicdClient(args.socket, args.timeout or None, args.wait_daemon or 0.0) as c:
         if cmd == "status":
             out.result(c.call("status"), fmt_status)
             return EXIT_OK

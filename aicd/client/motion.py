@@ -27,6 +27,7 @@ from typing import Any, TextIO
 from aicd.client import AicdClient, ConnectionFailed, RemoteError
 from aicd.client.fmt import fmt_detached, fmt_progress
 from aicd.client.output import EXIT_INTERRUPTED, EXIT_NOT_MET, EXIT_USAGE, Output
+from aicd.client.parser import DEFAULT_WAIT_DAEMON_S
 
 #: the protocol's "not ready" error (docs/protocol.md): the daemon is starting or stopping
 NOT_READY = -32003
@@ -122,24 +123,28 @@ def confirm_training(args: argparse.Namespace, out: Output) -> bool:
 
 
 def wait_for_daemon(args: argparse.Namespace, out: Output) -> None:
-    """Until ``--wait-daemon`` runs out: wait while the socket is missing or refuses, or
-    the daemon says it is starting (a motion asked for right after ``aicd run``). Other
-    answers, and the last failure when the time is up, are left to the request itself."""
-    wait_s = float(getattr(args, "wait_daemon", 0.0) or 0.0)
+    """Until ``--wait-daemon`` runs out (60 s for a motion): wait while the socket is
+    missing or refuses, or the daemon answers that it is still starting (a motion asked
+    for right after ``aicd run``). Anything else -- a daemon that answers, or one that
+    does not answer at all -- is left to the request itself."""
+    wait_s = DEFAULT_WAIT_DAEMON_S if args.wait_daemon is None else float(args.wait_daemon)
     deadline = time.monotonic() + wait_s
     told = False
-    while time.monotonic() < deadline:
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return
         try:
-            with AicdClient(args.socket, timeout_s=args.timeout or None) as c:
-                if c.call("status").get("state") != "starting":
-                    return
-        except ConnectionFailed:
-            pass
+            with AicdClient(args.socket, args.timeout or None, left) as c:
+                c.call("status")
+            return
         except RemoteError as exc:
             if exc.code != NOT_READY:
                 return
+        except ConnectionFailed:
+            return  # no daemon came up in time, or it does not answer: the request says so
         if not told and out.err.isatty():
-            out.err.write(f"aicctl: waiting for aicd at {args.socket} ...\n")
+            out.err.write(f"aicctl: waiting for aicd at {args.socket} to finish starting\n")
             out.err.flush()
             told = True
         time.sleep(0.2)
@@ -152,7 +157,7 @@ def run_motion(args: argparse.Namespace, out: Output, motion: Motion) -> Any:
     show = not getattr(args, "no_progress", False)
     progress = Progress(motion.count, out.err, show, motion.label.split()[-1])
     sent = False
-    with AicdClient(args.socket, timeout, args.wait_daemon) as c:
+    with AicdClient(args.socket, timeout) as c:
         try:
             if motion.detach:
                 sent = True

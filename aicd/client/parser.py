@@ -69,24 +69,15 @@ def _common(top: bool) -> argparse.ArgumentParser:
     p.add_argument(
         "--wait-daemon",
         type=_timeout,
-        default=default(0.0),
-        metavar="S",
-        help="wait up to S s for a starting daemon's socket (default 0: fail at once)",
-    )
-    return p
-
-
-def _wait_daemon_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--wait-daemon",
-        type=_timeout,
-        default=DEFAULT_WAIT_DAEMON_S,
+        default=default(None),
         metavar="S",
         help=(
-            "a motion waits up to S s for the daemon to come up (no socket yet, or "
-            f"starting) before it is sent (default {DEFAULT_WAIT_DAEMON_S:g}; 0 = not at all)"
+            "wait up to S s for a daemon still coming up (no socket yet, or starting); "
+            f"default {DEFAULT_WAIT_DAEMON_S:g} s for a motion (move, run, jog, map train), "
+            "0 otherwise"
         ),
     )
+    return p
 
 
 def _motion_options(p: argparse.ArgumentParser, tol_default: int | None = 0) -> None:
@@ -99,7 +90,6 @@ def _motion_options(p: argparse.ArgumentParser, tol_default: int | None = 0) -> 
         + ")",
     )
     _queue_options(p)
-    _wait_daemon_option(p)
 
 
 def _queue_options(p: argparse.ArgumentParser) -> None:
@@ -155,7 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
     q = add(msub, "train", "run the training pulses (waits its turn)")
     q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
     _queue_options(q)
-    _wait_daemon_option(q)
     q = add(msub, "export", "write the map document to FILE (- = stdout)")
     q.add_argument("file")
     q = add(msub, "import", "load a map document from FILE (- = stdin)")

@@ -412,7 +412,7 @@ def test_a_quick_call_times_out(peer: Peer) -> None:
 
 def test_a_waiting_motion_fails_when_the_daemon_answers_nothing(peer: Peer) -> None:
     peer.script["status"] = never
-    rc, _, err = ctl(peer, "move", "5", "--timeout", "0.2")
+    rc, _, err = ctl(peer, "move", "5", "--timeout", "0.2", "--wait-daemon", "0")
     assert rc == 2
     assert err == (
         f"aicctl: move: {peer.path}: nothing from the daemon for 0.4 s (a status probe went "
@@ -602,3 +602,20 @@ def test_a_stale_socket_is_connection_refused() -> None:
     assert err.getvalue() == f"aicctl: stop: {path}: connection refused (is aicd running?)\n"
     os.unlink(path)
     os.rmdir(os.path.dirname(path))
+
+
+def test_a_motion_waits_for_a_daemon_that_is_still_starting(peer: Peer) -> None:
+    starting = {"n": 0}
+
+    async def status(req: Request, conn: Conn) -> None:
+        starting["n"] += 1
+        if starting["n"] < 3:
+            conn.error(req, -32003, "the daemon is starting, not ready")
+        else:
+            conn.answer(req, {"state": "ready"})
+
+    peer.script["status"] = status
+    peer.script["move"] = answers(MET)
+    rc, out, err = ctl(peer, "move", "2000", "--timeout", "5")
+    assert rc == 0 and out.startswith("met: y=2000 r=2000"), err
+    assert starting["n"] == 3 and len(peer.sent("move")) == 1
