@@ -24,6 +24,7 @@ driver:
     quick_stop_option: 2
     effort_full_scale_permille: 1000
     counts_per_position_unit: 1.0
+    sdo_timeout_s: 2.0           # the drive's SDO server shares the GIL with the plant
     simulated_drive:
       supports_cst: true
       full_scale_permille: 1000  # effort 1 = 1000 per-mille = +Vsat in the plant

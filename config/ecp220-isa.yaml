@@ -55,3 +55,6 @@ controller:
 daemon:
   socket_path: /run/aicd/aicd.sock
   state_dir: /var/lib/aicd
+  # real hardware: no training pulses at start-up until someone has watched the axis move
+  # (aicctl train runs them on request)
+  train_on_cold_start: false

@@ -2,46 +2,49 @@
 
 canopen does SDO, PDO configuration, NMT and EMCY; the CiA 402 state machine is walked by
 our own non-blocking :class:`~drivers.can_servo.cia402.Stepper` (one transition per cycle,
-one cycle = one fresh statusword TPDO = one SYNC period; timeouts counted in cycles), never
-by canopen's blocking ``BaseNode402.state`` setter.
+one cycle = one fresh statusword TPDO = one SYNC period), never by canopen's blocking
+``BaseNode402.state`` setter. What is written to the drive, and what the EDS must offer for
+it, is :mod:`drivers.can_servo.od_setup` and :mod:`drivers.can_servo.pdo_setup`.
 
 configure (outputs stay off; inputs flow)
-    connect python-can (``interface``/``channel``/``bitrate``); NMT reset communication and
-    wait for the boot-up frame (``boot_timeout_ms``); read identity 0x1018, device type
-    0x1000, supported modes 0x6502, rated torque 0x6076; choose the mode (``mode: auto``:
-    cyclic synchronous torque 10 when 0x6502 has bit 0x200, else profile torque 4 with bit
-    0x08, else refuse); write 0x605A quick stop option, 0x6007 abort connection option
-    (the drive's own reaction to losing the host), 0x6060 mode, 0x6071 = 0, 0x1006 = SYNC
-    period, 0x1017 drive heartbeat, 0x1016:1 = host_node_id << 16 | consumer ms; map
-    TPDO1 = 0x6041 statusword, 0x6064 position, 0x6077 torque (transmission type 1: every
-    SYNC) and RPDO1 = 0x6040 controlword, 0x6071 target torque (type 255: applied on
-    reception; a CST drive applies it on the next SYNC), disable the other PDOs; start the
-    host heartbeat (0x700 + host_node_id, ``host_heartbeat_ms``) and SYNC (``sync_period_us``);
-    NMT start; wait for the first TPDO.
+    connect python-can (``interface``/``channel``/``bitrate``); check the EDS (refusing, by
+    object, what the configuration needs and it lacks); NMT reset communication and wait for
+    the boot-up frame (``boot_timeout_ms``); read identity 0x1018, 0x1000 and what exists of
+    0x6502, 0x6076, 0x6072; choose the mode; write the options, 0x6071 = 0, 0x6060, the
+    SYNC period (0x1006, 0x60C2 in CST), the torque slope 0x6087 in PT, the host-loss stop
+    (0x1016 heartbeat consumer, or node guarding 0x100C/0x100D); wait for 0x6061
+    (``mode_timeout_ms``); map and verify TPDO1/RPDO1; start the host heartbeat (0x700 +
+    host_node_id, ``host_heartbeat_ms``) or node guarding (RTR every ``guard_time_ms``),
+    and SYNC (``sync_period_us``); NMT start; wait for the first TPDO.
 activate   stepper to OPERATION ENABLED, sending RPDO1 = (controlword, torque 0) each cycle;
            a cycle ends with the next statusword TPDO, which must come within
-           ``tpdo_timeout_ms``; at most ``state_timeout_cycles`` cycles per walk.
+           ``tpdo_timeout_ms``; a walk may take ``state_timeout_ms`` (in cycles: that over
+           the SYNC period); statusword bit 9 (remote) must be set.
 write      permille = round(effort * effort_full_scale_permille) (per-mille of 0x6076);
-           RPDO1 = (0x000F, permille), sent only when the value changes (a pulse = 2 frames).
+           RPDO1 = (0x000F, permille), sent when the value changes (a pulse = 2 frames);
+           with ``rpdo_every_sync`` it is also repeated every SYNC period (type 1).
 read       the last TPDO: counts = round(position * counts_per_position_unit) (negated with
-           ``position_invert``); a DriverFault when: an EMCY arrived, a frame was malformed
-           (TPDO, heartbeat or EMCY of the wrong length), the drive's heartbeat is older than
-           ``drive_heartbeat_timeout_ms`` or it reports a state other than OPERATIONAL, no
-           TPDO for ``tpdo_timeout_ms``, the statusword shows FAULT, or (ACTIVE) the drive
-           left OPERATION ENABLED by itself, or the bus refused a frame.
+           ``position_invert``); a DriverFault when: an EMCY error arrived (error register
+           bit 0 set; an EMCY with register 0 is a warning, kept in status, and code 0 is an
+           error reset), a frame was malformed, the drive's heartbeat or guard reply is older
+           than ``drive_heartbeat_timeout_ms`` or it reports a state other than OPERATIONAL,
+           no TPDO for ``tpdo_timeout_ms``, the statusword shows FAULT, or (ACTIVE) the drive
+           left OPERATION ENABLED or remote by itself, or the bus refused a frame.
 safe_stop  RPDO1 = (quick stop 0x0002, torque 0), written to the bus directly (not through
-           canopen's send lock, so a signal handler cannot deadlock on it); or SDO
-           0x6071 = 0 and 0x6040 = 0x0002 if the RPDO is not mapped yet; on a driver never
-           configured (``aicd safe-stop``) the same SDOs on a bus of its own; never raises.
-deactivate stepper to SWITCH ON DISABLED. close: SYNC off, 0x1016 consumer off, NMT
-           pre-operational, host heartbeat off, disconnect.
+           canopen's send lock, so a signal handler cannot deadlock on it), and the every-SYNC
+           repeat switched to that frame; or SDO 0x6071 = 0 and 0x6040 = 0x0002 if the RPDO
+           is not mapped yet; on a driver never configured (``aicd safe-stop``) the same SDOs
+           on a bus of its own; never raises.
+deactivate stepper to SWITCH ON DISABLED. close: SYNC off, host-loss watch off (0x1016:1 = 0
+           or 0x100C = 0: a clean exit is not a lost host), NMT pre-operational, host
+           heartbeat or guarding off, disconnect.
 
 UNCONFIRMED (vendor dependent) and therefore options: the 0x6007 values (default 3 = quick
-stop; 1 fault, 2 disable voltage), the 0x605A quick-stop option (default 2), whether a drive
-takes 0x1006 and 0x1016 writes (most do), the position unit (``counts_per_position_unit``).
+stop; 1 fault, 2 disable voltage), the 0x605A quick-stop option (default 2), the position
+unit (``counts_per_position_unit``).
 
 ``simulated_drive`` (with ``interface: virtual``) starts :class:`SimulatedDrive` in this
-process on the same virtual channel, coupled to the emulator plant.
+process on the same virtual channel with the same EDS, coupled to the emulator plant.
 """
 
 from __future__ import annotations
@@ -73,14 +76,15 @@ from drivers.can_servo.cia402 import (
     StepperError,
     decode,
 )
+from drivers.can_servo.od_setup import MODE_BITS, OPTIONAL, OdSetup, Setup, has
+from drivers.can_servo.pdo_setup import map_pdos
 from drivers.emulators.source import SourceParams, make_source
 
-MODE_PT = 4
-MODE_CST = 10
-SUPPORT_PT = 0x08
-SUPPORT_CST = 0x200
 NMT_OPERATIONAL = 5
+ERR_REG_GENERIC = 0x01
+SW_REMOTE = 0x0200
 _TPDO = struct.Struct("<Hih")  # statusword, position, torque actual
+_TPDO_NO_TORQUE = struct.Struct("<Hi")  # a drive without 0x6077
 _RPDO = struct.Struct("<Hh")  # controlword, target torque
 
 
@@ -88,8 +92,9 @@ class SimulatedDriveParams(DriverParams):
     """A simulated drive on the same virtual bus (``simulated_drive`` section)."""
 
     plant: SourceParams = Field(default_factory=SourceParams)
-    supports_cst: bool = Field(True, description="0x6502 shows CST (else profile torque only)")
+    supports_cst: bool | None = Field(None, description="false: PT only; null: as the EDS")
     full_scale_permille: int = Field(1000, ge=1, le=32767, description="torque = effort 1")
+    enable_delay_ms: float = Field(0.0, ge=0, description="SWITCHED ON -> OPERATION ENABLED")
 
 
 class CanServoParams(DriverParams):
@@ -101,17 +106,28 @@ class CanServoParams(DriverParams):
     eds: str | None = Field(None, description="the drive's EDS; null = the simulated drive's")
     mode: Literal["auto", "cst", "pt"] = Field("auto", description="CST (10) or PT (4)")
     sync_period_us: int = Field(1000, ge=250, le=100_000, description="SYNC period")
+    host_loss_stop: Literal["auto", "heartbeat", "node_guarding", "none"] = Field(
+        "auto", description="how the drive notices a dead host; none only if you mean it"
+    )
     host_heartbeat_ms: int = Field(20, ge=1, le=10_000, description="our heartbeat period")
     drive_consumer_timeout_ms: int = Field(
         100, ge=1, le=65_535, description="0x1016: the drive stops when ours is this late"
     )
+    guard_time_ms: int = Field(20, ge=1, le=65_535, description="0x100C: guarding period")
+    life_time_factor: int = Field(
+        5, ge=1, le=255, description="0x100D: the drive stops after guard_time x this"
+    )
     drive_heartbeat_ms: int = Field(20, ge=1, le=65_535, description="0x1017 of the drive")
     drive_heartbeat_timeout_ms: int = Field(100, ge=1, description="we fault when it is late")
     tpdo_timeout_ms: float = Field(50.0, gt=0, description="no position TPDO this long: fault")
-    abort_connection_option: Literal[1, 2, 3] = Field(
+    abort_connection_option: Literal[1, 2, 3] | None = Field(
         3, description="0x6007 (UNCONFIRMED values): 1 fault, 2 disable voltage, 3 quick stop"
     )
     quick_stop_option: int | None = Field(2, ge=-32768, le=32767, description="0x605A")
+    torque_slope_permille_per_s: int | None = Field(
+        None, ge=1, le=0xFFFF_FFFF, description="0x6087 in PT; null = the largest allowed"
+    )
+    rpdo_every_sync: bool = Field(False, description="RPDO type 1, repeated every SYNC")
     effort_full_scale_permille: int = Field(
         1000, ge=1, le=32767, description="per-mille of rated torque 0x6076 at effort 1"
     )
@@ -119,7 +135,8 @@ class CanServoParams(DriverParams):
     position_invert: bool = Field(False)
     boot_timeout_ms: int = Field(2000, ge=10, description="wait for the boot-up frame")
     reset_node: bool = Field(True, description="NMT reset communication at configure")
-    state_timeout_cycles: int = Field(100, ge=2, le=100_000, description="per state walk")
+    state_timeout_ms: int = Field(2000, ge=10, le=600_000, description="per state walk")
+    mode_timeout_ms: int = Field(1000, ge=500, le=60_000, description="0x6061 shows the mode")
     sdo_timeout_s: float = Field(0.3, gt=0, le=10)
     auto_fault_reset: bool = Field(False, description="reset a drive FAULT at activate")
     simulated_drive: SimulatedDriveParams | None = Field(None, description="virtual bus only")
@@ -134,7 +151,14 @@ class CanServoParams(DriverParams):
             raise ValueError("drive_consumer_timeout_ms must exceed host_heartbeat_ms")
         if self.drive_heartbeat_timeout_ms <= self.drive_heartbeat_ms:
             raise ValueError("drive_heartbeat_timeout_ms must exceed drive_heartbeat_ms")
+        if self.host_loss_stop == "node_guarding" and self.life_time_factor < 2:
+            raise ValueError("life_time_factor must be >= 2 (one late guard is not a lost host)")
         return self
+
+    @property
+    def state_timeout_cycles(self) -> int:
+        """``state_timeout_ms`` in SYNC periods (one stepper cycle per statusword TPDO)."""
+        return max(2, math.ceil(self.state_timeout_ms * 1000 / self.sync_period_us))
 
 
 class CanServoDriver(Driver):
@@ -149,12 +173,11 @@ class CanServoDriver(Driver):
         self.network: Any = None
         self.node: Any = None
         self.sim: Any = None
-        self.identity: dict[str, int] = {}
-        self.supported_modes = 0
-        self.rated_torque_mnm = 0
-        self.op_mode = 0
+        self.setup = Setup()
         self.stepper = Stepper(self.p.state_timeout_cycles, self.p.auto_fault_reset)
         self._hb_task: Any = None
+        self._rpdo_task: Any = None
+        self._guarding = False
         self._rpdo_ready = False
         self._tpdo_cv = threading.Condition()
         self._tpdo_seq = 0
@@ -168,10 +191,15 @@ class CanServoDriver(Driver):
         self._nmt_operational = False
         self._problem: str | None = None
         self._emcy: list[str] = []
+        self.emcy_warnings: list[str] = []
         self._last_permille: int | None = None
         self._cw = 0
         self.frames_sent = 0
         self.last_write_ns = 0
+
+    @property
+    def op_mode(self) -> int:
+        return self.setup.op_mode
 
     # -- bus callbacks (notifier thread): record, never raise ---------------------------
     def _flag(self, problem: str) -> None:
@@ -180,10 +208,14 @@ class CanServoDriver(Driver):
 
     def _on_tpdo(self, pdo: Any) -> None:
         data = bytes(pdo.data)
-        if len(data) != _TPDO.size:
-            self._flag(f"malformed TPDO 0x{pdo.cob_id:X}: {len(data)} bytes (expected 8)")
+        size = _TPDO.size if self.setup.tpdo_has_torque else _TPDO_NO_TORQUE.size
+        if len(data) != size:
+            self._flag(f"malformed TPDO 0x{pdo.cob_id:X}: {len(data)} bytes (expected {size})")
             return
-        sw, pos, torque = _TPDO.unpack(data)
+        if self.setup.tpdo_has_torque:
+            sw, pos, torque = _TPDO.unpack(data)
+        else:
+            (sw, pos), torque = _TPDO_NO_TORQUE.unpack(data), 0
         with self._tpdo_cv:
             self._statusword, self._position, self._torque = sw, pos, torque
             self._tpdo_ns = time.monotonic_ns()
@@ -191,6 +223,7 @@ class CanServoDriver(Driver):
             self._tpdo_cv.notify_all()
 
     def _check_heartbeat_frame(self, can_id: int, data: bytearray, ts: float) -> None:
+        """A heartbeat, a boot-up, or a node-guarding reply (bit 7 toggles): one byte."""
         if len(data) != 1:
             self._flag(f"malformed heartbeat 0x{can_id:X}: {len(data)} bytes (expected 1)")
             return
@@ -204,8 +237,18 @@ class CanServoDriver(Driver):
             self._flag(f"malformed EMCY 0x{can_id:X}: {len(data)} bytes (expected 8)")
 
     def _on_emcy(self, entry: Any) -> None:
-        if entry.code & 0xFF00:
-            self._emcy.append(f"0x{entry.code:04X} ({entry.get_desc() or 'vendor'})")
+        """Error register bit 0 (generic error) set: an error, a fault here. Register 0 with
+        a code: a warning (kept, not a fault; a real fault also shows in the statusword).
+        Code 0: error reset."""
+        if entry.code == 0:
+            return
+        desc = entry.get_desc() or "vendor"
+        text = f"0x{entry.code:04X} ({desc}, register 0x{entry.register:02X})"
+        if entry.register & ERR_REG_GENERIC:
+            self._emcy.append(text)
+        else:
+            self.emcy_warnings.append(text)
+            del self.emcy_warnings[:-16]
 
     # -- configure -----------------------------------------------------------------------
     def _on_configure(self) -> None:
@@ -218,6 +261,21 @@ class CanServoDriver(Driver):
         # our validators first: canopen's own handlers raise on a malformed frame
         net.subscribe(0x700 + nid, self._check_heartbeat_frame)
         net.subscribe(0x80 + nid, self._check_emcy_frame)
+        eds = p.eds
+        if eds is None:
+            from drivers.can_servo.sim_drive import EDS_PATH
+
+            eds = EDS_PATH
+        try:
+            node = canopen.RemoteNode(nid, eds)
+        except Exception as exc:
+            raise DriverError(
+                f"can-servo: cannot load the drive's EDS {eds!r}: {exc} (expected the "
+                "vendor's EDS file; set 'eds')"
+            ) from exc
+        od = OdSetup(node, p)
+        od.check_eds()  # before any frame: refuse what this EDS cannot do
+        self.setup = od.s
         if p.simulated_drive is not None:
             from drivers.can_servo.sim_drive import SimulatedDrive
 
@@ -228,20 +286,9 @@ class CanServoDriver(Driver):
                 make_source(sd.plant),
                 supports_cst=sd.supports_cst,
                 full_scale_permille=sd.full_scale_permille,
+                eds=eds,
+                enable_delay_s=sd.enable_delay_ms / 1000,
             )
-        if p.eds is None:
-            from drivers.can_servo.sim_drive import EDS_PATH
-
-            eds = EDS_PATH
-        else:
-            eds = p.eds
-        try:
-            node = canopen.RemoteNode(nid, eds)
-        except Exception as exc:
-            raise DriverError(
-                f"can-servo: cannot load the drive's EDS {eds!r}: {exc} (expected the "
-                "vendor's EDS file; set 'eds')"
-            ) from exc
         net.bus = self._open_bus()
         net.connect()  # the bus is given: this starts canopen's notifier
         net.add_node(node)
@@ -249,13 +296,19 @@ class CanServoDriver(Driver):
         node.sdo.RESPONSE_TIMEOUT = p.sdo_timeout_s
         node.emcy.add_callback(self._on_emcy)
         self._boot()
-        self._read_identity()
-        self._choose_mode()
-        self._write_parameters()
-        self._map_pdos()
-        self._hb_task = net.send_periodic(
-            0x700 + p.host_node_id, bytes([NMT_OPERATIONAL]), p.host_heartbeat_ms / 1000
-        )
+        od.read_identity()
+        od.choose_mode()
+        od.write_parameters()
+        self.setup.tpdo_has_torque = has(node.object_dictionary, 0x6077)
+        map_pdos(node, nid, self.setup.tpdo_has_torque, p.rpdo_every_sync, self._on_tpdo)
+        self._rpdo_ready = True
+        if self.setup.host_loss == "node_guarding":
+            node.nmt.start_node_guarding(p.guard_time_ms / 1000)
+            self._guarding = True
+        else:
+            self._hb_task = net.send_periodic(
+                0x700 + p.host_node_id, bytes([NMT_OPERATIONAL]), p.host_heartbeat_ms / 1000
+            )
         net.sync.start(p.sync_period_us / 1e6)
         node.nmt.state = "OPERATIONAL"  # a command only: canopen does not wait here
         if not self._wait_tpdo(self._tpdo_seq, max(1.0, p.tpdo_timeout_ms / 1000)):
@@ -302,72 +355,6 @@ class CanServoDriver(Driver):
                     "the node id, bitrate and termination right?)"
                 )
 
-    def _read_identity(self) -> None:
-        sdo = self.node.sdo
-        names = ("vendor_id", "product_code", "revision", "serial")
-        self.identity = {n: int(sdo[0x1018][i + 1].raw) for i, n in enumerate(names)}
-        self.identity["device_type"] = int(sdo[0x1000].raw)
-        self.supported_modes = int(sdo[0x6502].raw)
-        self.rated_torque_mnm = int(sdo[0x6076].raw)
-
-    def _choose_mode(self) -> None:
-        sm, want = self.supported_modes, self.p.mode
-        if want in ("auto", "cst") and sm & SUPPORT_CST:
-            self.op_mode = MODE_CST
-        elif want in ("auto", "pt") and sm & SUPPORT_PT:
-            self.op_mode = MODE_PT
-        else:
-            raise DriverError(
-                f"can-servo: the drive supports modes 0x{sm:08X} (0x6502); mode {want} needs "
-                "cyclic synchronous torque (0x200) or profile torque (0x08)"
-            )
-
-    def _write_parameters(self) -> None:
-        p, sdo = self.p, self.node.sdo
-        if p.quick_stop_option is not None:
-            sdo[0x605A].raw = p.quick_stop_option
-        sdo[0x6007].raw = p.abort_connection_option
-        sdo[0x6071].raw = 0
-        sdo[0x6060].raw = self.op_mode
-        sdo[0x1006].raw = p.sync_period_us
-        sdo[0x1017].raw = p.drive_heartbeat_ms
-        sdo[0x1016][1].raw = (p.host_node_id << 16) | p.drive_consumer_timeout_ms
-        for _ in range(10):  # a drive may take a moment to switch modes
-            shown = int(sdo[0x6061].raw)
-            if shown == self.op_mode:
-                break
-            time.sleep(0.01)
-        else:
-            raise DriverError(f"can-servo: 0x6061 shows mode {shown} after 0x6060 = {self.op_mode}")
-
-    def _map_pdos(self) -> None:
-        node, nid = self.node, self.p.node_id
-        node.tpdo.read()
-        node.rpdo.read()
-        for n, pdo in node.tpdo.map.items():
-            pdo.enabled = False
-            if n == 1:
-                pdo.clear()
-                pdo.add_variable(0x6041)
-                pdo.add_variable(0x6064)
-                pdo.add_variable(0x6077)
-                pdo.cob_id = 0x180 + nid
-                pdo.trans_type = 1
-                pdo.enabled = True
-                pdo.add_callback(self._on_tpdo)
-        for n, pdo in node.rpdo.map.items():
-            pdo.enabled = False
-            if n == 1:
-                pdo.clear()
-                pdo.add_variable(0x6040)
-                pdo.add_variable(0x6071)
-                pdo.cob_id = 0x200 + nid
-                pdo.trans_type = 255
-                pdo.enabled = True
-        node.tpdo.save()
-        node.rpdo.save()
-        self._rpdo_ready = True
-
     # -- cycles --------------------------------------------------------------------------
     def _wait_tpdo(self, seq: int, timeout_s: float) -> bool:
         with self._tpdo_cv:
@@ -377,8 +364,17 @@ class CanServoDriver(Driver):
         rpdo = self.node.rpdo[1]
         rpdo.data = bytearray(_RPDO.pack(cw, permille))
         rpdo.transmit()
+        if self._rpdo_task is not None:
+            self._rpdo_task.modify_data(self._rpdo_frame(cw, permille))
         self._cw = cw
         self.frames_sent += 1
+
+    def _rpdo_frame(self, cw: int, permille: int) -> can.Message:
+        return can.Message(
+            arbitration_id=self.node.rpdo[1].cob_id,
+            data=_RPDO.pack(cw, permille),
+            is_extended_id=False,
+        )
 
     def _walk(self, target: State) -> None:
         st = self.stepper
@@ -387,10 +383,16 @@ class CanServoDriver(Driver):
         while True:
             self._check_faults(active=False)
             seq = self._tpdo_seq
+            if not self._statusword & SW_REMOTE:
+                raise DriverError(
+                    f"can-servo: statusword 0x{self._statusword:04X} has bit 9 (remote) clear: "
+                    "the drive is under local control and ignores the controlword; switch it "
+                    "to fieldbus (remote) control"
+                )
             try:
                 cw = st.step(self._statusword)
             except StepperError as exc:
-                raise DriverError(f"can-servo: {exc}") from None
+                raise DriverError(f"can-servo: {exc} ({self.p.state_timeout_ms} ms)") from None
             if cw is None:
                 return
             self._send(cw, 0)
@@ -399,6 +401,12 @@ class CanServoDriver(Driver):
 
     def _on_activate(self) -> None:
         self._last_permille = 0
+        if self.p.rpdo_every_sync and self._rpdo_task is None:
+            # type 1: the drive takes the last RPDO at each SYNC and may watch for a missing
+            # one (set-point deadline): repeat the current frame every SYNC period
+            self._rpdo_task = self.network.bus.send_periodic(
+                self._rpdo_frame(CW_QUICK_STOP, 0), self.p.sync_period_us / 1e6
+            )
         self._walk(State.OPERATION_ENABLED)
         self._send(CW_ENABLE_OPERATION, 0)
 
@@ -431,6 +439,11 @@ class CanServoDriver(Driver):
             raise DriverFault(f"can-servo: no TPDO for {(now - self._tpdo_ns) / 1e6:.0f} ms")
         if self._statusword & SW_FAULT and decode(self._statusword) is State.FAULT and active:
             raise DriverFault(f"can-servo: drive FAULT (statusword 0x{self._statusword:04X})")
+        if active and not self._statusword & SW_REMOTE:
+            raise DriverFault(
+                f"can-servo: drive left remote control (statusword 0x{self._statusword:04X}, "
+                "bit 9 clear): it no longer obeys the controlword"
+            )
         if active:
             st = decode(self._statusword)
             if st is not State.OPERATION_ENABLED:
@@ -464,11 +477,10 @@ class CanServoDriver(Driver):
         if getattr(self, "_rpdo_ready", False):
             # straight to the bus, not through canopen's send lock: safe_stop may run in a
             # signal handler that interrupted a send holding that lock
-            frame = can.Message(
-                arbitration_id=node.rpdo[1].cob_id,
-                data=_RPDO.pack(CW_QUICK_STOP, 0),
-                is_extended_id=False,
-            )
+            frame = self._rpdo_frame(CW_QUICK_STOP, 0)
+            task = getattr(self, "_rpdo_task", None)
+            if task is not None:
+                task.modify_data(frame)  # the every-SYNC repeat must not resend the torque
             self.network.bus.send(frame, timeout=0.01)
             self.frames_sent += 1
             return
@@ -516,6 +528,13 @@ class CanServoDriver(Driver):
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=1.0)
 
+    def _stop_watch(self, node: Any) -> None:
+        """A clean exit is not a lost host: switch off the drive's watch first."""
+        if self.setup.host_loss == "heartbeat":
+            node.sdo[0x1016][1].raw = 0
+        elif self.setup.host_loss == "node_guarding":
+            node.sdo[0x100C].raw = 0
+
     def _on_close(self) -> None:
         net, node = self.network, self.node
         try:
@@ -524,13 +543,18 @@ class CanServoDriver(Driver):
             self._nmt_operational = False
             if node is not None and self._problem is None and self._hb_state is not None:
                 try:
-                    node.sdo[0x1016][1].raw = 0  # a clean exit is not a lost host
+                    self._stop_watch(node)
                     node.nmt.state = "PRE-OPERATIONAL"
                 except Exception as exc:
                     self.last_error = f"can-servo: close: {exc}"
         finally:
+            self._stop_task(self._rpdo_task)
+            self._rpdo_task = None
             self._stop_task(self._hb_task)
             self._hb_task = None
+            if self._guarding and node is not None:
+                node.nmt.stop_node_guarding()
+                self._guarding = False
             if net is not None:
                 net.disconnect()
             if self.sim is not None:
@@ -541,33 +565,61 @@ class CanServoDriver(Driver):
 
     # -- probe / status ------------------------------------------------------------------
     def probe(self) -> list[str]:
-        ident = self.identity
+        s, p = self.setup, self.p
+        ident = s.identity
         st = decode(self._statusword)
-        modes = [
-            n
-            for bit, n in ((SUPPORT_PT, "PT"), (0x80, "CSP"), (SUPPORT_CST, "CST"))
-            if self.supported_modes & bit
-        ]
-        return [
-            f"CAN {self.p.interface}:{self.p.channel}, node {self.p.node_id}"
+        sm = s.supported_modes
+        modes = ", ".join(n for bit, n in MODE_BITS if sm is not None and sm & bit) or "-"
+        od = self.node.object_dictionary if self.node is not None else {}
+        offered = [f"0x{i:04X}" for i in OPTIONAL if has(od, i)]
+        absent = [f"0x{i:04X} {n}" for i, n in OPTIONAL.items() if not has(od, i)]
+        labels = (
+            ("vendor_id", "vendor"),
+            ("product_code", "product"),
+            ("revision", "revision"),
+            ("serial", "serial"),
+            ("device_type", "device type"),
+        )
+        ident_txt = ", ".join(f"{n} 0x{ident[k]:08X}" for k, n in labels if k in ident)
+        rise = (
+            f"; a 0->1000 per-mille edge takes {1e3 * 1000 / s.torque_slope:.3g} ms"
+            if s.torque_slope
+            else ""
+        )
+        lines = [
+            f"CAN {p.interface}:{p.channel}, node {p.node_id}"
             + (" (simulated drive)" if self.sim is not None else ""),
-            f"identity 0x1018: vendor 0x{ident.get('vendor_id', 0):08X}, product "
-            f"0x{ident.get('product_code', 0):08X}, revision 0x{ident.get('revision', 0):08X}, "
-            f"serial 0x{ident.get('serial', 0):08X}; device type "
-            f"0x{ident.get('device_type', 0):08X}",
-            f"supported modes 0x6502: 0x{self.supported_modes:08X} ({', '.join(modes) or '-'}); "
-            f"using mode {self.op_mode}",
-            f"rated torque 0x6076: {self.rated_torque_mnm} mNm; state "
-            f"{st.value if st else '?'} (statusword 0x{self._statusword:04X}); "
-            f"NMT {self._hb_state}",
+            f"identity 0x1018: {ident_txt}",
+            "supported modes 0x6502: "
+            + (f"0x{sm:08X} ({modes})" if sm is not None else "absent")
+            + f"; using mode {s.op_mode}",
+            f"optional objects offered: {', '.join(offered) or '-'}; absent: "
+            f"{', '.join(absent) or '-'}",
+            f"host-loss stop: {s.host_loss}"
+            + (
+                f" (drive stops {p.guard_time_ms * p.life_time_factor} ms after our last guard)"
+                if s.host_loss == "node_guarding"
+                else f" (drive stops {p.drive_consumer_timeout_ms} ms after our last heartbeat)"
+                if s.host_loss == "heartbeat"
+                else " (THE DRIVE KEEPS ITS LAST TORQUE IF THIS HOST DIES)"
+            ),
+            f"rated torque 0x6076: {s.rated_torque_mnm} mNm; max torque 0x6072: "
+            f"{s.max_torque_permille} per-mille; torque slope 0x6087: {s.torque_slope}{rise}; "
+            f"interpolation 0x60C2: {s.interpolation}",
+            f"state {st.value if st else '?'} (statusword 0x{self._statusword:04X}, remote "
+            f"{'yes' if self._statusword & SW_REMOTE else 'NO'}); NMT {self._hb_state}",
         ]
+        return lines + [f"note: {n}" for n in s.notes]
 
     def status(self) -> dict[str, Any]:
         st = super().status()
+        s = self.setup
         st.update(
             {
                 "node_id": self.p.node_id,
-                "mode": self.op_mode,
+                "mode": s.op_mode,
+                "host_loss_stop": s.host_loss,
+                "torque_slope": s.torque_slope,
                 "statusword": self._statusword,
                 "cia402": self.stepper.status(),
                 "position": self._position,
@@ -576,6 +628,7 @@ class CanServoDriver(Driver):
                 "frames_sent": self.frames_sent,
                 "problem": self._problem,
                 "emcy": list(self._emcy),
+                "emcy_warnings": list(self.emcy_warnings),
                 "drive_nmt": self._hb_state,
             }
         )

@@ -1,6 +1,8 @@
 """A simulated CiA 402 servo drive: a canopen LocalNode on python-can, running a plant.
 
-Object dictionary: ``sim_drive.eds`` beside this file. canopen's LocalNode serves SDO and
+Object dictionary: ``sim_drive.eds`` beside this file, or any CiA 402 EDS (``eds``): objects
+optional in CiA 301/402 that the EDS lacks take the defaults noted below. canopen's LocalNode
+serves SDO and
 NMT and produces the heartbeat (0x1017) and EMCY, but its PDOs are not wired to its object
 dictionary (canopen issues #145/#166/#558), so this module does the rest itself:
 
@@ -9,21 +11,35 @@ dictionary (canopen issues #145/#166/#558), so this module does the rest itself:
   on every NMT start, so a host's PDO configuration by SDO takes effect then.
 * RPDO: ``rpdo[n].add_callback``; a frame shorter than its mapping is not processed and
   raises EMCY 0x8210 (PDO length error); otherwise each mapped value is written into the
-  OD with ``set_data``, which runs the same handlers as an SDO write.
+  OD with ``set_data``, which runs the same handlers as an SDO write: on reception for
+  transmission type 254/255, at the next SYNC for types 1..240 (the last frame received).
 * CiA 402 state machine (controlword 0x6040 -> statusword 0x6041) with quick stop per
   0x605A (2: quick stop, then SWITCH ON DISABLED; 5/6: stay in QUICK STOP ACTIVE) and fault
-  reset on a rising bit 7. Outside OPERATION ENABLED the applied torque is 0.
-* Torque: in mode 4 (profile torque) a new 0x6071 applies on reception; in mode 10
-  (cyclic synchronous torque) at the next SYNC. ``applied`` logs (t_received_ns,
-  t_applied_ns, per-mille) for the pulse-edge timing measurement. Applied torque drives the
-  plant: effort = torque_permille / ``full_scale_permille``.
+  reset on a rising bit 7. Outside OPERATION ENABLED the applied torque is 0. Without
+  0x605A the quick stop acts as option 2. ``enable_delay_s`` holds SWITCHED ON that long
+  after "enable operation" (a real drive closing its current loop). Statusword bit 9
+  (remote) is ``remote``.
+* Torque: in mode 4 (profile torque) a new 0x6071 starts, on reception, a ramp at the
+  torque slope 0x6087 (per-mille/s; :mod:`~drivers.can_servo.sim_torque`; a drive's
+  profile-torque ramp, which the host must set); in mode 10 (cyclic synchronous torque) it
+  steps at the next SYNC. |torque| is clamped at 0x6072 (max torque) silently, as a drive
+  does. ``applied`` logs (t_received_ns, t_change_starts_ns, per-mille) and ``ramp`` holds
+  every torque segment, for the pulse-edge timing measurement. Applied torque drives the
+  plant (effort = torque_permille / ``full_scale_permille``), updated on every SYNC and
+  watchdog tick while a ramp runs.
 * TPDO: on each SYNC (0x80) while OPERATIONAL, every valid TPDO with transmission type
   1..240 is filled from the live values (0x6041, 0x6061, 0x6064 = round(load counts),
-  0x606C, 0x6077) and transmitted.
+  0x606C, 0x6077) and transmitted, unless its inhibit time (sub 3, 100 us units) has not
+  passed since its last transmission (some drives, iPOS among them, apply it to
+  synchronous PDOs too; the host must set it to 0).
 * Heartbeat consumer 0x1016 (node << 16 | ms): once the producer's first heartbeat arrived,
   a gap longer than ms raises EMCY 0x8130 and acts per 0x6007 (1 fault, 2 disable voltage,
-  3 quick stop; 0 nothing).
-* Fault drills: ``inject_fault(code)`` (EMCY + FAULT), ``pull_cable()`` (the drive neither
+  3 quick stop; 0 nothing; without 0x6007: 1, the CiA 402 default).
+* Node guarding (0x100C guard time ms, 0x100D life time factor): a remote frame on 0x700 +
+  node is answered with the NMT state and a toggle bit 7; once the first came, a gap longer
+  than guard time x factor (both non-zero) acts as a lost heartbeat.
+* Fault drills: ``inject_fault(code)`` (EMCY + FAULT, register 0x01), ``send_warning(code)``
+  (EMCY with register 0: no state change), ``pull_cable()`` (the drive neither
   sends nor receives: it drops off the bus), ``set_garbage_tpdo(True)`` (3-byte TPDOs).
 """
 
@@ -41,6 +57,7 @@ import canopen
 from can.interfaces.virtual import VirtualBus
 
 from drivers.can_servo.cia402 import STATUSWORD, State
+from drivers.can_servo.sim_torque import TorqueRamp
 from drivers.emulators.source import AxisSource, SimpleAxis
 
 EDS_PATH = str(Path(__file__).with_name("sim_drive.eds"))
@@ -71,6 +88,17 @@ class CableBus(VirtualBus):
         return msg, filtered
 
 
+class _GuardListener(can.Listener):
+    """canopen drops remote frames: node-guarding requests come here."""
+
+    def __init__(self, drive: SimulatedDrive) -> None:
+        self.drive = drive
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if msg.is_remote_frame and msg.arbitration_id == 0x700 + self.drive.node_id:
+            self.drive.on_guard_request()
+
+
 class SimulatedDrive:
     """A CiA 402 drive on the virtual bus ``channel`` (node ``node_id``)."""
 
@@ -80,15 +108,25 @@ class SimulatedDrive:
         node_id: int = 1,
         source: AxisSource | None = None,
         *,
-        supports_cst: bool = True,
+        supports_cst: bool | None = None,
         full_scale_permille: int = 1000,
         eds: str = EDS_PATH,
         watchdog_period_s: float = 0.002,
+        enable_delay_s: float = 0.0,
     ) -> None:
         self.node_id = node_id
         self.source: AxisSource = source if source is not None else SimpleAxis()
         self.full_scale_permille = full_scale_permille
         self.supports_cst = supports_cst
+        self.enable_delay_s = enable_delay_s
+        self.remote = True
+        self.ramp = TorqueRamp()
+        self._enable_at_ns: int | None = None
+        self._guard_last_ns: int | None = None
+        self._guard_toggle = 0
+        self._tpdo_last_ns: dict[int, int] = {}
+        self._tpdo_inhibit_ns: dict[int, int] = {}
+        self._rpdo_sync: dict[int, bytes] = {}
         self._lock = threading.RLock()
         self.bus = CableBus(channel=channel)
         self.network: Any = canopen.Network(self.bus)
@@ -113,9 +151,10 @@ class SimulatedDrive:
         node: Any = self.node
         node.add_write_callback(self._on_write)
         node.add_read_callback(self._on_read)
-        if not supports_cst:
-            self.node.data_store.setdefault(0x6502, {})[0] = struct.pack("<I", 0x08)
+        self._restrict_modes()
         self.network.connect()  # a given bus: starts the notifier only
+        assert self.network.notifier is not None  # connect() made it
+        self.network.notifier.add_listener(_GuardListener(self))
         self.network.subscribe(0x000, self._on_nmt)
         self.network.subscribe(0x080, self._on_sync)
         self._stop = threading.Event()
@@ -145,11 +184,16 @@ class SimulatedDrive:
         self._hb_ms = 0
         self._hb_last_ns = None
         self._hb_tripped = False
+        self._guard_last_ns = None
+        self._guard_toggle = 0
+
+    def _restrict_modes(self) -> None:
+        if self.supports_cst is False and 0x6502 in self.node.object_dictionary:
+            self.node.data_store.setdefault(0x6502, {})[0] = struct.pack("<I", 0x08)
 
     def _reset_application(self) -> None:
         self.node.data_store.clear()
-        if not self.supports_cst:
-            self.node.data_store.setdefault(0x6502, {})[0] = struct.pack("<I", 0x08)
+        self._restrict_modes()
         self.state = State.SWITCH_ON_DISABLED
         self.controlword = 0
         self.target_permille = 0
@@ -170,6 +214,11 @@ class SimulatedDrive:
     def _load_pdos(self) -> None:
         self.node.rpdo.read()
         self.node.tpdo.read()
+        self._rpdo_sync.clear()
+        for n, pdo in self.node.tpdo.map.items():
+            comm = self.node.object_dictionary[pdo.com_record.od.index]
+            inhibit = int(self.node.sdo[comm.index][3].raw) if 3 in comm.subindices else 0
+            self._tpdo_inhibit_ns[n] = inhibit * 100_000
         for n, pdo in self.node.rpdo.map.items():
             if n not in self._pdo_callbacks_added:
                 pdo.add_callback(self._on_rpdo)
@@ -178,7 +227,7 @@ class SimulatedDrive:
     # -- OD access -----------------------------------------------------------------------
     def _live(self, index: int) -> int | None:
         if index == 0x6041:
-            sw = STATUSWORD[self.state] | SW_REMOTE
+            sw = STATUSWORD[self.state] | (SW_REMOTE if self.remote else 0)
             if self.state in (
                 State.READY_TO_SWITCH_ON,
                 State.SWITCHED_ON,
@@ -195,7 +244,7 @@ class SimulatedDrive:
                 return round(s.load_counts)
             return 0
         if index == 0x6077:
-            return self.applied_permille
+            return round(self.ramp.at(time.monotonic_ns()))
         if index == 0x603F:
             return self.fault_code
         if index == 0x1001:
@@ -204,7 +253,13 @@ class SimulatedDrive:
 
     def _on_read(self, index: int, subindex: int, od: Any) -> int | None:
         with self._lock:
-            return self._live(index)
+            live = self._live(index)
+            if live is not None:
+                return live
+            stored = subindex in self.node.data_store.get(index, {})
+            if not stored and od.default is None and od.value is None and od.data_type < 9:
+                return 0  # a number the EDS gives no value (a serial, a measurement)
+            return None
 
     def _on_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
         with self._lock:
@@ -217,7 +272,7 @@ class SimulatedDrive:
                 self.received.append((t, self.target_permille))
                 if self.state is State.OPERATION_ENABLED:
                     if self.mode == MODE_PT:
-                        self._apply(self.target_permille, t, t)
+                        self._apply(self.target_permille, t, t, ramped=True)
                     elif self.mode == MODE_CST:
                         self._pending = (t, self.target_permille)
             elif index == 0x6060:
@@ -231,7 +286,9 @@ class SimulatedDrive:
                 if self._hb_producer is not None:
                     self.network.subscribe(0x700 + self._hb_producer, self._on_heartbeat)
 
-    def _od_int(self, index: int) -> int:
+    def _od_int(self, index: int, absent: int = 0) -> int:
+        if index not in self.node.object_dictionary:
+            return absent
         return int(self.node.sdo[index].raw)
 
     # -- CiA 402 ---------------------------------------------------------------------------
@@ -261,9 +318,14 @@ class SimulatedDrive:
             if s in (State.READY_TO_SWITCH_ON, State.OPERATION_ENABLED):
                 self.state = State.SWITCHED_ON
         elif cw & 0x0F == 0x0F:  # enable operation (from QSA only with 0x605A 5..8)
-            qs_back = s is State.QUICK_STOP_ACTIVE and self._od_int(0x605A) in (5, 6, 7, 8)
-            if s is State.SWITCHED_ON or qs_back:
+            qs_back = s is State.QUICK_STOP_ACTIVE and self._od_int(0x605A, 2) in (5, 6, 7, 8)
+            if s is State.SWITCHED_ON and self.enable_delay_s > 0:
+                if self._enable_at_ns is None:
+                    self._enable_at_ns = t + round(self.enable_delay_s * 1e9)
+            elif s is State.SWITCHED_ON or qs_back:
                 self.state = State.OPERATION_ENABLED
+        if cw & 0x0F != 0x0F:
+            self._enable_at_ns = None
         if self.state is not State.OPERATION_ENABLED:
             self._apply(0, t, t)
 
@@ -271,16 +333,26 @@ class SimulatedDrive:
         self.state = State.QUICK_STOP_ACTIVE
         t = time.monotonic_ns()
         self._apply(0, t, t)
-        if self._od_int(0x605A) not in (5, 6, 7, 8):
+        if self._od_int(0x605A, 2) not in (5, 6, 7, 8):
             self.state = State.SWITCH_ON_DISABLED  # ramp done at once; then disabled
 
-    def _apply(self, permille: int, t_rx: int, t_applied: int) -> None:
+    def _apply(self, permille: int, t_rx: int, t_applied: int, ramped: bool = False) -> None:
+        """Torque ``permille`` from ``t_applied``: a ramp at 0x6087 (``ramped``) or a step."""
         self._pending = None
+        limit = self._od_int(0x6072, 32767)
+        permille = max(-limit, min(limit, permille))
         if permille != self.applied_permille:
             self.applied.append((t_rx, t_applied, permille))
         self.applied_permille = permille
-        effort = max(-1.0, min(1.0, permille / self.full_scale_permille))
-        self.source.set_effort(t_applied, effort)
+        if ramped:
+            self.ramp.set(t_applied, permille, self._od_int(0x6087))
+        else:
+            self.ramp.set(t_applied, permille, 0)
+        self._drive_plant(t_applied)
+
+    def _drive_plant(self, t: int) -> None:
+        effort = max(-1.0, min(1.0, self.ramp.at(t) / self.full_scale_permille))
+        self.source.set_effort(t, effort)
 
     def _emcy(self, code: int) -> None:
         self.emcy_sent.append(code)
@@ -296,8 +368,15 @@ class SimulatedDrive:
             self._apply(0, t, t)
             self._emcy(code)
 
+    def send_warning(self, code: int = 0x4210) -> None:
+        """A warning EMCY (error register 0): no state change."""
+        with self._lock:
+            self.emcy_sent.append(code)
+            with contextlib.suppress(Exception):
+                self.node.emcy.send(code, 0x00)
+
     def _connection_lost(self) -> None:
-        option = self._od_int(0x6007)
+        option = self._od_int(0x6007, 1)
         self._emcy(EMCY_HEARTBEAT)
         if option == 1:
             self.fault_code = EMCY_HEARTBEAT
@@ -319,9 +398,15 @@ class SimulatedDrive:
             if len(pdo.data) * 8 < pdo.length:
                 self._emcy(EMCY_PDO_LENGTH)
                 return
-            for var in pdo.map:
-                if var.length:
-                    self.node.set_data(var.index, var.subindex, var.get_data())
+            if pdo.trans_type is not None and 1 <= pdo.trans_type <= 240:
+                self._rpdo_sync[id(pdo)] = bytes(pdo.data)  # taken at the next SYNC
+                return
+            self._rpdo_take(pdo)
+
+    def _rpdo_take(self, pdo: Any) -> None:
+        for var in pdo.map:
+            if var.length:
+                self.node.set_data(var.index, var.subindex, var.get_data())
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if self._hb_producer is not None and can_id == 0x700 + self._hb_producer:
@@ -331,16 +416,26 @@ class SimulatedDrive:
         with self._lock:
             self.syncs += 1
             t = time.monotonic_ns()
+            for pdo in self.node.rpdo.map.values():
+                frame = self._rpdo_sync.pop(id(pdo), b"")
+                if frame:
+                    pdo.data = bytearray(frame)
+                    self._rpdo_take(pdo)
+            self._tick(t)
             if self._pending is not None:
                 t_rx, permille = self._pending
                 self._apply(permille, t_rx, t)
             if self.node.nmt.state != "OPERATIONAL":
                 return
-            for pdo in self.node.tpdo.map.values():
+            for n, pdo in self.node.tpdo.map.items():
                 if not pdo.enabled or pdo.trans_type is None or not 1 <= pdo.trans_type <= 240:
                     continue
                 if self.syncs % pdo.trans_type:
                     continue
+                inhibit = self._tpdo_inhibit_ns.get(n, 0)
+                if inhibit and t - self._tpdo_last_ns.get(n, 0) < inhibit:
+                    continue
+                self._tpdo_last_ns[n] = t
                 for var in pdo.map:
                     if var.length:
                         value = self._live(var.index)
@@ -353,12 +448,36 @@ class SimulatedDrive:
     def _watch(self, period_s: float) -> None:
         while not self._stop.wait(period_s):
             with self._lock:
-                self.source.sample(time.monotonic_ns())  # keep the plant moving
+                now = time.monotonic_ns()
+                self._tick(now)
+                self.source.sample(now)  # keep the plant moving
                 last = self._hb_last_ns
-                late = last is not None and time.monotonic_ns() - last > self._hb_ms * 1_000_000
-                if self._hb_ms and late and not self._hb_tripped:
+                late = last is not None and now - last > self._hb_ms * 1_000_000
+                life_ns = self._od_int(0x100C) * self._od_int(0x100D) * 1_000_000
+                g_last = self._guard_last_ns
+                g_late = life_ns > 0 and g_last is not None and now - g_last > life_ns
+                if ((self._hb_ms and late) or g_late) and not self._hb_tripped:
                     self._hb_tripped = True
                     self._connection_lost()
+
+    def _tick(self, t: int) -> None:
+        """Time-driven changes: the enable delay ending, a torque ramp moving."""
+        if self._enable_at_ns is not None and t >= self._enable_at_ns:
+            self._enable_at_ns = None
+            if self.state is State.SWITCHED_ON:
+                self.state = State.OPERATION_ENABLED
+        if self.ramp.segments[-1].slope:
+            self._drive_plant(t)
+
+    def on_guard_request(self) -> None:
+        """A node-guarding remote frame: answer with the NMT state and the toggle bit."""
+        with self._lock:
+            self._guard_last_ns = time.monotonic_ns()
+            state = self.node.nmt._state & 0x7F
+            reply = bytes([state | self._guard_toggle])
+            self._guard_toggle ^= 0x80
+        with contextlib.suppress(Exception):
+            self.network.send_message(0x700 + self.node_id, reply)
 
     # -- drills and teardown -------------------------------------------------------------
     def pull_cable(self) -> None:
@@ -385,4 +504,5 @@ class SimulatedDrive:
                 "syncs": self.syncs,
                 "emcy_sent": list(self.emcy_sent),
                 "heartbeat_consumer": (self._hb_producer, self._hb_ms, self._hb_tripped),
+                "guarded": self._guard_last_ns is not None,
             }
