@@ -77,7 +77,7 @@ from drivers.can_servo.cia402 import (
     decode,
 )
 from drivers.can_servo.od_setup import MODE_BITS, OPTIONAL, OdSetup, Setup, has
-from drivers.can_servo.pdo_setup import map_pdos
+from drivers.can_servo.pdo_setup import check_capacity, map_pdos
 from drivers.emulators.source import SourceParams, make_source
 
 NMT_OPERATIONAL = 5
@@ -95,6 +95,9 @@ class SimulatedDriveParams(DriverParams):
     supports_cst: bool | None = Field(None, description="false: PT only; null: as the EDS")
     full_scale_permille: int = Field(1000, ge=1, le=32767, description="torque = effort 1")
     enable_delay_ms: float = Field(0.0, ge=0, description="SWITCHED ON -> OPERATION ENABLED")
+    tpdo_map_slots: int | None = Field(
+        None, ge=0, le=8, description="a drive that keeps only this many TPDO map entries"
+    )
 
 
 class CanServoParams(DriverParams):
@@ -275,6 +278,7 @@ class CanServoDriver(Driver):
             ) from exc
         od = OdSetup(node, p)
         od.check_eds()  # before any frame: refuse what this EDS cannot do
+        check_capacity(node.object_dictionary, has(node.object_dictionary, 0x6077), od.product)
         self.setup = od.s
         if p.simulated_drive is not None:
             from drivers.can_servo.sim_drive import SimulatedDrive
@@ -288,6 +292,7 @@ class CanServoDriver(Driver):
                 full_scale_permille=sd.full_scale_permille,
                 eds=eds,
                 enable_delay_s=sd.enable_delay_ms / 1000,
+                tpdo_map_slots=sd.tpdo_map_slots,
             )
         net.bus = self._open_bus()
         net.connect()  # the bus is given: this starts canopen's notifier

@@ -129,10 +129,15 @@ class OdSetup:
         self.s = Setup()
 
     # -- checks before any SDO ---------------------------------------------------------
-    def _refuse(self, what: str) -> DriverError:
+    @property
+    def product(self) -> str:
         info = getattr(self.od, "device_information", None)
-        product = getattr(info, "product_name", None) or "?"
-        return DriverError(f"can-servo: node {self.p.node_id}'s EDS (product {product!r}) {what}")
+        return str(getattr(info, "product_name", None) or "?")
+
+    def _refuse(self, what: str) -> DriverError:
+        return DriverError(
+            f"can-servo: node {self.p.node_id}'s EDS (product {self.product!r}) {what}"
+        )
 
     def check_eds(self) -> None:
         od, p = self.od, self.p

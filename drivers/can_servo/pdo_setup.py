@@ -63,6 +63,38 @@ def _verify(node: Any, pdo: Any, name: str, entries: list[int], trans: int) -> N
         )
 
 
+def layout(with_torque: bool) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """(TPDO1 variables, RPDO1 variables) as (index, sub-index)."""
+    tpdo = [(0x6041, 0), (0x6064, 0)] + ([(0x6077, 0)] if with_torque else [])
+    return tpdo, [(0x6040, 0), (0x6071, 0)]
+
+
+def check_capacity(od: Any, with_torque: bool, product: str) -> None:
+    """Refuse an EDS whose mapping records have fewer entries than the layout needs
+    (canopen's ``save()`` would silently write only as many)."""
+    for (index, name), variables in zip(
+        ((0x1A00, "TPDO1"), (0x1600, "RPDO1")), layout(with_torque), strict=True
+    ):
+        slots = len(getattr(od[index], "subindices", {})) - 1
+        if slots < len(variables):
+            shown = ", ".join(f"0x{i:04X}" for i, _s in variables)
+            raise DriverError(
+                f"can-servo: the EDS (product {product!r}) gives {name} (0x{index:04X}) "
+                f"{slots} mapping entries; can-servo maps {len(variables)} ({shown})"
+            )
+
+
+def _read_map(node: Any, pdo: Any) -> None:
+    """The drive's current map (so that save() can disable it); a map the EDS cannot
+    describe is only disabled: its COB-ID is read alone."""
+    try:
+        pdo.read()
+    except Exception:
+        pdo.clear()
+        cob = _read(node, pdo.com_record.od.index, 1)
+        pdo.cob_id = None if cob is None else cob & 0x7FF
+
+
 def _record_has(pdo: Any, sub: int) -> bool:
     return sub in getattr(pdo.com_record.od, "subindices", {})
 
@@ -84,11 +116,10 @@ def map_pdos(
     on_tpdo: Callable[[Any], None],
 ) -> None:
     od = node.object_dictionary
-    tpdo_vars = [(0x6041, 0), (0x6064, 0)] + ([(0x6077, 0)] if with_torque else [])
-    rpdo_vars = [(0x6040, 0), (0x6071, 0)]
+    tpdo_vars, rpdo_vars = layout(with_torque)
     rpdo_trans = RPDO_SYNC if rpdo_every_sync else RPDO_EVENT
-    node.tpdo.read()
-    node.rpdo.read()
+    for pdo in [*node.tpdo.map.values(), *node.rpdo.map.values()]:
+        _read_map(node, pdo)
     for n, pdo in node.tpdo.map.items():
         pdo.enabled = False
         if n == 1:

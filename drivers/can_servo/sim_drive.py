@@ -39,7 +39,9 @@ dictionary (canopen issues #145/#166/#558), so this module does the rest itself:
   node is answered with the NMT state and a toggle bit 7; once the first came, a gap longer
   than guard time x factor (both non-zero) acts as a lost heartbeat.
 * Fault drills: ``inject_fault(code)`` (EMCY + FAULT, register 0x01), ``send_warning(code)``
-  (EMCY with register 0: no state change), ``pull_cable()`` (the drive neither
+  (EMCY with register 0: no state change), ``tpdo_map_slots`` (a firmware that accepts a
+  longer TPDO map but reports and keeps only that many entries), ``pull_cable()`` (the
+  drive neither
   sends nor receives: it drops off the bus), ``set_garbage_tpdo(True)`` (3-byte TPDOs).
 """
 
@@ -113,12 +115,14 @@ class SimulatedDrive:
         eds: str = EDS_PATH,
         watchdog_period_s: float = 0.002,
         enable_delay_s: float = 0.0,
+        tpdo_map_slots: int | None = None,
     ) -> None:
         self.node_id = node_id
         self.source: AxisSource = source if source is not None else SimpleAxis()
         self.full_scale_permille = full_scale_permille
         self.supports_cst = supports_cst
         self.enable_delay_s = enable_delay_s
+        self.tpdo_map_slots = tpdo_map_slots
         self.remote = True
         self.ramp = TorqueRamp()
         self._enable_at_ns: int | None = None
@@ -256,6 +260,9 @@ class SimulatedDrive:
             live = self._live(index)
             if live is not None:
                 return live
+            if 0x1A00 <= index <= 0x1A03 and subindex == 0 and self.tpdo_map_slots is not None:
+                kept = self.node.data_store.get(index, {}).get(0, od.encode_raw(od.default or 0))
+                return min(int(od.decode_raw(kept)), self.tpdo_map_slots)  # firmware truncates
             stored = subindex in self.node.data_store.get(index, {})
             if not stored and od.default is None and od.value is None and od.data_type < 9:
                 return 0  # a number the EDS gives no value (a serial, a measurement)
