@@ -32,7 +32,7 @@ driver:
         plant: ecp220          # drivers.sim.plant.Ecp220Plant; `simple` = a small stand-in
         preset: ecp220
         seed: 1
-      adc_conversion_us: 10
+      adc_conversion_us: 10      # UNSOURCED; not the emulator's 50 us default: see docs/hardware.md
 
 engine:
   sample_rate_hz: 10000

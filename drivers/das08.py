@@ -1,8 +1,9 @@
 """ComputerBoards CIO-DAS08/JR-AO: 12-bit DAC to the amplifier, 12-bit ADC for current sense.
 
-Registers (8 ports from ``base``; comedi ``das08.c``): 0/1 AI LSB/MSB (read), 1 start
-conversion (write), 2 status bit7 busy / mux (read), mux (write), 3 DI (read; also updates
-the DACs in simultaneous mode), 4/5 DAC0 low/high, 6/7 DAC1 low/high (write).
+Registers (comedi ``das08.c``; the driver claims 16 ports from ``base``, as comedi's
+``das08_isa`` does for this board, though only 0..7 are used): 0/1 AI LSB/MSB (read), 1
+start conversion (write), 2 status bit7 busy / mux (read), mux (write), 3 DI (read; also
+updates the DACs in simultaneous mode), 4/5 DAC0 low/high, 6/7 DAC1 low/high (write).
 
 Effort -> DAC (the amplifier is inverting: gain ``amp_gain_v_per_v`` = -5.08 V/V, output
 clamped at ``amp_clamp_v`` = 10 V; effort +1 is +clamp at the motor)::
@@ -15,7 +16,13 @@ clamped at ``amp_clamp_v`` = 10 V; effort +1 is +clamp at the motor)::
     port 3 (simultaneous update), as comedi does: the output -- and the zero of safe_stop --
     updates whichever way the UNCONFIRMED update jumper is set (``dac_update`` tells the
     emulator and ``probe`` which one it is).
-    ``safe_stop`` writes ``zero_code`` (2048 = 0 V mid-scale; comedi uses 2047, -2.4 mV).
+    Zero: ``zero_code`` = 2048, the exact 0 V of offset binary over +-5 V (comedi writes
+    2047, -2.4 mV at the DAC, -12 mV at the motor). configure writes it to BOTH DAC channels
+    before anything else (as comedi does at attach: an unwired DAC1 is left at 0 V too), and
+    so does ``aicd safe-stop``; ``safe_stop`` and every fault zero the wired channel. Before
+    configure the DACs show whatever the card powers up with: unknown (many DACs power up at
+    code 0, which is -5 V at the DAC and the +10 V clamp at the motor through this inverting
+    amplifier), so the amplifier stays disabled until the driver is configured.
 
 Current sense (ADC channel ``adc_channel``, through ``current_sense_ohms`` = 0.245 ohm)::
 
@@ -28,9 +35,10 @@ UNCONFIRMED and therefore options, with the likeliest default: ``dac_justificati
 (right), ``dac_update`` (individual; a jumper), ``adc_range_v`` (5.0 = +-5 V; comedi says
 "unknown" for the JR-AO), ``current_sign`` (+1), the base address (0x310, set it to the
 jumpers). The emulator follows the same settings. A wrong ``dac_justification`` turns the
-zero code into nearly full output (2048 read left-justified is 128: -4.84 V at the DAC, the
-+10 V clamp at the motor): check it with the motor disconnected before the first run
-(docs/hardware.md, bring-up).
+zero code into nearly full output (2048 written right-justified is bytes 0x00, 0x08, which a
+left-justified card reads as code 0x08 << 4 | 0x00 >> 4 = 128: 128 / 4096 * 10 V - 5 V =
+-4.69 V at the DAC, the +10 V clamp at the motor): check it with the motor disconnected
+before the first run (docs/hardware.md, bring-up).
 """
 
 from __future__ import annotations
@@ -46,7 +54,7 @@ from drivers.emulators.isa import EmulatorParams, attach_das08
 from drivers.emulators.source import AxisSource, make_source
 from drivers.portio import Claim, EmulatedPortIO, PortIO, PortIOCard, PortIODriver, PortIOParams
 
-DAS08_SPAN = 8
+DAS08_SPAN = 16  # comedi das08_isa's io range for this board; registers use 0..7
 DAC_RANGE_V = 5.0
 ISA_CYCLE_NS = 1000
 
@@ -122,7 +130,7 @@ class DAS08Card:
 
     def open(self) -> None:
         self.claim = self.io.claim(self.b, DAS08_SPAN, self.owner)
-        self.write_code(self.p.zero_code)  # a known zero before anything else
+        self.zero_both()  # a known zero before anything else, on both outputs
         self.io.outb(self.b + 2, self.p.adc_channel)  # mux, once: settles before use
         self.io.inb(self.b + 0)  # discard stale data (as comedi does)
         self.io.inb(self.b + 1)
@@ -136,11 +144,20 @@ class DAS08Card:
         return max(0, min(4095, round(self.p.zero_code + effort * self._scale)))
 
     def write_code(self, code: int) -> None:
-        low, high = dac_bytes(code, self.p.dac_justification)
-        self.io.outb(self._dac_lo, low)
-        self.io.outb(self._dac_lo + 1, high)
-        self.io.inb(self.b + 3)  # loads the DACs in simultaneous mode; harmless otherwise
+        self._write_dac(self._dac_lo, code)
         self.dac_code = code
+
+    def _write_dac(self, port_lo: int, code: int) -> None:
+        low, high = dac_bytes(code, self.p.dac_justification)
+        self.io.outb(port_lo, low)
+        self.io.outb(port_lo + 1, high)
+        self.io.inb(self.b + 3)  # loads the DACs in simultaneous mode; harmless otherwise
+
+    def zero_both(self) -> None:
+        """Both DAC channels to ``zero_code`` (the wired one last)."""
+        other = self.b + (4 if self.p.dac_channel else 6)
+        self._write_dac(other, self.p.zero_code)
+        self.write_code(self.p.zero_code)
 
     def write_effort(self, effort: float) -> None:
         self.write_code(self.code_for(effort))
@@ -153,7 +170,7 @@ class DAS08Card:
         try:
             card = cls(io, p, owner)
             card.claim = io.claim(p.base, DAS08_SPAN, owner)  # ioperm: the permission
-            card.zero()
+            card.zero_both()
             card.close()
         finally:
             io.close()

@@ -25,7 +25,13 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from drivers.base import DriverError, DriverParams, Reading
-from drivers.das08 import DAS08Card, DAS08CardParams, check_conversion_fits, emulate_das08
+from drivers.das08 import (
+    DAS08_SPAN,
+    DAS08Card,
+    DAS08CardParams,
+    check_conversion_fits,
+    emulate_das08,
+)
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import AxisSource, make_source
 from drivers.pc7166 import PC7166Card, PC7166CardParams
@@ -48,7 +54,7 @@ class ECP220ISAParams(DriverParams):
         if self.encoder.motor_channel is None:
             raise ValueError("encoder.motor_channel: the ECP 220 has a motor encoder; set 0..3")
         e0, e1 = self.encoder.base, self.encoder.base + self.encoder.span - 1
-        d0, d1 = self.daq.base, self.daq.base + 7
+        d0, d1 = self.daq.base, self.daq.base + DAS08_SPAN - 1
         if e0 <= d1 and d0 <= e1:
             raise ValueError(f"encoder ports 0x{e0:x}-0x{e1:x} overlap daq ports 0x{d0:x}-0x{d1:x}")
         return self
@@ -71,7 +77,7 @@ class ECP220ISADriver(PortIODriver):
         enc = p.encoder
         self.emulators["das08"] = emulate_das08(io, p.daq, src, emu)
         self.emulators["pc7166"] = attach_pc7166(
-            io, enc.base, enc.offsets, src, enc.load_channel, enc.motor_channel
+            io, enc.base, enc.offsets, src, enc.load_channel, enc.motor_channel, emu
         )
 
     def _cards(self) -> list[PortIOCard]:

@@ -8,8 +8,19 @@ is configuration, ``layout``:
     hal_stg             data = base + 2x - x%2,    control = base + 2(x+1) - x%2
     explicit            ``ports: [[data_offset, control_offset], ...]`` (4 pairs)
 
-The default ``base`` 0x300 is hal_tiro's default, also UNCONFIRMED for this card: set it to
-the card's jumpers.
+The default layout is a GUESS. It is named after LinuxCNC's hal_tiro.c, which is no evidence
+for it: hal_tiro defines ``rtapi_outb`` as the kernel's ``outb(value, port)`` and then calls
+it with the arguments swapped, so it wrote port numbers to ports 0x49, 0xC3, 0x80 and 0x03
+and never set up or latched a chip (HARDWARE.md 1.9); it was also its author's own PC/104
+board. The self-check below still refuses a wrong map (it fails safe). The default ``base``
+0x300 is hal_tiro's default too, also UNCONFIRMED for this card: set it to the jumpers.
+
+Index hazard: ICR 0x48 leaves LS7166 pin 3 loading CNTR from PR (0) and pin 4 resetting CNTR
+(GreenSpring ls7166.h ARM_POS_LATCH 0x20, ARM_POS_CLEAR 0x00). If the card wires the
+encoder's index to pin 3 or 4, the count snaps to 0 once per revolution: a silent position
+error, or a jump fault when the snap exceeds the jump limit. hal_stg uses ICR 0x68 because its
+index goes to pin 3 (pin 3 then latches OL instead). Which pin, if any, the PC7166 wires is
+unknown: ``aicd probe --index-check`` at bring-up (docs/hardware.md).
 
 Algorithm (all writes to a channel's control port unless "data")
     init, every channel:  0x20 master reset, 0x04 reset CNTR, ICR ``icr`` (0x48: enable
@@ -91,7 +102,9 @@ class PC7166CardParams(DriverParams):
     load_invert: bool = Field(False, description="negate the load counts")
     motor_invert: bool = Field(False, description="negate the motor counts")
     quadrature: Literal[1, 2, 4] = Field(4, description="x1/x2/x4 decoding (QR 0xC1..0xC3)")
-    icr: int = Field(0x48, ge=0x40, le=0x7F, description="ICR byte (0x48: enable A/B)")
+    icr: int = Field(
+        0x48, ge=0x40, le=0x7F, description="ICR byte (0x48: enable A/B; 0x68: pin 3 latches)"
+    )
     occr: int = Field(0x80, ge=0x80, le=0xBF, description="OCCR byte (0x80: binary, wrap)")
     self_check: bool = Field(True, description="preset-register self-check at configure")
     self_check_tolerance_counts: int = Field(64, ge=0, le=4096)
@@ -313,9 +326,10 @@ class PC7166Driver(PortIODriver):
 
     def _map_emulators(self, io: EmulatedPortIO) -> None:
         p: PC7166Params = self.params  # type: ignore[assignment]
-        self.source = make_source((p.emulator or EmulatorParams()).plant)
+        emu = p.emulator or EmulatorParams()
+        self.source = make_source(emu.plant)
         self.emulators["pc7166"] = attach_pc7166(
-            io, p.base, p.offsets, self.source, p.load_channel, p.motor_channel
+            io, p.base, p.offsets, self.source, p.load_channel, p.motor_channel, emu
         )
 
     def _cards(self) -> list[PortIOCard]:

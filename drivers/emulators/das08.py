@@ -11,8 +11,11 @@ Registers (HARDWARE.md section 2; offsets from the board base)
 
 Conversion timing
     A write to port 1 samples the selected input at that instant (sample and hold) and sets
-    busy for ``conversion_ns`` (default 10 µs) of emulated bus time; the result registers
-    change when the conversion ends. With ``stuck=True`` busy never clears (a dead ADC).
+    busy for ``conversion_ns`` of emulated bus time; the result registers change when the
+    conversion ends. The default, 50 µs, is UNSOURCED: no JR-AO conversion time was found;
+    a 20 kHz board may take up to about 50 µs a conversion, so the emulator takes the slow
+    end (the driver's read budget is measured with it, ``python -m
+    drivers.emulators.read_budget``). With ``stuck=True`` busy never clears (a dead ADC).
     ADC coding, offset binary over +-``adc_range_v`` (default 5 V, UNCONFIRMED for the 12-bit
     JR-AO): ``code = clamp(round((v + R) / (2R) * 4096), 0, 4095)``.
 
@@ -23,7 +26,9 @@ DAC coding and update (both UNCONFIRMED on the 12-bit board; the defaults follow
     individual update: the output changes when the high byte is written;
     simultaneous update: when port 3 is read (or any port 0..7 with ``any_read_updates``,
     which the JR/16 manual states).
-    ``power_on_code`` (default 2048) is what the DACs show before the first write.
+    ``power_on_code`` is what the DACs show before the first write: UNSOURCED (the default
+    2048 = 0 V is a choice; many DACs power up at code 0 = -5 V, +10 V at the motor through
+    the inverting amplifier, which the tests also run).
 
 :class:`Amplifier` turns DAC0 volts into motor effort for an :class:`AxisSource`:
 ``v_motor = clamp(gain * v_dac, +-clamp_v)``, ``effort = v_motor / clamp_v``; the sense
@@ -55,7 +60,7 @@ class DAS08JRAO:
     def __init__(
         self,
         inputs: Sequence[Callable[[int], float]] = (),
-        conversion_ns: int = 10_000,
+        conversion_ns: int = 50_000,
         adc_range_v: float = 5.0,
         justification: Justification = "right",
         update: UpdateMode = "individual",

@@ -1,7 +1,8 @@
 """Wiring of the ISA register emulators under an EmulatedPortIO, coupled to an AxisSource.
 
 ``attach_pc7166`` maps a PC7166 board (four LS7166 models) whose load and motor channels
-follow the source's positions; unused channels stand still. ``attach_das08`` maps a
+follow the source's positions; unused channels stand still; the load channel's chip gets
+the optional index (``index_pin``). ``attach_das08`` maps a
 DAS08/JR-AO whose DAC drives the source through the amplifier model and whose ADC channel
 reads the current sense voltage. The drivers call these with their own settings, so the
 emulator follows exactly the (UNCONFIRMED) board map, DAC justification and update mode
@@ -11,6 +12,7 @@ the driver is configured for.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Literal
 
 from pydantic import Field
 
@@ -25,12 +27,21 @@ class EmulatorParams(DriverParams):
     """``emulator`` section of an ISA driver (only with ``portio.backend: emulated``)."""
 
     plant: SourceParams = Field(default_factory=SourceParams)
-    adc_conversion_us: float = Field(10.0, gt=0, le=1000, description="ADC busy time")
+    adc_conversion_us: float = Field(
+        50.0, gt=0, le=1000, description="ADC busy time (UNSOURCED: the slow end, 50 us)"
+    )
     adc_stuck: bool = Field(False, description="ADC busy forever (fault drill)")
-    dac_power_on_code: int = Field(2048, ge=0, le=4095, description="DAC before first write")
+    dac_power_on_code: int = Field(
+        2048, ge=0, le=4095, description="DAC before the first write (UNSOURCED; 0 = +10 V)"
+    )
     any_read_updates: bool = Field(
         False, description="simultaneous mode: any port read updates the DACs (JR/16 manual)"
     )
+    index_pin: Literal[3, 4] | None = Field(
+        None, description="LS7166 pin the load encoder's index is wired to (UNCONFIRMED)"
+    )
+    index_counts_per_rev: int = Field(16000, ge=1, description="x4 counts between pulses")
+    index_offset_counts: int = Field(0, description="load position of the index pulse")
 
 
 def attach_pc7166(
@@ -40,6 +51,7 @@ def attach_pc7166(
     source: AxisSource,
     load_channel: int,
     motor_channel: int | None,
+    emu: EmulatorParams | None = None,
 ) -> PC7166Board:
     def still(t_ns: int) -> float:
         return 0.0
@@ -50,6 +62,7 @@ def attach_pc7166(
     def motor_pos(t_ns: int) -> float:
         return source.sample(t_ns).motor_counts
 
+    emu = emu or EmulatorParams()
     chips = []
     for ch in range(len(offsets)):
         fn: Callable[[int], float] = still
@@ -57,7 +70,9 @@ def attach_pc7166(
             fn = load_pos
         elif ch == motor_channel:
             fn = motor_pos
-        chips.append(LS7166(QuadratureSignal(fn)))
+        index = emu.index_pin if ch == load_channel else None
+        period, offset = emu.index_counts_per_rev, emu.index_offset_counts
+        chips.append(LS7166(QuadratureSignal(fn), index, period, offset))
     board = PC7166Board(chips, offsets)
     io.attach(base, board, "pc7166")
     return board

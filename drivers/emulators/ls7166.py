@@ -7,7 +7,13 @@ Chip model (HARDWARE.md section 1; 'model assumption' marks what the data sheet 
               Combined bits act in the order master reset, pointer, CNTR reset, PR->CNTR,
               latch, compare reset.
       01 ICR  stored (6 bits); bit3 (0x08) enables the A/B inputs: while clear, edges move the
-              signal but do not count.
+              signal but do not count. Bits 5 and 4 choose what pins 3 and 4 do with an
+              index wired to them (HARDWARE.md 1.4; GreenSpring ls7166.h ARM_POS_LATCH 0x20,
+              ARM_POS_CLEAR 0x00; hal_stg's 0x68 "OL Load (P3)"):
+                pin 3, bit5 = 0: LCTR, CNTR <- PR      bit5 = 1: LLTC, OL <- CNTR
+                pin 4, bit4 = 0: RCTR, CNTR <- 0       bit4 = 1: ABGT, an A/B count gate
+              ABGT's polarity is UNCONFIRMED and *not modelled* (``unmodelled`` reports it
+              when an index is on pin 4). Bits 0..2 are stored only.
       10 OCCR stored; bit0 BCD and bit2 divide-by-N are *not modelled* (binary wrap-around
               counting is always used; ``unmodelled`` reports which were requested).
       11 QR   bits1..0: 1 = x1, 2 = x2, 3 = x4; 0 (non-quadrature, UNCONFIRMED) counts nothing.
@@ -27,6 +33,13 @@ Counting from the quadrature signal
     toggles once per pass of CNTR through PR. The input is sampled at every control-port
     access (``t_ns`` from the emulated bus), so the count is exact at the moment of a latch,
     reset or transfer; data-port accesses touch only PR/OL and need no sample.
+
+Index (optional, ``index_pin`` 3 or 4): one pulse per revolution, at phases
+``index_offset + k * index_period`` (x4 edges). Moving from phase n0 to n1, the pulse is
+met when such a phase lies in (n0, n1] (up) or [n1, n0) (down); the pin's function acts
+once, at the last pulse met in the direction of travel, between counting the edges before
+it and the edges after it. So under RCTR a turn through the index leaves CNTR = the edges
+counted since the pulse: the count "snaps" to 0 there, once per revolution.
 """
 
 from __future__ import annotations
@@ -66,8 +79,22 @@ def decoded_counts(phase: int, mode: int) -> int:
 class LS7166:
     """One LS7166 chip; ``write_control``/``write_data``/``read_data``/``read_status``."""
 
-    def __init__(self, signal: QuadratureSignal | None = None) -> None:
+    def __init__(
+        self,
+        signal: QuadratureSignal | None = None,
+        index_pin: int | None = None,
+        index_period: int = 16000,
+        index_offset: int = 0,
+    ) -> None:
+        if index_pin not in (None, 3, 4):
+            raise ValueError(f"LS7166: index_pin {index_pin!r} (expected 3, 4 or None)")
+        if index_period < 1:
+            raise ValueError(f"LS7166: index_period {index_period} (expected >= 1)")
         self.signal = signal
+        self.index_pin = index_pin
+        self.index_period = index_period
+        self.index_offset = index_offset
+        self.index_events = 0
         self._phase: int | None = None
         self.master_reset()
 
@@ -93,11 +120,42 @@ class LS7166:
         self._phase = n
         if old is None or n == old:
             return
+        pulse = self._index_met(old, n)
+        if pulse is None:
+            self._count_edges(old, n)
+            return
+        self._count_edges(old, pulse)
+        self._index()
+        self._count_edges(pulse, n)
+
+    def _count_edges(self, n0: int, n1: int) -> None:
         if not (self.icr & 0x08):
             return  # A/B inputs disabled
-        delta = decoded_counts(n, self.qr) - decoded_counts(old, self.qr)
+        delta = decoded_counts(n1, self.qr) - decoded_counts(n0, self.qr)
         if delta:
             self._count(delta)
+
+    def _index_met(self, n0: int, n1: int) -> int | None:
+        """The last index phase met going from n0 to n1, or None."""
+        if self.index_pin is None:
+            return None
+        per, off = self.index_period, self.index_offset
+        if n1 > n0:
+            last = off + ((n1 - off) // per) * per  # largest index phase <= n1
+            return last if last > n0 else None
+        first = off - ((off - n1) // per) * per  # smallest index phase >= n1
+        return first if first < n0 else None
+
+    def _index(self) -> None:
+        """The index pulse on pin 3 or 4, as ICR bits 5/4 make that pin act."""
+        self.index_events += 1
+        if self.index_pin == 3:
+            if self.icr & 0x20:
+                self.ol = self.cntr  # LLTC
+            else:
+                self.cntr = self.pr  # LCTR
+        elif self.index_pin == 4 and not self.icr & 0x10:
+            self.cntr = 0  # RCTR
 
     def _count(self, delta: int) -> None:
         raw = self.cntr + delta
@@ -171,6 +229,8 @@ class LS7166:
             out.append("OCCR divide-by-N")
         if self.qr == 0:
             out.append("QR non-quadrature mode")
+        if self.index_pin == 4 and self.icr & 0x10:
+            out.append("ICR bit 4 ABGT gate with an index on pin 4")
         return out
 
     def status(self) -> dict[str, Any]:
@@ -183,6 +243,8 @@ class LS7166:
             "ol": self.ol,
             "ptr": self.ptr,
             "osr": self.osr(),
+            "index_pin": self.index_pin,
+            "index_events": self.index_events,
             "unmodelled": self.unmodelled(),
         }
 

@@ -192,3 +192,39 @@ def test_output_updates_whichever_way_the_update_jumper_is_set(vclock):
     assert board.dac_codes[0] == drv.card.code_for(0.5)
     drv.safe_stop()
     assert board.dac_codes[0] == 2048
+
+
+@pytest.mark.parametrize("dac_channel", [0, 1])
+def test_configure_zeroes_both_dacs_from_a_power_on_at_code_0(vclock, dac_channel):
+    # code 0 = -5 V at the DAC = the +10 V clamp at the motor through the inverting amplifier
+    drv, board, src = rig(vclock, emu=EmulatorParams(dac_power_on_code=0), dac_channel=dac_channel)
+    assert board.dac_codes == [0, 0]
+    drv.configure()
+    assert board.dac_codes == [2048, 2048] and board.dac_volts(0) == board.dac_volts(1) == 0.0
+    assert src.effort == 0.0
+
+
+def test_the_card_claims_16_ports_as_comedi_does(vclock):
+    drv, _board, _src = rig(vclock)
+    drv.configure()
+    claim = drv.card.claim
+    assert claim is not None and (claim.base, claim.length) == (0x310, 16)
+    with pytest.raises(Exception, match="overlap"):
+        drv.io.claim(0x31F, 1, "another card")
+
+
+def test_wrong_justification_reads_as_minus_4_69_v(vclock):
+    # the driver writes 2048 right-justified (0x00, 0x08); a left-justified card reads 128
+    low, high = dac_bytes(2048, "right")
+    code = dac_code_from_bytes(low, high, "left")
+    assert code == 128 and code / 4096 * 10 - 5 == pytest.approx(-4.6875)
+
+
+def test_a_slow_adc_read_fits_the_bus_budget() -> None:
+    from drivers.emulators.read_budget import bus_budget
+
+    slow, fast = bus_budget(50.0), bus_budget(10.0)
+    # 8 encoder accesses + trigger + one poll per 1 us bus cycle until EOC + 2 result reads
+    assert slow["eoc_polls"] == pytest.approx(49, abs=1) and fast["eoc_polls"] < 10
+    assert slow["accesses"] == slow["eoc_polls"] + 12 and slow["bus_us"] == slow["accesses"]
+    assert slow["bus_us"] < 100  # the 10 kHz period, before syscall and Python costs

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -142,3 +143,71 @@ def test_board_dispatches_data_and_control_ports():
     board.write(4, 0x77, 0)
     assert chips[2].pr == 0x77 and board.size == 8
     assert board.read(6, 0) == chips[2].osr()
+
+
+def indexed_chip(pos: Pos, icr: int, pin: int | None) -> LS7166:
+    """A chip whose encoder has an index at phase 0 (every 16000 edges) on ``pin``."""
+    c = LS7166(QuadratureSignal(pos), index_pin=pin, index_period=16000)
+    c.sync(0)
+    for b in (0x20, 0x04, icr, 0x80, 0xC3):
+        c.write_control(b, 0)
+    return c
+
+
+@pytest.mark.parametrize(
+    ("icr", "pin", "after"),
+    [
+        (0x48, 4, 100),  # RCTR: the count snaps to 0 at the index
+        (0x48, 3, 100),  # LCTR: snaps to PR, which is 0
+        (0x68, 4, 100),  # bit 5 only changes pin 3: pin 4 still resets
+        (0x68, 3, 200),  # hal_stg's setting for an index on pin 3: OL latched, CNTR kept
+        (0x48, None, 200),  # no index wired
+    ],
+)
+def test_index_on_pin_3_or_4_under_icr(icr: int, pin: int | None, after: int) -> None:
+    pos = Pos()
+    pos.p = -100.0
+    c = indexed_chip(pos, icr, pin)
+    pos.p = 100.0  # through the index at 0
+    c.sync(0)
+    assert latch(c) == after
+    assert c.index_events == (0 if pin is None else 1)
+
+
+def test_index_meets_are_counted_per_revolution_and_both_ways() -> None:
+    pos = Pos()
+    c = indexed_chip(pos, 0x48, 4)
+    pos.p = 16000.5  # one revolution up: the pulse at 16000 (0 was the start, not met)
+    c.sync(0)
+    assert c.cntr == 0 and c.index_events == 1
+    pos.p = 15990.0  # down, leaving the pulse phase: not met again
+    c.sync(0)
+    assert c.cntr == (-10) & 0xFFFFFF and c.index_events == 1
+    pos.p = 16005.0  # up through it again
+    c.sync(0)
+    assert c.cntr == 5 and c.index_events == 2
+    pos.p = 8000.0  # down through 16000, half a revolution
+    c.sync(0)
+    assert c.cntr == (-8000) & 0xFFFFFF and c.index_events == 3
+    pos.p = 7000.0  # no pulse between
+    c.sync(0)
+    assert c.index_events == 3
+    pos.p = -3.0  # down through 0: one event, at the last pulse met
+    c.sync(0)
+    assert c.cntr == (-3) & 0xFFFFFF and c.index_events == 4
+
+
+def test_lltc_latches_ol_and_abgt_is_reported_unmodelled() -> None:
+    pos = Pos()
+    pos.p = -50.0
+    c = indexed_chip(pos, 0x68, 3)
+    pos.p = 30.0
+    c.sync(0)
+    assert c.ol == 50 and c.cntr == 80  # OL took CNTR at the pulse
+    gate = indexed_chip(Pos(), 0x58, 4)
+    assert "ICR bit 4 ABGT gate with an index on pin 4" in gate.unmodelled()
+
+
+def test_bad_index_wiring_is_refused() -> None:
+    with pytest.raises(ValueError, match="index_pin 2"):
+        LS7166(index_pin=2)

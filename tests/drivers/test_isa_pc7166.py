@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from aicd.cli.cmd_probe import index_check
 from drivers.base import DriverError, DriverFault, DriverState
-from drivers.emulators.isa import attach_pc7166
+from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import ScriptedSource
 from drivers.pc7166 import (
     PC7166Driver,
@@ -198,3 +199,61 @@ def test_unwrap_of_24_bit_readings_recovers_the_true_position(start, steps):
         counts += wrap_delta24(raw, raw_last)
         raw_last = raw
     assert counts == true - start
+
+
+def indexed_rig(vclock, speed_counts_s, icr, pin, start=-100.0):
+    """pc7166 on an emulated board whose load encoder turns at ``speed_counts_s`` from
+    ``start``, with its index (every 16000 counts, at 0) wired to LS7166 ``pin``."""
+    p = PC7166Params.model_validate({"portio": {"backend": "emulated"}, "icr": icr})
+    io = EmulatedPortIO(vclock)
+    t0 = vclock.now_ns()
+    src = ScriptedSource(lambda t: (start + speed_counts_s * (t - t0) / 1e9, 0.0))
+    emu = EmulatorParams(index_pin=pin)
+    board = attach_pc7166(io, p.base, p.offsets, src, p.load_channel, p.motor_channel, emu)
+    return PC7166Driver(p, vclock, portio=io), board
+
+
+@pytest.mark.parametrize(("icr", "pin", "snaps"), [(0x48, 4, True), (0x68, 3, False)])
+def test_the_count_snaps_at_the_index_under_0x48_on_pin_4_and_not_under_0x68_on_pin_3(
+    vclock, icr, pin, snaps
+):
+    drv, board = indexed_rig(vclock, 0.0, icr, pin)
+    drv.configure()  # the load is at -100 counts: zero here
+    src = board.chips[0].signal
+    assert src is not None
+    src.position = lambda t: 100.0  # turned 200 counts, through the index at 0
+    vclock.advance_us(100)
+    r = drv.read()
+    assert board.chips[0].index_events == 1
+    # a silent error (200 counts is within the jump limit): 100 counts lost under the snap
+    assert r.load_counts == (100 if snaps else 200)
+
+
+def test_a_revolution_through_a_resetting_index_is_a_jump_fault(vclock):
+    drv, _board = indexed_rig(vclock, 16000 * 2.0, 0x48, 4, start=10.0)  # 2 rev/s
+    drv.configure()
+    with pytest.raises(DriverFault, match=r"jumped -159\d\d counts"):
+        for _ in range(20000):  # 100 us samples; the pulse at 16000 snaps ~15990 counts
+            vclock.advance_us(100)
+            drv.read()
+
+
+@pytest.mark.parametrize(
+    ("icr", "pin", "speed", "verdict"),
+    [
+        (0x48, 4, 20000.0, "FAILED"),
+        (0x68, 3, 20000.0, "ok"),
+        (0x48, None, 20000.0, "ok"),
+        (0x48, 4, 0.0, "INCONCLUSIVE"),
+    ],
+)
+def test_probe_index_check(vclock, icr, pin, speed, verdict):
+    drv, _board = indexed_rig(vclock, speed, icr, pin, start=-3000.0)
+    drv.configure()
+    drv_p = drv.params
+    assert drv_p.max_counts_per_sample == 4000  # the 1 ms snap of 16000 would not trip it
+    ok, lines = index_check(drv.read, lambda s: vclock.advance_us(s * 1e6), 2.0, 1e-3, 16000, 500)
+    text = "\n".join(lines)
+    assert verdict in text and ok is (verdict == "ok")
+    if verdict == "FAILED":
+        assert "load count stepped" in text and "icr: 0x68" in text

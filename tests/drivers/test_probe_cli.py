@@ -51,3 +51,12 @@ def test_probe_invalid_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     cfg.write_text("driver:\n  name: ecp220-isa\n  params:\n    encoder: {bas: 1}\n")
     assert probe(cfg) == 1
     assert "driver.params.encoder.bas" in capsys.readouterr().err
+
+
+def test_probe_index_check_needs_the_load_turned(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    cmd_probe.add_arguments(parser)
+    args = ["--config", str(CONFIG / "ecp220-isa-emulated.yaml"), "--index-check", "0.02"]
+    assert cmd_probe.run(parser.parse_args(args)) == 1  # nobody turned the emulated load
+    out = capsys.readouterr().out
+    assert "index check INCONCLUSIVE: turn the load through at least 2 revolutions" in out
