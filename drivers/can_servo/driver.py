@@ -18,8 +18,8 @@ configure (outputs stay off; inputs flow)
     and SYNC (``sync_period_us``); NMT start; wait for the first TPDO.
 activate   stepper to OPERATION ENABLED, sending RPDO1 = (controlword, torque 0) each cycle;
            a cycle ends with the next statusword TPDO, which must come within
-           ``tpdo_timeout_ms``; a walk may take ``state_timeout_ms`` (in cycles: that over
-           the SYNC period); statusword bit 9 (remote) must be set.
+           ``tpdo_timeout_ms``; a walk may take ``state_timeout_ms`` of wall time (and as
+           many cycles as SYNC periods fit in it); statusword bit 9 (remote) must be set.
 write      permille = round(effort * effort_full_scale_permille) (per-mille of 0x6076);
            RPDO1 = (0x000F, permille), sent when the value changes (a pulse = 2 frames);
            with ``rpdo_every_sync`` it is also repeated every SYNC period (type 1).
@@ -53,16 +53,14 @@ import math
 import struct
 import threading
 import time
-from typing import Any, Literal
+from typing import Any
 
 import can
-from pydantic import Field, model_validator
 
 from drivers.base import (
     Driver,
     DriverError,
     DriverFault,
-    DriverParams,
     DriverState,
     Reading,
     TimeSource,
@@ -76,92 +74,19 @@ from drivers.can_servo.cia402 import (
     StepperError,
     decode,
 )
-from drivers.can_servo.od_setup import MODE_BITS, OPTIONAL, OdSetup, Setup, has
+from drivers.can_servo.od_setup import OdSetup, Setup, has
+from drivers.can_servo.params import CanServoParams, SimulatedDriveParams, open_bus
 from drivers.can_servo.pdo_setup import check_capacity, map_pdos
-from drivers.emulators.source import SourceParams, make_source
+from drivers.can_servo.report import SW_REMOTE, emergency_quick_stop, probe_lines
+from drivers.emulators.source import make_source
+
+__all__ = ["CanServoDriver", "CanServoParams", "SimulatedDriveParams"]
 
 NMT_OPERATIONAL = 5
 ERR_REG_GENERIC = 0x01
-SW_REMOTE = 0x0200
 _TPDO = struct.Struct("<Hih")  # statusword, position, torque actual
 _TPDO_NO_TORQUE = struct.Struct("<Hi")  # a drive without 0x6077
 _RPDO = struct.Struct("<Hh")  # controlword, target torque
-
-
-class SimulatedDriveParams(DriverParams):
-    """A simulated drive on the same virtual bus (``simulated_drive`` section)."""
-
-    plant: SourceParams = Field(default_factory=SourceParams)
-    supports_cst: bool | None = Field(None, description="false: PT only; null: as the EDS")
-    full_scale_permille: int = Field(1000, ge=1, le=32767, description="torque = effort 1")
-    enable_delay_ms: float = Field(0.0, ge=0, description="SWITCHED ON -> OPERATION ENABLED")
-    tpdo_map_slots: int | None = Field(
-        None, ge=0, le=8, description="a drive that keeps only this many TPDO map entries"
-    )
-
-
-class CanServoParams(DriverParams):
-    interface: str = Field("socketcan", min_length=1, description="python-can interface")
-    channel: str = Field("can0", min_length=1, description="python-can channel")
-    bitrate: int | None = Field(None, ge=10_000, le=1_000_000, description="null = as set")
-    node_id: int = Field(1, ge=1, le=127, description="the drive's CANopen node id")
-    host_node_id: int = Field(127, ge=1, le=127, description="our id (heartbeat 0x700+id)")
-    eds: str | None = Field(None, description="the drive's EDS; null = the simulated drive's")
-    mode: Literal["auto", "cst", "pt"] = Field("auto", description="CST (10) or PT (4)")
-    sync_period_us: int = Field(1000, ge=250, le=100_000, description="SYNC period")
-    host_loss_stop: Literal["auto", "heartbeat", "node_guarding", "none"] = Field(
-        "auto", description="how the drive notices a dead host; none only if you mean it"
-    )
-    host_heartbeat_ms: int = Field(20, ge=1, le=10_000, description="our heartbeat period")
-    drive_consumer_timeout_ms: int = Field(
-        100, ge=1, le=65_535, description="0x1016: the drive stops when ours is this late"
-    )
-    guard_time_ms: int = Field(20, ge=1, le=65_535, description="0x100C: guarding period")
-    life_time_factor: int = Field(
-        5, ge=1, le=255, description="0x100D: the drive stops after guard_time x this"
-    )
-    drive_heartbeat_ms: int = Field(20, ge=1, le=65_535, description="0x1017 of the drive")
-    drive_heartbeat_timeout_ms: int = Field(100, ge=1, description="we fault when it is late")
-    tpdo_timeout_ms: float = Field(50.0, gt=0, description="no position TPDO this long: fault")
-    abort_connection_option: Literal[1, 2, 3] | None = Field(
-        3, description="0x6007 (UNCONFIRMED values): 1 fault, 2 disable voltage, 3 quick stop"
-    )
-    quick_stop_option: int | None = Field(2, ge=-32768, le=32767, description="0x605A")
-    torque_slope_permille_per_s: int | None = Field(
-        None, ge=1, le=0xFFFF_FFFF, description="0x6087 in PT; null = the largest allowed"
-    )
-    rpdo_every_sync: bool = Field(False, description="RPDO type 1, repeated every SYNC")
-    effort_full_scale_permille: int = Field(
-        1000, ge=1, le=32767, description="per-mille of rated torque 0x6076 at effort 1"
-    )
-    counts_per_position_unit: float = Field(1.0, gt=0, description="load counts per 0x6064")
-    position_invert: bool = Field(False)
-    boot_timeout_ms: int = Field(2000, ge=10, description="wait for the boot-up frame")
-    reset_node: bool = Field(True, description="NMT reset communication at configure")
-    state_timeout_ms: int = Field(2000, ge=10, le=600_000, description="per state walk")
-    mode_timeout_ms: int = Field(1000, ge=500, le=60_000, description="0x6061 shows the mode")
-    sdo_timeout_s: float = Field(0.3, gt=0, le=10)
-    auto_fault_reset: bool = Field(False, description="reset a drive FAULT at activate")
-    simulated_drive: SimulatedDriveParams | None = Field(None, description="virtual bus only")
-
-    @model_validator(mode="after")
-    def _check(self) -> CanServoParams:
-        if self.simulated_drive is not None and self.interface != "virtual":
-            raise ValueError("simulated_drive needs interface: virtual")
-        if self.host_node_id == self.node_id:
-            raise ValueError("host_node_id must differ from node_id")
-        if self.drive_consumer_timeout_ms <= self.host_heartbeat_ms:
-            raise ValueError("drive_consumer_timeout_ms must exceed host_heartbeat_ms")
-        if self.drive_heartbeat_timeout_ms <= self.drive_heartbeat_ms:
-            raise ValueError("drive_heartbeat_timeout_ms must exceed drive_heartbeat_ms")
-        if self.host_loss_stop == "node_guarding" and self.life_time_factor < 2:
-            raise ValueError("life_time_factor must be >= 2 (one late guard is not a lost host)")
-        return self
-
-    @property
-    def state_timeout_cycles(self) -> int:
-        """``state_timeout_ms`` in SYNC periods (one stepper cycle per statusword TPDO)."""
-        return max(2, math.ceil(self.state_timeout_ms * 1000 / self.sync_period_us))
 
 
 class CanServoDriver(Driver):
@@ -330,23 +255,7 @@ class CanServoDriver(Driver):
         self._check_faults(active=False)
 
     def _open_bus(self) -> can.BusABC:
-        p = self.p
-        kwargs: dict[str, Any] = {"interface": p.interface, "channel": p.channel}
-        if p.bitrate is not None:
-            kwargs["bitrate"] = p.bitrate
-        try:
-            return can.Bus(**kwargs)
-        except (OSError, can.CanError, ValueError, ImportError) as exc:
-            hint = (
-                " (does this kernel have SocketCAN, and is the interface up: 'ip link set "
-                f"{p.channel} up type can bitrate 1000000'?)"
-                if p.interface == "socketcan"
-                else ""
-            )
-            raise DriverError(
-                f"can-servo: cannot open python-can interface {p.interface!r} channel "
-                f"{p.channel!r}: {exc}{hint}"
-            ) from exc
+        return open_bus(self.p)
 
     def _boot(self) -> None:
         p, node = self.p, self.node
@@ -385,8 +294,18 @@ class CanServoDriver(Driver):
         st = self.stepper
         st.request(target)
         cycle_s = self.p.tpdo_timeout_ms / 1000  # one cycle = one fresh statusword TPDO
+        # cycles count SYNC periods; late TPDOs stretch them, so the wall clock bounds too
+        deadline = time.monotonic() + self.p.state_timeout_ms / 1000
         while True:
             self._check_faults(active=False)
+            if time.monotonic() > deadline and decode(self._statusword) is not target:
+                shown = decode(self._statusword)
+                raise DriverError(
+                    f"can-servo: CiA 402: {target.value} not reached in "
+                    f"{self.p.state_timeout_ms} ms; the drive shows "
+                    f"{shown.value if shown else hex(self._statusword)} (path: "
+                    f"{' -> '.join(st.path)})"
+                )
             seq = self._tpdo_seq
             if not self._statusword & SW_REMOTE:
                 raise DriverError(
@@ -495,32 +414,8 @@ class CanServoDriver(Driver):
         node.sdo[0x6040].raw = CW_QUICK_STOP
 
     def _emergency_stop(self) -> None:
-        """Quick stop from a driver that never configured (``aicd safe-stop`` after the
-        daemon died): on a bus of its own, SDO 0x6071 = 0 and 0x6040 = 0x0002 (expedited,
-        any PDO mapping) and RPDO1 = (0x0002, 0); DriverError if no SDO answer arrives
-        within ``sdo_timeout_s`` (the drive's own 0x6007 reaction is then what is left)."""
-        p = self.p
-        if p.simulated_drive is not None:
-            return  # the simulated drive lived in the process that died
-        nid = p.node_id
-        with self._open_bus() as bus:
-            for index, value in ((0x6071, 0), (0x6040, CW_QUICK_STOP)):
-                req = struct.pack("<BHBH2x", 0x2B, index, 0, value & 0xFFFF)
-                bus.send(can.Message(arbitration_id=0x600 + nid, data=req, is_extended_id=False))
-            rpdo = _RPDO.pack(CW_QUICK_STOP, 0)
-            bus.send(can.Message(arbitration_id=0x200 + nid, data=rpdo, is_extended_id=False))
-            answers = 0
-            end = time.monotonic() + p.sdo_timeout_s
-            while answers < 2 and time.monotonic() < end:
-                msg = bus.recv(timeout=max(0.0, end - time.monotonic()))
-                if msg is not None and msg.arbitration_id == 0x580 + nid:
-                    answers += 1
-        if answers < 2:
-            raise DriverError(
-                f"can-servo: node {nid} did not answer the quick-stop SDOs on "
-                f"{p.interface}:{p.channel} (off the bus? it stops itself when the host's "
-                "heartbeat is lost, 0x6007)"
-            )
+        """Quick stop from a driver that never configured (``aicd safe-stop``)."""
+        emergency_quick_stop(self.p)
 
     @staticmethod
     def _stop_task(task: Any) -> None:
@@ -570,51 +465,8 @@ class CanServoDriver(Driver):
 
     # -- probe / status ------------------------------------------------------------------
     def probe(self) -> list[str]:
-        s, p = self.setup, self.p
-        ident = s.identity
-        st = decode(self._statusword)
-        sm = s.supported_modes
-        modes = ", ".join(n for bit, n in MODE_BITS if sm is not None and sm & bit) or "-"
         od = self.node.object_dictionary if self.node is not None else {}
-        offered = [f"0x{i:04X}" for i in OPTIONAL if has(od, i)]
-        absent = [f"0x{i:04X} {n}" for i, n in OPTIONAL.items() if not has(od, i)]
-        labels = (
-            ("vendor_id", "vendor"),
-            ("product_code", "product"),
-            ("revision", "revision"),
-            ("serial", "serial"),
-            ("device_type", "device type"),
-        )
-        ident_txt = ", ".join(f"{n} 0x{ident[k]:08X}" for k, n in labels if k in ident)
-        rise = (
-            f"; a 0->1000 per-mille edge takes {1e3 * 1000 / s.torque_slope:.3g} ms"
-            if s.torque_slope
-            else ""
-        )
-        lines = [
-            f"CAN {p.interface}:{p.channel}, node {p.node_id}"
-            + (" (simulated drive)" if self.sim is not None else ""),
-            f"identity 0x1018: {ident_txt}",
-            "supported modes 0x6502: "
-            + (f"0x{sm:08X} ({modes})" if sm is not None else "absent")
-            + f"; using mode {s.op_mode}",
-            f"optional objects offered: {', '.join(offered) or '-'}; absent: "
-            f"{', '.join(absent) or '-'}",
-            f"host-loss stop: {s.host_loss}"
-            + (
-                f" (drive stops {p.guard_time_ms * p.life_time_factor} ms after our last guard)"
-                if s.host_loss == "node_guarding"
-                else f" (drive stops {p.drive_consumer_timeout_ms} ms after our last heartbeat)"
-                if s.host_loss == "heartbeat"
-                else " (THE DRIVE KEEPS ITS LAST TORQUE IF THIS HOST DIES)"
-            ),
-            f"rated torque 0x6076: {s.rated_torque_mnm} mNm; max torque 0x6072: "
-            f"{s.max_torque_permille} per-mille; torque slope 0x6087: {s.torque_slope}{rise}; "
-            f"interpolation 0x60C2: {s.interpolation}",
-            f"state {st.value if st else '?'} (statusword 0x{self._statusword:04X}, remote "
-            f"{'yes' if self._statusword & SW_REMOTE else 'NO'}); NMT {self._hb_state}",
-        ]
-        return lines + [f"note: {n}" for n in s.notes]
+        return probe_lines(self.p, self.setup, od, self._statusword, self._hb_state, self.sim)
 
     def status(self) -> dict[str, Any]:
         st = super().status()
