@@ -424,7 +424,8 @@ class CanServoDriver(Driver):
         if task is None:
             return
         task.stop()
-        thread = getattr(getattr(task, "_task", None), "thread", None)
+        inner = getattr(task, "_task", task)  # canopen wraps python-can's task
+        thread = getattr(inner, "thread", None)
         if thread is not None and thread is not threading.current_thread():
             thread.join(timeout=1.0)
 
@@ -453,6 +454,8 @@ class CanServoDriver(Driver):
             self._stop_task(self._hb_task)
             self._hb_task = None
             if self._guarding and node is not None:
+                # canopen's stop does not wait for the sender thread: stop and join it here
+                self._stop_task(getattr(node.nmt, "_node_guarding_producer", None))
                 node.nmt.stop_node_guarding()
                 self._guarding = False
             if net is not None:
