@@ -8,5 +8,6 @@
 ``cia402``     statusword decoding and the non-blocking one-transition-per-cycle stepper
 ``sim_drive``  a simulated CiA 402 drive (canopen LocalNode + any EDS) with a plant
 ``sim_torque`` the simulated drive's applied torque: steps, or ramps at 0x6087
+``sim_watch``  its virtual cable and its watch on the host (heartbeat consumer, life guarding)
 ``timing``     ``python -m drivers.can_servo.timing``: pulse-edge timing on the virtual bus
 """

@@ -54,12 +54,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import can
 import canopen
-from can.interfaces.virtual import VirtualBus
 
 from drivers.can_servo.cia402 import STATUSWORD, State
 from drivers.can_servo.sim_torque import TorqueRamp
+from drivers.can_servo.sim_watch import CableBus, GuardListener, HostWatch
 from drivers.emulators.source import AxisSource, SimpleAxis
 
 EDS_PATH = str(Path(__file__).with_name("sim_drive.eds"))
@@ -70,35 +69,6 @@ EMCY_HEARTBEAT = 0x8130
 EMCY_PDO_LENGTH = 0x8210
 SW_VOLTAGE = 0x0010
 SW_REMOTE = 0x0200
-
-
-class CableBus(VirtualBus):
-    """A virtual bus whose cable can be pulled: then nothing is sent or received."""
-
-    pulled = False
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        # a pulled cable sends nothing; neither does a drive whose bus was shut down (a
-        # python-can cyclic task may fire once more after its stop())
-        if not self.pulled and self._open:
-            super().send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        msg, filtered = super()._recv_internal(timeout)
-        if self.pulled:
-            return None, filtered
-        return msg, filtered
-
-
-class _GuardListener(can.Listener):
-    """canopen drops remote frames: node-guarding requests come here."""
-
-    def __init__(self, drive: SimulatedDrive) -> None:
-        self.drive = drive
-
-    def on_message_received(self, msg: can.Message) -> None:
-        if msg.is_remote_frame and msg.arbitration_id == 0x700 + self.drive.node_id:
-            self.drive.on_guard_request()
 
 
 class SimulatedDrive:
@@ -126,8 +96,7 @@ class SimulatedDrive:
         self.remote = True
         self.ramp = TorqueRamp()
         self._enable_at_ns: int | None = None
-        self._guard_last_ns: int | None = None
-        self._guard_toggle = 0
+        self.watch = HostWatch()
         self._tpdo_last_ns: dict[int, int] = {}
         self._tpdo_inhibit_ns: dict[int, int] = {}
         self._rpdo_sync: dict[int, bytes] = {}
@@ -147,10 +116,6 @@ class SimulatedDrive:
         self._pending: tuple[int, int] | None = None  # CST: (t_rx_ns, permille) for next SYNC
         self.syncs = 0
         self.garbage_tpdo = False
-        self._hb_producer: int | None = None
-        self._hb_ms = 0
-        self._hb_last_ns: int | None = None
-        self._hb_tripped = False
         self._pdo_callbacks_added: set[int] = set()
         node: Any = self.node
         node.add_write_callback(self._on_write)
@@ -158,7 +123,7 @@ class SimulatedDrive:
         self._restrict_modes()
         self.network.connect()  # a given bus: starts the notifier only
         assert self.network.notifier is not None  # connect() made it
-        self.network.notifier.add_listener(_GuardListener(self))
+        self.network.notifier.add_listener(GuardListener(0x700 + node_id, self.on_guard_request))
         self.network.subscribe(0x000, self._on_nmt)
         self.network.subscribe(0x080, self._on_sync)
         self._stop = threading.Event()
@@ -184,12 +149,7 @@ class SimulatedDrive:
         for index in [i for i in self.node.data_store if i < 0x2000]:
             del self.node.data_store[index]
         self.node.nmt.stop_heartbeat()
-        self._hb_producer = None
-        self._hb_ms = 0
-        self._hb_last_ns = None
-        self._hb_tripped = False
-        self._guard_last_ns = None
-        self._guard_toggle = 0
+        self.watch.reset()
 
     def _restrict_modes(self) -> None:
         if self.supports_cst is False and 0x6502 in self.node.object_dictionary:
@@ -285,13 +245,9 @@ class SimulatedDrive:
             elif index == 0x6060:
                 self.mode = int(value)
             elif index == 0x1016 and subindex == 1:
-                v = int(value)
-                self._hb_producer = (v >> 16) & 0x7F or None
-                self._hb_ms = v & 0xFFFF
-                self._hb_last_ns = None
-                self._hb_tripped = False
-                if self._hb_producer is not None:
-                    self.network.subscribe(0x700 + self._hb_producer, self._on_heartbeat)
+                producer = self.watch.consume(int(value))
+                if producer is not None:
+                    self.network.subscribe(0x700 + producer, self._on_heartbeat)
 
     def _od_int(self, index: int, absent: int = 0) -> int:
         if index not in self.node.object_dictionary:
@@ -416,8 +372,7 @@ class SimulatedDrive:
                 self.node.set_data(var.index, var.subindex, var.get_data())
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        if self._hb_producer is not None and can_id == 0x700 + self._hb_producer:
-            self._hb_last_ns = time.monotonic_ns()
+        self.watch.heartbeat(can_id)
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self._lock:
@@ -458,13 +413,8 @@ class SimulatedDrive:
                 now = time.monotonic_ns()
                 self._tick(now)
                 self.source.sample(now)  # keep the plant moving
-                last = self._hb_last_ns
-                late = last is not None and now - last > self._hb_ms * 1_000_000
                 life_ns = self._od_int(0x100C) * self._od_int(0x100D) * 1_000_000
-                g_last = self._guard_last_ns
-                g_late = life_ns > 0 and g_last is not None and now - g_last > life_ns
-                if ((self._hb_ms and late) or g_late) and not self._hb_tripped:
-                    self._hb_tripped = True
+                if self.watch.lost(now, life_ns):
                     self._connection_lost()
 
     def _tick(self, t: int) -> None:
@@ -479,10 +429,7 @@ class SimulatedDrive:
     def on_guard_request(self) -> None:
         """A node-guarding remote frame: answer with the NMT state and the toggle bit."""
         with self._lock:
-            self._guard_last_ns = time.monotonic_ns()
-            state = self.node.nmt._state & 0x7F
-            reply = bytes([state | self._guard_toggle])
-            self._guard_toggle ^= 0x80
+            reply = self.watch.guard(self.node.nmt._state)
         with contextlib.suppress(Exception):
             self.network.send_message(0x700 + self.node_id, reply)
 
@@ -500,6 +447,7 @@ class SimulatedDrive:
         self.network.disconnect()
 
     def status(self) -> dict[str, Any]:
+        w = self.watch
         with self._lock:
             return {
                 "state": self.state.value,
@@ -510,6 +458,6 @@ class SimulatedDrive:
                 "fault_code": self.fault_code,
                 "syncs": self.syncs,
                 "emcy_sent": list(self.emcy_sent),
-                "heartbeat_consumer": (self._hb_producer, self._hb_ms, self._hb_tripped),
-                "guarded": self._guard_last_ns is not None,
+                "heartbeat_consumer": (w.producer, w.consumer_ms, w.tripped),
+                "guarded": w.guard_last_ns is not None,
             }
