@@ -11,6 +11,7 @@ PDO map, a drive default inhibit time, a slow enable, a drive in local control.
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import time
 import uuid
@@ -24,7 +25,8 @@ from drivers.base import DriverError, DriverFault
 from drivers.can_servo.driver import CanServoDriver, CanServoParams
 from drivers.can_servo.sim_drive import EDS_PATH, SimulatedDrive
 
-EDS_DIR = Path(__file__).with_name("eds")
+# where the third-party files are: beside this file, or where AICD_THIRD_PARTY_EDS_DIR says
+EDS_DIR = Path(os.environ.get("AICD_THIRD_PARTY_EDS_DIR") or Path(__file__).with_name("eds"))
 THIRD_PARTY = {  # file -> sha256 of the upstream file (SOURCES.md)
     "e35.eds": "9bd986f09e0228562c0f43393251be63188908b60547b7a4b770ad6daf6dbaee",
     "cia402_slave.eds": "163e77a11b207be949b3178063ba6db97328763eb46af3e742453edbaaf197fd",
@@ -35,7 +37,10 @@ THIRD_PARTY = {  # file -> sha256 of the upstream file (SOURCES.md)
 def third_party(name: str) -> str:
     path = EDS_DIR / name
     if not path.exists():
-        pytest.skip(f"{name} is not in {EDS_DIR} (see SOURCES.md there for where to get it)")
+        pytest.skip(
+            f"{name} is not in {EDS_DIR} (tests/drivers/eds/SOURCES.md says where to get it; "
+            "AICD_THIRD_PARTY_EDS_DIR may point elsewhere)"
+        )
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     assert digest == THIRD_PARTY[name], f"{name} is not the upstream file (sha256 {digest})"
     return str(path)
@@ -71,14 +76,18 @@ def make() -> Iterator[Callable[..., CanServoDriver]]:
             "channel": f"eds-{uuid.uuid4().hex[:8]}",
             "eds": eds,
             "simulated_drive": over.pop("simulated_drive", {}),
+            # generous watches: the simulated drive shares this process (and a loaded
+            # machine) with the host; a 200 ms consumer timeout tripped at load average 12
             "sync_period_us": 2000,
             "host_heartbeat_ms": 10,
             "drive_heartbeat_ms": 10,
-            "drive_consumer_timeout_ms": 200,
-            "guard_time_ms": 20,
-            "life_time_factor": 5,
-            "drive_heartbeat_timeout_ms": 500,
-            "tpdo_timeout_ms": 500,
+            "drive_consumer_timeout_ms": 1000,
+            "guard_time_ms": 50,
+            "life_time_factor": 20,
+            "drive_heartbeat_timeout_ms": 2000,
+            "tpdo_timeout_ms": 2000,
+            "sdo_timeout_s": 2.0,
+            "boot_timeout_ms": 10000,
         }
         p.update(over)
         d = CanServoDriver(p, Clock())
@@ -167,7 +176,7 @@ def host_dies(d: CanServoDriver) -> SimulatedDrive:
         d._hb_task.stop()
     d.node.nmt.stop_node_guarding()
     d.network.sync.stop()
-    assert until(lambda: sim.status()["applied_permille"] == 0)
+    assert until(lambda: sim.status()["applied_permille"] == 0, 10.0)
     assert sim.status()["state"] != "OPERATION ENABLED"
     assert 0x8130 in sim.status()["emcy_sent"]
     return sim
@@ -189,7 +198,7 @@ def test_canopen_e35_completes_the_cycle_with_node_guarding(
         assert d.setup.torque_slope == int(d.node.sdo[0x6087].raw) == 0xFFFF_FFFF
     text = "\n".join(d.probe())
     assert "absent: 0x1016 heartbeat consumer, 0x6007" in text
-    assert "host-loss stop: node_guarding (drive stops 100 ms" in text
+    assert "host-loss stop: node_guarding (drive stops 1000 ms" in text
 
 
 def test_canopen_e35_stops_itself_when_the_host_dies(make: Callable[..., CanServoDriver]) -> None:
@@ -266,12 +275,12 @@ def test_a_drive_default_inhibit_time_is_cleared(
 def test_a_slow_enable_fits_the_default_timeout_and_not_a_short_one(
     make: Callable[..., CanServoDriver],
 ) -> None:
-    slow = {"enable_delay_ms": 150}
-    d = make(simulated_drive=slow)
+    d = make(simulated_drive={"enable_delay_ms": 150})
     d.configure()
-    d.activate()
+    d.activate()  # within the default state_timeout_ms, 2000
     assert sim_of(d).status()["state"] == "OPERATION ENABLED"
-    short = make(simulated_drive=slow, state_timeout_ms=50)
+    # a 1 s enable against 50 ms (far apart: one late TPDO may take 100s of ms here)
+    short = make(simulated_drive={"enable_delay_ms": 1000}, state_timeout_ms=50)
     short.configure()
     with pytest.raises(DriverError, match=r"OPERATION ENABLED not reached.*50 ms"):
         short.activate()
