@@ -24,7 +24,7 @@ driver:
     quick_stop_option: 2
     effort_full_scale_permille: 1000
     counts_per_position_unit: 1.0
-    sdo_timeout_s: 2.0           # the drive's SDO server shares the GIL with the plant
+    sdo_timeout_s: 5.0           # the drive's SDO server shares the GIL with the plant
     boot_timeout_ms: 10000       # its boot-up frame too (2 s was missed at load average 8)
     simulated_drive:
       supports_cst: true

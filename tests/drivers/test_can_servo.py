@@ -34,7 +34,7 @@ def fast_canopen(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(canopen.Network, "NOTIFIER_CYCLE", 0.05)
 
 
-def wait_until(cond: Callable[[], bool], timeout_s: float = 3.0) -> bool:
+def wait_until(cond: Callable[[], bool], timeout_s: float = 15.0) -> bool:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if cond():
@@ -51,9 +51,14 @@ def params(channel: str, **over: object) -> dict[str, object]:
         "sync_period_us": 2000,
         "host_heartbeat_ms": 10,
         "drive_heartbeat_ms": 10,
-        "drive_consumer_timeout_ms": 200,
-        "drive_heartbeat_timeout_ms": 500,
-        "tpdo_timeout_ms": 500,
+        # generous: the simulated drive shares this process and a loaded machine (200 ms
+        # consumer and 0.3 s SDO timeouts tripped at load average 15, 1 s ones at 17)
+        "drive_consumer_timeout_ms": 3000,
+        "drive_heartbeat_timeout_ms": 3000,
+        "tpdo_timeout_ms": 3000,
+        "sdo_timeout_s": 2.0,
+        "boot_timeout_ms": 10000,
+        "state_timeout_ms": 10000,
     }
     base.update(over)
     return base
@@ -84,7 +89,7 @@ def stopped(sim: SimulatedDrive) -> bool:
     return st["applied_permille"] == 0 and st["state"] != "OPERATION ENABLED"
 
 
-def read_until_fault(d: CanServoDriver, timeout_s: float = 3.0) -> DriverFault:
+def read_until_fault(d: CanServoDriver, timeout_s: float = 15.0) -> DriverFault:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         try:
@@ -126,7 +131,7 @@ def test_profile_torque_where_the_drive_lacks_cst(channel: str) -> None:
 
 def test_drive_heartbeat_consumer_and_abort_option_are_set(drv: CanServoDriver) -> None:
     sim = active(drv)
-    assert sim.status()["heartbeat_consumer"] == (127, 200, False)
+    assert sim.status()["heartbeat_consumer"] == (127, 3000, False)
     assert int(sim.node.sdo[0x6007].raw) == 3
     assert int(sim.node.sdo[0x1006].raw) == 2000
 

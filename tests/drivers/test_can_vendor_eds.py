@@ -77,17 +77,18 @@ def make() -> Iterator[Callable[..., CanServoDriver]]:
             "eds": eds,
             "simulated_drive": over.pop("simulated_drive", {}),
             # generous watches: the simulated drive shares this process (and a loaded
-            # machine) with the host; a 200 ms consumer timeout tripped at load average 12
+            # machine) with the host; 200 ms and 1 s watches tripped at load averages 12 and 17
             "sync_period_us": 2000,
             "host_heartbeat_ms": 10,
             "drive_heartbeat_ms": 10,
-            "drive_consumer_timeout_ms": 1000,
-            "guard_time_ms": 50,
-            "life_time_factor": 20,
-            "drive_heartbeat_timeout_ms": 2000,
-            "tpdo_timeout_ms": 2000,
+            "drive_consumer_timeout_ms": 3000,
+            "guard_time_ms": 100,
+            "life_time_factor": 30,
+            "drive_heartbeat_timeout_ms": 3000,
+            "tpdo_timeout_ms": 3000,
             "sdo_timeout_s": 2.0,
             "boot_timeout_ms": 10000,
+            "state_timeout_ms": 10000,
         }
         p.update(over)
         d = CanServoDriver(p, Clock())
@@ -176,7 +177,7 @@ def host_dies(d: CanServoDriver) -> SimulatedDrive:
         d._hb_task.stop()
     d.node.nmt.stop_node_guarding()
     d.network.sync.stop()
-    assert until(lambda: sim.status()["applied_permille"] == 0, 10.0)
+    assert until(lambda: sim.status()["applied_permille"] == 0, 15.0)
     assert sim.status()["state"] != "OPERATION ENABLED"
     assert 0x8130 in sim.status()["emcy_sent"]
     return sim
@@ -198,7 +199,7 @@ def test_canopen_e35_completes_the_cycle_with_node_guarding(
         assert d.setup.torque_slope == int(d.node.sdo[0x6087].raw) == 0xFFFF_FFFF
     text = "\n".join(d.probe())
     assert "absent: 0x1016 heartbeat consumer, 0x6007" in text
-    assert "host-loss stop: node_guarding (drive stops 1000 ms" in text
+    assert "host-loss stop: node_guarding (drive stops 3000 ms" in text
 
 
 def test_canopen_e35_stops_itself_when_the_host_dies(make: Callable[..., CanServoDriver]) -> None:
@@ -275,9 +276,11 @@ def test_a_drive_default_inhibit_time_is_cleared(
 def test_a_slow_enable_fits_the_default_timeout_and_not_a_short_one(
     make: Callable[..., CanServoDriver],
 ) -> None:
-    d = make(simulated_drive={"enable_delay_ms": 150})
+    assert CanServoParams().state_timeout_ms == 2000  # was 100 cycles: 100 ms at 1 ms SYNC
+    assert CanServoParams(sync_period_us=1000).state_timeout_cycles == 2000
+    d = make(simulated_drive={"enable_delay_ms": 150})  # the fixture allows 10 s (load)
     d.configure()
-    d.activate()  # within the default state_timeout_ms, 2000
+    d.activate()
     assert sim_of(d).status()["state"] == "OPERATION ENABLED"
     # a 1 s enable against 50 ms (far apart: one late TPDO may take 100s of ms here)
     short = make(simulated_drive={"enable_delay_ms": 1000}, state_timeout_ms=50)
