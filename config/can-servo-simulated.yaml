@@ -26,6 +26,7 @@ driver:
     counts_per_position_unit: 1.0
     sdo_timeout_s: 5.0           # the drive's SDO server shares the GIL with the plant
     boot_timeout_ms: 10000       # its boot-up frame too (2 s was missed at load average 8)
+    state_timeout_ms: 10000      # and its state changes (2 s walks timed out at load 13)
     simulated_drive:
       supports_cst: true
       full_scale_permille: 1000  # effort 1 = 1000 per-mille = +Vsat in the plant
