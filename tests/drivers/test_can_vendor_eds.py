@@ -77,15 +77,15 @@ def make() -> Iterator[Callable[..., CanServoDriver]]:
             "eds": eds,
             "simulated_drive": over.pop("simulated_drive", {}),
             # generous watches: the simulated drive shares this process (and a loaded
-            # machine) with the host; 200 ms and 1 s watches tripped at load averages 12 and 17
+            # machine) with the host; 200 ms, 1 s and 3 s watches tripped at load averages 12-17
             "sync_period_us": 2000,
             "host_heartbeat_ms": 10,
             "drive_heartbeat_ms": 10,
             "drive_consumer_timeout_ms": 3000,
             "guard_time_ms": 100,
-            "life_time_factor": 30,
-            "drive_heartbeat_timeout_ms": 3000,
-            "tpdo_timeout_ms": 3000,
+            "life_time_factor": 60,
+            "drive_heartbeat_timeout_ms": 6000,
+            "tpdo_timeout_ms": 6000,
             "sdo_timeout_s": 2.0,
             "boot_timeout_ms": 10000,
             "state_timeout_ms": 10000,
@@ -177,7 +177,7 @@ def host_dies(d: CanServoDriver) -> SimulatedDrive:
         d._hb_task.stop()
     d.node.nmt.stop_node_guarding()
     d.network.sync.stop()
-    assert until(lambda: sim.status()["applied_permille"] == 0, 15.0)
+    assert until(lambda: sim.status()["applied_permille"] == 0, 20.0)
     assert sim.status()["state"] != "OPERATION ENABLED"
     assert 0x8130 in sim.status()["emcy_sent"]
     return sim
@@ -199,7 +199,7 @@ def test_canopen_e35_completes_the_cycle_with_node_guarding(
         assert d.setup.torque_slope == int(d.node.sdo[0x6087].raw) == 0xFFFF_FFFF
     text = "\n".join(d.probe())
     assert "absent: 0x1016 heartbeat consumer, 0x6007" in text
-    assert "host-loss stop: node_guarding (drive stops 3000 ms" in text
+    assert "host-loss stop: node_guarding (drive stops 6000 ms" in text
 
 
 def test_canopen_e35_stops_itself_when_the_host_dies(make: Callable[..., CanServoDriver]) -> None:
