@@ -515,7 +515,10 @@ class Supervisor:
     # --- the pump ----------------------------------------------------------------------
 
     async def _pump(self) -> None:
+        from aicd.daemon.samplestream import SampleStream
+
         link = self._link()
+        self.sample_stream = SampleStream(self.loaded.config.engine.sample_rate_hz)
         while True:
             now = time.monotonic()
             try:
@@ -528,6 +531,7 @@ class Supervisor:
                 for ev in link.poll_events():
                     self._on_event(ev)
                 samples = link.read_samples()
+                self.sample_stream.push(samples, self.server.clients.values(), now)
                 if self.recorder.active and len(samples):
                     self.recorder.add_samples(samples)
                 self._check_engine_alive(link.engine_heartbeat(), now)
@@ -954,12 +958,18 @@ class Supervisor:
         return await asyncio.to_thread(self.recorder.stop, self._map_json())
 
     async def _m_subscribe(self, client: Client, p: rpc.Params) -> dict[str, Any]:
-        kinds = p.get_str_list("events", list(EVENT_KINDS), choices=EVENT_KINDS)
+        from aicd.daemon.samplestream import DEFAULT_SAMPLES_HZ
+
+        kinds = p.get_str_list("events", list(EVENT_KINDS), choices=(*EVENT_KINDS, "samples"))
         interval = p.get_float("status_interval_s", 1.0, minval=0.0, maxval=3600.0, unit="s")
+        rate = self.sample_stream.rate_hz
+        hz = p.get_float("samples_hz", DEFAULT_SAMPLES_HZ, minval=1.0, maxval=rate, unit="bins/s")
         p.finish()
         client.subscriptions = frozenset(kinds)
         client.status_interval_s = interval
-        return {"events": sorted(kinds), "status_interval_s": interval}
+        self.sample_stream.configure(client, hz if "samples" in kinds else None)
+        extra = {"samples_hz": hz, "bin_s": self.sample_stream.bin_n(hz) / rate}
+        return {"events": sorted(kinds), "status_interval_s": interval, **extra}
 
     async def _m_unsubscribe(self, client: Client, p: rpc.Params) -> dict[str, Any]:
         p.finish()
