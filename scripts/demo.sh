@@ -5,8 +5,17 @@
 # learned map and the status, then stop the daemon (SIGTERM: output zeroed, map saved).
 # The state directory persists in out/demo-state: run it twice and the second run loads
 # the map instead of training.
+# --web: afterwards keep the daemon running, start the web view (aicd web, with control:
+# a fresh token in out/demo-web.token) on 127.0.0.1:${AICD_WEB_PORT:-8080}, print its URL
+# (and open it where a desktop browser is at hand) until Ctrl-C.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+web=0
+case "${1:-}" in
+  --web) web=1 ;;
+  "") ;;
+  *) echo "usage: $0 [--web]" >&2; exit 2 ;;
+esac
 ./scripts/setup.sh
 mkdir -p out/demo-state
 sock=out/demo.sock
@@ -40,6 +49,30 @@ printf '%s\n' '# a short trajectory, one reference per line' 500 -500 3000 0 \
 .venv/bin/aicctl map show
 .venv/bin/aicctl status
 set +x
+if [ "$web" = 1 ]; then
+  port=${AICD_WEB_PORT:-8080}
+  token_file=out/demo-web.token
+  (umask 077 && .venv/bin/python -c 'import secrets; print(secrets.token_urlsafe(24))' >"$token_file")
+  .venv/bin/aicd web --socket "$sock" --listen "127.0.0.1:$port" --token-file "$token_file" \
+    >out/demo-web.log 2>&1 &
+  webpid=$!
+  cleanup() {
+    kill -TERM "$webpid" 2>/dev/null || true; wait "$webpid" 2>/dev/null || true
+    kill -TERM "$daemon" 2>/dev/null || true; wait "$daemon" 2>/dev/null || true
+  }
+  for _ in $(seq 1 100); do
+    if grep -q "aicd web: http" out/demo-web.log 2>/dev/null; then break; fi
+    if ! kill -0 "$webpid" 2>/dev/null; then echo "aicd web exited; its log:" >&2; cat out/demo-web.log >&2; exit 1; fi
+    sleep 0.1
+  done
+  url="http://127.0.0.1:$port/#token=$(cat "$token_file")"
+  echo "web view: $url"
+  echo "(read-only without the #token part; Ctrl-C stops the view and the daemon)"
+  if { [ -n "${DISPLAY:-}" ] || [ -n "${WAYLAND_DISPLAY:-}" ]; } && command -v xdg-open >/dev/null; then
+    xdg-open "$url" >/dev/null 2>&1 || true
+  fi
+  wait "$webpid" || true
+fi
 cleanup
 trap - EXIT
 echo "daemon stopped; its log is in $log, its map in out/demo-state"

@@ -9,7 +9,9 @@ What runs (one command, sequentially so the two never compete for the CPU):
    supervisor: heartbeat, events and the 10 kS/s sample stream drained every 10 ms.
    With ``--load socket`` a second pair of processes hammers a local Unix socket with
    JSON requests flat out (the daemon's socket server stand-in); with ``--load busy`` a
-   second process does JSON work flat out. Neither is pinned.
+   second process does JSON work flat out. Neither is pinned. ``--load web`` is another
+   command: the whole daemon with and without a browser on ``aicd web``
+   (:mod:`aicd.bench.webload`).
 2. ``cyclictest`` (rt-tests) for the same time, one thread, the same 100 µs interval,
    on the same CPU, at the same SCHED_FIFO priority (``--realtime``) or SCHED_OTHER,
    with the same load running; its latency histogram gives the reference figures.
@@ -101,9 +103,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (sim driver)")
     parser.add_argument(
         "--load",
-        choices=("none", "socket", "busy"),
+        choices=("none", "socket", "busy", "web"),
         default="none",
-        help="a second process hammering a local socket, or busy with JSON work",
+        help="a second process hammering a local socket, or busy with JSON work; web: "
+        "the whole daemon with and without a headless browser on 'aicd web' (see "
+        "aicd.bench.webload)",
     )
     parser.add_argument("--no-cyclictest", action="store_true", help="skip the cyclictest run")
     parser.add_argument(
@@ -340,6 +344,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.seconds > 0:
         print("aicbench loop: --seconds must be > 0", file=sys.stderr)
         return 2
+    if args.load == "web":
+        from aicd.bench import webload
+
+        return webload.run(args)
     loaded = _load(args)
     ecfg = loaded.config.engine
     load = _Load(args.load)

@@ -1,21 +1,17 @@
-"""``aicd web`` as a real process for the tests: start it, learn its URL, call its API."""
+"""``aicd web`` as a real process for the tests (aicd.web.processes) plus a request helper."""
 
 from __future__ import annotations
 
 import json
-import os
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 import urllib.error
 import urllib.request
 from pathlib import Path
 from typing import Any
 
-AICD = [sys.executable, "-m", "aicd.cli.aicd_main"]
+from aicd.web import processes
+
+AICD = processes.AICD
 TOKEN = "test-token-0123456789abcdef"
 
 
@@ -26,38 +22,7 @@ def write_token(root: Path, mode: int = 0o640) -> Path:
     return path
 
 
-class WebProcess:
-    def __init__(self, socket: str, root: Path, *extra: str) -> None:
-        self.log_path = root / f"web-{time.monotonic_ns()}.log"
-        self.proc = subprocess.Popen(
-            [*AICD, "web", "--socket", socket, "--listen", "127.0.0.1:0", *extra],
-            stdout=subprocess.PIPE,
-            stderr=open(self.log_path, "wb"),  # noqa: SIM115
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
-        assert self.proc.stdout is not None
-        self.lines: list[str] = []
-        self.url = ""
-        deadline = time.monotonic() + 60
-        while not self.url:
-            line = self.proc.stdout.readline().decode()
-            assert line or self.proc.poll() is None, f"aicd web exited: {self.log()}"
-            assert time.monotonic() < deadline, f"aicd web printed no URL: {self.log()}"
-            self.lines.append(line)
-            m = re.search(r"aicd web: (http://\S+)", line)
-            if m:
-                self.url = m.group(1)
-        # keep draining stdout (JSON log lines) so the process never blocks on a full pipe
-        threading.Thread(target=self._drain, daemon=True).start()
-
-    def _drain(self) -> None:
-        assert self.proc.stdout is not None
-        for raw in self.proc.stdout:
-            self.lines.append(raw.decode())
-
-    def log(self) -> str:
-        return "".join(self.lines) + self.log_path.read_text()
-
+class WebProcess(processes.WebProcess):
     def request(
         self,
         method: str,
@@ -85,13 +50,3 @@ class WebProcess:
                 return body  # type: ignore[no-any-return]
             assert time.monotonic() < deadline, f"web never reached the daemon: {body}"
             time.sleep(0.1)
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode

@@ -16,7 +16,9 @@ window.aicdWeb = { stats };
 const S = {
   mode: null, token: null, status: null, map: null, maps: [], paused: false, zoom: null,
   windowS: 5, refSteps: [], pulses: [], dones: [], settleS: 0.02, lastT: null,
+  offset: null, offsetAt: 0, dirty: false,
 };
+const LAG_S = 0.06;               // the live edge trails the estimated engine time by a flush
 
 // --- the bin ring -------------------------------------------------------------------------
 const COLS = ["t", "lmin", "lmax", "emin", "emax", "cmin", "cmax"];
@@ -42,11 +44,15 @@ function onSamples(m) {
   const nz = (v) => (v === null ? NaN : v);
   for (let i = 0; i < n; i++) {
     const t = m.t_s[i];
-    if (S.lastT !== null && t < S.lastT - 1.0) { ring.n = 0; ring.start = 0; S.refSteps = []; } // a new engine
+    if (S.lastT !== null && t < S.lastT - 1.0) { ring.n = 0; ring.start = 0; S.refSteps = []; S.offset = null; } // a new engine
     ringPush(t, m.min.load_counts[i], m.max.load_counts[i], m.min.effort[i], m.max.effort[i],
       nz(m.min.current_a[i]), nz(m.max.current_a[i]));
     S.lastT = t;
   }
+  // engine time = performance time + offset; the largest offset seen lately is the least
+  // delayed chunk (the live window scrolls smoothly between chunks with it)
+  const now = performance.now() / 1000, off = S.lastT - now;
+  if (S.offset === null || off > S.offset || now - S.offsetAt > 2) { S.offset = off; S.offsetAt = now; }
   stats.chunks++; stats.bins += n;
 }
 
@@ -108,7 +114,7 @@ function onSelect(u) {
   if (u.select.width < 3) return;
   const a = u.posToVal(u.select.left, "x"), b = u.posToVal(u.select.left + u.select.width, "x");
   u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
-  S.zoom = [a, b]; setPaused(true);
+  S.zoom = [a, b]; setPaused(true); S.dirty = true;
 }
 
 function drawMarkers(u) {
@@ -128,10 +134,15 @@ function drawMarkers(u) {
 
 function render(scope) {
   if (ring.n === 0) return;
+  const t0 = performance.now();
   let a, b;
   if (S.zoom) [a, b] = S.zoom;
   else if (S.paused && S.frozen) [a, b] = S.frozen;
-  else { b = ringAt("t", ring.n - 1); a = b - S.windowS; S.frozen = [a, b]; }
+  else {
+    b = ringAt("t", ring.n - 1);
+    if (S.offset !== null) b = Math.min(b, performance.now() / 1000 + S.offset - LAG_S);
+    a = b - S.windowS; S.frozen = [a, b];
+  }
   const nb = Math.max(10, Math.floor(scope.pos.bbox.width / (window.devicePixelRatio || 1)));
   const x = new Array(nb), cols = {};
   for (const c of ["lmin", "lmax", "emin", "emax", "cmin", "cmax"]) cols[c] = new Array(nb).fill(null);
@@ -157,6 +168,7 @@ function render(scope) {
   scope.pos.setData([x, cols.lmin, cols.lmax, ref, blo, bhi]);
   scope.eff.setData([x, cols.emin, cols.emax, cols.cmin, cols.cmax]);
   stats.frames++;
+  stats.renderMs = 0.9 * (stats.renderMs || 0) + 0.1 * (performance.now() - t0);
 }
 
 function setPaused(p) {
@@ -422,24 +434,25 @@ const plots = { scope: null, maps: {} };
 function main() {
   setupControls();
   plots.scope = makeScope();
-  document.getElementById("window").onchange = (e) => { S.windowS = Number(e.target.value); setPaused(false); };
+  document.getElementById("window").onchange = (e) => { S.windowS = Number(e.target.value); setPaused(false); S.dirty = true; };
   document.getElementById("pause").onclick = () => setPaused(!S.paused);
   document.getElementById("live").onclick = () => setPaused(false);
   for (const id of ["scope-pos", "scope-eff"]) document.getElementById(id).ondblclick = () => setPaused(false);
   window.addEventListener("resize", () => {
     for (const p of [plots.scope.pos, plots.scope.eff]) p.setSize({ width: plotWidth(document.getElementById("scope-pos")), height: p.height });
+    S.dirty = true;
   });
   let last = 0, second = performance.now(), framesAt = 0;
   const tick = (now) => {
     if (now - last >= 1000 / MAX_FPS - 2) {
       last = now;
-      if (!S.paused || S.zoom) render(plots.scope);
+      if (!S.paused || S.dirty) { S.dirty = false; render(plots.scope); }
     }
     if (now - second >= 1000) {
       stats.fps = Math.round(((stats.frames - framesAt) * 1000) / (now - second));
       framesAt = stats.frames; second = now;
       document.getElementById("scope-info").textContent =
-        `${stats.fps} fps · ${ring.n} bins · ${S.paused ? "paused" : "live"}`;
+        `${stats.fps} fps · ${(stats.renderMs || 0).toFixed(1)} ms/frame · ${ring.n} bins · ${S.paused ? "paused" : "live"}`;
     }
     requestAnimationFrame(tick);
   };
