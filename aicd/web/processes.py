@@ -48,6 +48,8 @@ class DaemonProcess:
         self.config = root / "aicd-web-test.yaml"
         raw = yaml.safe_load(config.read_text())
         raw.setdefault("engine", {})["watchdog_ms"] = watchdog_ms
+        # a shared, loaded machine can take longer than the 15 s default to start the engine
+        raw.setdefault("daemon", {})["engine_start_timeout_s"] = 60.0
         self.config.write_text(yaml.safe_dump(raw))
         self.log = root / "aicd.log"
         self.proc: subprocess.Popen[bytes] | None = None

@@ -5,6 +5,7 @@ every refused request changes nothing in the daemon."""
 from __future__ import annotations
 
 import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -151,3 +152,46 @@ def test_beyond_loopback_needs_the_option_and_logs_a_warning(short_dir: Path) ->
     finally:
         w2.terminate()
         w2.wait(15)
+
+
+def test_the_view_reconnects_after_a_daemon_restart(short_dir: Path) -> None:
+    from daemon_harness import Harness
+
+    first = Harness(short_dir)
+    first.start()
+    w = WebProcess(first.socket, short_dir)
+    try:
+        assert w.wait_connected()["web"]["daemon"]["connects"] == 1
+        first.stop()
+        code, ans = w.request("GET", "/api/status")
+        assert code == 503 and ans["error"]["code"] == "daemon_unavailable"
+        second = Harness(short_dir)  # same socket path and state dir
+        second.start()
+        try:
+            deadline = time.monotonic() + 30
+            while (st := w.request("GET", "/api/status"))[0] != 200:
+                assert time.monotonic() < deadline, st
+                time.sleep(0.1)
+            assert st[1]["web"]["daemon"]["connects"] == 2
+        finally:
+            second.stop()
+    finally:
+        w.stop()
+
+
+def test_killing_the_view_mid_move_leaves_the_motion_to_the_daemon(
+    daemon: Any, short_dir: Path
+) -> None:
+    """The view's end is a socket client's end: the daemon and its move go on (closing a
+    connection never cancels a motion), and the daemon's stop zeroes the output."""
+    daemon.link.pulses_per_move = 1_000_000
+    w = WebProcess(daemon.socket, short_dir, "--token-file", str(write_token(short_dir)))
+    w.wait_connected()
+    code, ans = w.request("POST", "/api/move", {"reference": 500, "wait": False}, token=TOKEN)
+    assert code == 200, ans
+    w.proc.kill()
+    w.proc.wait(10)
+    st = daemon.call("status")
+    assert st["state"] == "ready" and st["motion"]["cmd_id"] == ans["cmd_id"]
+    assert daemon.call("stop")["stopped"] == ans["cmd_id"]
+    assert daemon.link.effort == 0.0 and daemon.call("status")["motion"] is None

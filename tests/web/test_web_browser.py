@@ -55,7 +55,11 @@ class Rig:
             if value:
                 return value
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out waiting for {what}; page stats {self.stats()}")
+                raise AssertionError(
+                    f"timed out waiting for {what}; page stats {self.stats()}; "
+                    f"the view's log: {self.control.log()[-2000:]}; "
+                    f"the daemon's log: {self.daemon.log.read_text()[-2000:]}"
+                )
             time.sleep(0.1)
 
     def close(self) -> None:
@@ -133,8 +137,14 @@ def test_a_move_from_the_page_completes_and_shows_in_the_pulse_table(rig: Rig) -
     assert pulses, "no pulse rows for the move"
     last = rig.daemon.call("status")["last_done"]
     assert last["reference"] == target and last["met"] is True
+    # the scope zoomed onto the move (paused) for the picture
+    cmd_id = int(pulses[0][0])
+    frames = rig.stats()["frames"]
+    assert rig.js(f"return zoomToMove({cmd_id})") is True
+    rig.wait(lambda: rig.stats()["frames"] > frames, "the zoomed frame")
+    peak = rig.js("return Math.max(...plots.scope.eff.data[2].filter((v) => v !== null))")
+    assert peak > 0.05, "the zoomed scope shows no pulse"
     shot = os.environ.get("AICD_WEB_SCREENSHOT")
-    rig.js("setPaused(true)")  # freeze the scope on the move for the picture
     d.save_screenshot(shot or str(rig.root / "web-move.png"))
     rig.js("setPaused(false)")
     assert browser.console_errors(d) == []

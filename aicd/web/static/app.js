@@ -85,13 +85,13 @@ function makeScope() {
   });
   const pos = new uPlot({
     ...common("position [counts]", 240),
-    series: [{ label: "t [s]" },
+    series: [{ label: "t [s]" },   // the reference under the load, so that both show at rest
+      { label: "reference", stroke: "#e0a030", width: 3 },
+      { label: "band −", stroke: "#d08000a0", dash: [4, 4], width: 1 },
+      { label: "band +", stroke: "#d08000a0", dash: [4, 4], width: 1 },
       { label: "load min", stroke: "#1f5fbf", width: 1 },
-      { label: "load max", stroke: "#1f5fbf", width: 1 },
-      { label: "reference", stroke: "#d08000", width: 1.5 },
-      { label: "band −", stroke: "#d0800080", dash: [4, 4], width: 1 },
-      { label: "band +", stroke: "#d0800080", dash: [4, 4], width: 1 }],
-    bands: [{ series: [2, 1], fill: "#1f5fbf30" }],
+      { label: "load max", stroke: "#1f5fbf", width: 1 }],
+    bands: [{ series: [5, 4], fill: "#1f5fbf30" }],
     axes: [{ values: plainNumbers }, { values: plainNumbers, size: 60 }],
   }, [[], [], [], [], [], []], document.getElementById("scope-pos"));
   const eff = new uPlot({
@@ -143,7 +143,9 @@ function render(scope) {
     if (S.offset !== null) b = Math.min(b, performance.now() / 1000 + S.offset - LAG_S);
     a = b - S.windowS; S.frozen = [a, b];
   }
-  const nb = Math.max(10, Math.floor(scope.pos.bbox.width / (window.devicePixelRatio || 1)));
+  // one bucket per pixel column, but never more buckets than bins (no empty columns)
+  const px = Math.floor(scope.pos.bbox.width / (window.devicePixelRatio || 1));
+  const nb = Math.max(2, Math.min(px, firstAtOrAfter(b) - firstAtOrAfter(a)));
   const x = new Array(nb), cols = {};
   for (const c of ["lmin", "lmax", "emin", "emax", "cmin", "cmax"]) cols[c] = new Array(nb).fill(null);
   const i0 = firstAtOrAfter(a), span = b - a;
@@ -165,16 +167,29 @@ function render(scope) {
     ref[k] = s ? s.r : null;
     blo[k] = s ? s.r - s.tol : null; bhi[k] = s ? s.r + s.tol : null;
   }
-  scope.pos.setData([x, cols.lmin, cols.lmax, ref, blo, bhi]);
+  scope.pos.setData([x, ref, blo, bhi, cols.lmin, cols.lmax]);
   scope.eff.setData([x, cols.emin, cols.emax, cols.cmin, cols.cmax]);
   stats.frames++;
   stats.renderMs = 0.9 * (stats.renderMs || 0) + 0.1 * (performance.now() - t0);
 }
 
+function zoomToMove(cmdId) {   // the scope onto one motion's pulses (paused)
+  const mine = S.pulses.filter((p) => p.cmd_id === cmdId);
+  if (!mine.length) return false;
+  S.zoom = [pulseStart(mine[0]) - 0.3, mine[mine.length - 1].t_s + 0.3];
+  setPaused(true); S.dirty = true;
+  return true;
+}
 function setPaused(p) {
   S.paused = p;
   document.getElementById("pause").textContent = p ? "Resume" : "Pause";
+  showScopeInfo();
   if (!p) S.zoom = null;
+}
+
+function showScopeInfo() {
+  document.getElementById("scope-info").textContent =
+    `${stats.fps} fps · ${(stats.renderMs || 0).toFixed(1)} ms/frame · ${ring.n} bins · ${S.paused ? "paused" : "live"}`;
 }
 
 // --- map plots ------------------------------------------------------------------------------
@@ -451,8 +466,7 @@ function main() {
     if (now - second >= 1000) {
       stats.fps = Math.round(((stats.frames - framesAt) * 1000) / (now - second));
       framesAt = stats.frames; second = now;
-      document.getElementById("scope-info").textContent =
-        `${stats.fps} fps · ${(stats.renderMs || 0).toFixed(1)} ms/frame · ${ring.n} bins · ${S.paused ? "paused" : "live"}`;
+      showScopeInfo();
     }
     requestAnimationFrame(tick);
   };
