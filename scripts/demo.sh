@@ -68,6 +68,7 @@ if [ "$web" = 1 ]; then
   url="http://127.0.0.1:$port/#token=$(cat "$token_file")"
   echo "web view: $url"
   echo "(read-only without the #token part; Ctrl-C stops the view and the daemon)"
+  trap 'cleanup; exit 130' INT TERM
   if { [ -n "${DISPLAY:-}" ] || [ -n "${WAYLAND_DISPLAY:-}" ]; } && command -v xdg-open >/dev/null; then
     xdg-open "$url" >/dev/null 2>&1 || true
   fi
