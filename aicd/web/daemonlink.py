@@ -80,7 +80,7 @@ class DaemonLink:
     ) -> Any:
         """One request; raises RemoteError (the daemon's answer) or DaemonUnavailable."""
         writer = self._writer
-        if writer is None or not self.connected:
+        if writer is None:
             raise DaemonUnavailable(f"the daemon is not connected ({self.last_error})")
         rid = next(self._ids)
         msg: dict[str, Any] = {"jsonrpc": "2.0", "id": rid, "method": method}
@@ -111,6 +111,9 @@ class DaemonLink:
                 backoff_s = 0.5
             except (ConnectionError, OSError, ValueError, RemoteError, DaemonUnavailable) as exc:
                 self._lost(f"{type(exc).__name__}: {exc}" if not str(exc) else str(exc))
+            except Exception as exc:  # a bug: say so, and keep the view reconnecting
+                log.exception("daemon link error", error=f"{type(exc).__name__}: {exc}")
+                self._lost(f"internal error: {type(exc).__name__}: {exc}")
             await asyncio.sleep(backoff_s)
             backoff_s = min(5.0, backoff_s * 2)
 
@@ -118,8 +121,7 @@ class DaemonLink:
         reader, writer = await asyncio.open_unix_connection(
             self.socket_path, limit=LINE_LIMIT_BYTES
         )
-        self._writer = writer
-        self.connected = True
+        self._writer = writer  # calls work from here; "connected" once subscribed
         reading = asyncio.create_task(self._read_loop(reader))
         reading.add_done_callback(lambda _t: self._fail_pending("the connection closed"))
         poll: asyncio.Task[None] | None = None
@@ -135,6 +137,7 @@ class DaemonLink:
             self.status = await self.call("status")
             got = await self.call("map.get")
             self.map = got if isinstance(got, dict) else None
+            self.connected = True
             self.connects += 1
             self.last_error = None
             log.info("connected to the daemon", socket=self.socket_path, connects=self.connects)

@@ -169,7 +169,9 @@ def test_the_view_reconnects_after_a_daemon_restart(short_dir: Path) -> None:
         second.start()
         try:
             deadline = time.monotonic() + 30
-            while (st := w.request("GET", "/api/status"))[0] != 200:
+            while (st := w.request("GET", "/api/status"))[0] != 200 or not st[1]["web"]["daemon"][
+                "connected"
+            ]:
                 assert time.monotonic() < deadline, st
                 time.sleep(0.1)
             assert st[1]["web"]["daemon"]["connects"] == 2

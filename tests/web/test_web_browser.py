@@ -57,7 +57,8 @@ class Rig:
             if time.monotonic() > deadline:
                 raise AssertionError(
                     f"timed out waiting for {what}; page stats {self.stats()}; "
-                    f"the view's log: {self.control.log()[-2000:]}; "
+                    f"the control view's log: {self.control.log()[-1500:]}; "
+                    f"the read-only view's log: {self.readonly.log()[-1500:]}; "
                     f"the daemon's log: {self.daemon.log.read_text()[-2000:]}"
                 )
             time.sleep(0.1)

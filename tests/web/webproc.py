@@ -46,7 +46,7 @@ class WebProcess(processes.WebProcess):
         deadline = time.monotonic() + timeout_s
         while True:
             code, body = self.request("GET", "/api/status")
-            if code == 200:
+            if code == 200 and body["web"]["daemon"]["connected"]:
                 return body  # type: ignore[no-any-return]
             assert time.monotonic() < deadline, f"web never reached the daemon: {body}"
             time.sleep(0.1)
