@@ -26,8 +26,8 @@ Lines the test treats specially, as a user would:
 * a line ending in ``&`` (the daemon) runs in the background, ``exec``-ed by bash so that
   it is the job itself, as in a terminal. The test then waits, as the README tells the
   reader to, until ``status`` says the engine is idle and the map was trained and saved;
-  at the end it sends SIGTERM (the README's ``kill %1``) and expects exit 0 and the map
-  on disk;
+* ``kill %1`` (the shell's first background job, i.e. the daemon) sends it SIGTERM, and
+  the daemon must exit 0 with the map on disk;
 * a line ending in ``# until Ctrl-C`` runs in the background (also ``exec``-ed) from the
   moment the daemon counts it as a subscriber until the next command has finished and
   it has printed what the README shows; then it gets SIGINT and must exit 0.
@@ -67,6 +67,7 @@ DAEMON_READY_TIMEOUT_S = 180.0
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 EXITS = re.compile(r"#\s*exits\s+(\d+)\s*$")
 UNTIL_INTERRUPT = re.compile(r"#\s*until Ctrl-C\s*$")
+KILL_JOB_1 = re.compile(r"kill(?:\s+-(?:TERM|15))?\s+%1\s*$")
 
 
 @dataclass
@@ -81,6 +82,10 @@ class Step:
     @property
     def until_interrupt(self) -> bool:
         return UNTIL_INTERRUPT.search(self.command) is not None
+
+    @property
+    def kills_job_1(self) -> bool:
+        return KILL_JOB_1.fullmatch(self.command.strip()) is not None
 
     @property
     def exit_status(self) -> int:
@@ -278,6 +283,7 @@ def test_readme_marks_the_tour_and_keeps_its_subcommands() -> None:
     missing = [sub for sub in TOUR_SUBCOMMANDS if sub not in used]
     assert not missing, f"the README's tour no longer shows aicctl {missing}"
     assert sum(s.background for s in steps) == 1, "the tour starts exactly one daemon"
+    assert sum(s.kills_job_1 for s in steps) == 1, "the tour stops the daemon with `kill %1`"
     assert any("config/sim.yaml" in c and "aicd run" in c for c in commands)
 
 
@@ -297,6 +303,12 @@ def test_readme_tour_runs_verbatim(tour: Tour) -> None:
         if step.background:
             tour.daemon = tour.start_background(step, tour.daemon_log)
             tour.wait_trained()
+            continue
+        if step.kills_job_1:
+            assert tour.daemon is not None, "`kill %1` before the daemon was started"
+            # SIGTERM -> output zero, map saved, exit 0
+            assert tour.stop_daemon() == 0, tour.logs()
+            assert_map_saved(tour, steps)
             continue
         if step.until_interrupt:
             log = tour.work.parent / f"step-{n}.log"
@@ -328,8 +340,10 @@ def test_readme_tour_runs_verbatim(tour: Tour) -> None:
             assert_shown(watched, wlog.read_text())
     assert interrupted is None, "a `# until Ctrl-C` line must be followed by a command"
     assert tour.daemon is not None, "the tour never started the daemon"
-    # the README's `kill %1`: SIGTERM -> output zero, map saved, exit 0
-    assert tour.stop_daemon() == 0, tour.logs()
+    assert tour.daemon.poll() is not None, "the tour leaves the daemon running (no `kill %1`)"
+
+
+def assert_map_saved(tour: Tour, steps: list[Step]) -> None:
     daemon_line = next(s.command for s in steps if s.background)
     state_dir = re.search(r"--state-dir\s+(\S+)", daemon_line)
     assert state_dir, f"the README's daemon line names no --state-dir: {daemon_line}"
