@@ -61,7 +61,10 @@ README = REPO / "README.md"
 BEGIN = "<!-- readme-commands: begin"
 END = "<!-- readme-commands: end -->"
 #: What the tour must keep showing (issue 16): one line at least for each of these.
-TOUR_SUBCOMMANDS = ("status", "move", "run", "map", "record", "watch", "stop")
+TOUR_SUBCOMMANDS = (
+    "status", "move", "run", "jog", "position", "disable", "enable", "map", "record", "watch",
+    "stop",
+)  # fmt: skip
 COMMAND_TIMEOUT_S = 180.0
 DAEMON_READY_TIMEOUT_S = 180.0
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
