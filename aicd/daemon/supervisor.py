@@ -71,6 +71,7 @@ from aicd.daemon.motion import MotionQueue, Ticket
 from aicd.daemon.notify import Notifier, WatchdogGate, watchdog_interval_s
 from aicd.daemon.positionstore import PositionFileError, load_offset, save_offset
 from aicd.daemon.recorder import NAME_PATTERN, Recorder, RecordError
+from aicd.daemon.samplestream import SampleStream
 from aicd.daemon.server import AccessPolicy, Client, RpcServer, socket_in_use
 from aicd.engine.api import CLEAN_EXITS, Command, EngineLink, Event
 
@@ -172,6 +173,7 @@ class Supervisor:
         self.last_pulse: dict[str, Any] | None = None
         self.pulses = 0
         self.ops: dict[int, Op] = {}
+        self.sample_stream = SampleStream(loaded.config.engine.sample_rate_hz)
         self.queue = MotionQueue(
             self._start_ticket, self._check_ticket, self._send_to, self._post_stop
         )
@@ -628,10 +630,7 @@ class Supervisor:
     # --- the pump ----------------------------------------------------------------------
 
     async def _pump(self) -> None:
-        from aicd.daemon.samplestream import SampleStream
-
         link = self._link()
-        self.sample_stream = SampleStream(self.loaded.config.engine.sample_rate_hz)
         while True:
             now = time.monotonic()
             try:
@@ -1006,6 +1005,7 @@ class Supervisor:
             "heartbeat": None if self.beat is None else self.beat.status(),
             "cpus": self.affinity,
             "pump_errors": self.pump_errors,
+            "samples_stream": self.sample_stream.status(),
             "warnings": self.warnings(self._engine_status()),
         }
 
