@@ -7,8 +7,11 @@ Per positioning pulse (errors in counts, pulses in signed µs):
 2. The engine applies ``sgn(p)·Vsat`` for ``|p|`` µs and waits for the settle.
 3. ``observe(e_i, p_us, e_f)``: if ``lam > 0`` and ``e_i ≠ 0``,
    ``map.update(e_i, e_f, lam, distribution, guard=update_guard)``: ``Υ = µ(e_i)·e_f``
-   spread by the distribution (enhanced split by default). ``p_us`` is recorded; the
-   update locates the points by ``e_i`` as the source does (eq. 55).
+   spread by the distribution (by default ``enhanced``, the source's split: eq. 61–62
+   with ξ linear in d, eq. 55–57; ``enhanced-lookup-xi`` is the same split with the
+   log-log lookup's own fraction, a variant; see :mod:`aicd.control.distribution`).
+   ``p_us`` is recorded; the update locates the points by ``e_i`` as the source does
+   (eq. 55).
 
 ``update_guard`` (default ``"limit"``) says what an update that would make the map
 non-monotone does: ``"limit"`` applies half of the largest step that keeps it

@@ -50,6 +50,7 @@ from aicd.control.distribution import (
     deltas,
     gap_range,
     monotone_limit_range,
+    split_fraction,
 )
 from aicd.control.interpolation import (
     Table,
@@ -206,7 +207,8 @@ class AICMap:
         a_next = self._sens.blend(self._fit)
         mu = mu_of(a_next, ei)
         upsilon = mu * ef
-        j, xi, p_gamma = t.lookup(ei, self.interp)
+        j, xi_lookup, p_gamma = t.lookup(ei, self.interp)
+        xi = split_fraction(d, j, xi_lookup, ei, dist)
         delta, touched = deltas(d, p, j, xi, ei, lv * upsilon, p_gamma, dist)
         n = len(p)
         s_crit = monotone_limit_range(p, delta, *gap_range(n, touched))

@@ -25,7 +25,9 @@ DEFAULT_TRAINING_PULSES_US: tuple[float, ...] = (  # the order of eq. 22
 class AICConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     interp: Literal["loglog", "linear", "nearest", "pchip"] = "loglog"
-    distribution: Literal["enhanced", "simple", "one-point", "global", "enhanced-log"] = "enhanced"
+    distribution: Literal[
+        "enhanced", "simple", "one-point", "global", "enhanced-log", "enhanced-lookup-xi"
+    ] = "enhanced"
     lam: float = Field(0.1, ge=0.0, le=1.0, description="learning rate λ; 0 = no learning")
     alpha: float = Field(1.0, ge=0.0, le=1.0, description="sensitivity filter α; 1 = unfiltered")
     stability_b: float = Field(

@@ -10,9 +10,18 @@ each method returns the change ``Δp`` of every table point (table as in
                the lookup at ``e_i``. With λ = 1 this is eq. 50–51 exactly; the printed
                eq. 51 (``p ← λ·A_g·p``) would shrink the whole map by λ at every update
                for λ < 1, so λ throttles ``Υ`` here as it does in every other method.
-``simple``     (eq. 52–53) ``Δp_j = (1-ξ)λΥ``, ``Δp_{j+1} = ξλΥ``.
-``enhanced``   (eq. 61–62) ``Δp_j = (1-ξ)/(1-2ξ+2ξ²)·λΥ``,
-               ``Δp_{j+1} = ξ/(1-2ξ+2ξ²)·λΥ``.
+``simple``     (eq. 52–53) ``Δp_j = (1-ξ)λΥ``, ``Δp_{j+1} = ξλΥ``, ξ linear in d.
+``enhanced``   (eq. 61–62, the source's split) ``Δp_j = (1-ξ)/(1-2ξ+2ξ²)·λΥ``,
+               ``Δp_{j+1} = ξ/(1-2ξ+2ξ²)·λΥ`` with ξ **linear in d** (eq. 55–57:
+               ``jγ = interp(d, j, e_i)`` with the linear interpolation of eq. 36–38, so
+               ``j = floor(jγ)`` is the lookup's bracket and ``ξ = (e_i - d_j)/(d_{j+1} - d_j)``
+               whatever the lookup mode).
+
+``enhanced-lookup-xi`` (ours, a variant) the same weights with the lookup's own fraction
+               (:func:`aicd.control.interpolation.fraction`: the log fraction
+               ``(ln|e_i| - ln|d_j|)/(ln|d_{j+1}| - ln|d_j|)`` on log-log segments, the
+               linear one otherwise). This was the project's reading of eq. 55–57 before
+               the source's linear ξ; it is kept for the paired ablation.
 
 ``enhanced-log`` (ours, not the source's) the enhanced weights applied to ``ln|p|``:
                with ``g = (p_γ + λΥ)/p_γ``, ``p_j ← p_j·g^((1-ξ)/D)``,
@@ -21,12 +30,14 @@ each method returns the change ``Δp`` of every table point (table as in
                when ``g ≤ 0`` (a pro-forma pulse of the wrong sign, which no monotone
                map can pass through: the guard then decides).
 
-``j, ξ`` for ``simple``, ``enhanced`` and ``enhanced-log`` are the lookup's own bracket
-and fraction (:func:`aicd.control.interpolation.fraction`: the log fraction on log-log
-segments, the linear one otherwise).
+``j`` is always the lookup's bracket (eq. 37). ``ξ`` (:func:`split_fraction`): linear in
+d for ``simple`` and ``enhanced`` (eq. 38, as the source says for both), the lookup's own
+fraction for ``enhanced-lookup-xi`` and ``enhanced-log``. On linear segments (``interp =
+"linear"``, and the two segments that end at d = 0 in every mode) both are the same.
 
 Pass-through (with λ = 1, is the lookup at ``e_i`` after the update ``p_γ + Υ``?):
-``enhanced`` satisfies ``(1-ξ)Δp_j + ξΔp_{j+1} = λΥ`` (eq. 54), which is exactly the
+``enhanced`` and ``enhanced-lookup-xi`` satisfy ``(1-ξ)Δp_j + ξΔp_{j+1} = λΥ`` (eq. 54)
+for their own ξ, which is exactly the
 pass-through condition of **linear** interpolation: it holds for every ξ with
 ``interp="linear"``. It does **not** hold in general for ``loglog``, even with the
 lookup's own log fraction ξ: the lookup is the weighted *geometric* mean
@@ -60,8 +71,19 @@ import numpy.typing as npt
 from aicd.control.interpolation import Interp, check_choice, floats, fraction
 
 Array = npt.NDArray[np.float64]
-Distribution = Literal["enhanced", "simple", "one-point", "global", "enhanced-log"]
-DISTRIBUTIONS: tuple[str, ...] = ("enhanced", "simple", "one-point", "global", "enhanced-log")
+Distribution = Literal[
+    "enhanced", "simple", "one-point", "global", "enhanced-log", "enhanced-lookup-xi"
+]
+DISTRIBUTIONS: tuple[str, ...] = (
+    "enhanced",
+    "simple",
+    "one-point",
+    "global",
+    "enhanced-log",
+    "enhanced-lookup-xi",
+)
+#: the splits whose ξ is linear in d (eq. 38) whatever the lookup mode
+LINEAR_XI = ("enhanced", "simple")
 
 
 def check_distribution(name: str) -> Distribution:
@@ -72,6 +94,15 @@ def enhanced_weights(xi: float) -> tuple[float, float]:
     """Eq. 61–62 weights ``((1-ξ)/D, ξ/D)`` with ``D = 1 - 2ξ + 2ξ²`` (> 0 for all ξ)."""
     den = 1.0 - 2.0 * xi + 2.0 * xi * xi
     return (1.0 - xi) / den, xi / den
+
+
+def split_fraction(
+    d: list[float], j: int, xi_lookup: float, e_i: float, distribution: str
+) -> float:
+    """The ξ a two-point split uses at ``e_i`` in bracket ``j`` (see the module header)."""
+    if distribution in LINEAR_XI:
+        return (e_i - d[j]) / (d[j + 1] - d[j])
+    return xi_lookup
 
 
 def deltas(
@@ -85,7 +116,8 @@ def deltas(
     distribution: str,
 ) -> tuple[list[float], tuple[int, ...] | None]:
     """``(Δp, touched)`` for ``step_us = λΥ`` at error ``e_i`` with the lookup's bracket
-    ``j`` and fraction ``ξ``; ``touched`` = the indices ``Δp`` may be nonzero at (None: all).
+    ``j`` and the split's fraction ``ξ`` (:func:`split_fraction`); ``touched`` = the
+    indices ``Δp`` may be nonzero at (None: all).
     """
     n = len(d)
     if distribution == "global":
@@ -125,8 +157,10 @@ def update_vector(
     distribution: Distribution,
     interp: Interp,
 ) -> tuple[Array, int, float]:
-    """``(Δp, j, ξ)`` for a throttled update ``step_us = λΥ`` at error ``e_i``."""
-    j, xi = fraction(d, e_i, interp)
+    """``(Δp, j, ξ)`` for a throttled update ``step_us = λΥ`` at error ``e_i``; ξ the split's."""
+    j, xi_lookup = fraction(d, e_i, interp)
+    dl = floats(d)
+    xi = split_fraction(dl, j, xi_lookup, e_i, distribution)
     delta, _ = deltas(floats(d), floats(p), j, xi, e_i, step_us, p_gamma, distribution)
     return np.array(delta, dtype=np.float64), j, xi
 

@@ -25,7 +25,7 @@ from .conftest import D25, P25, TRAIN_DISPL, TRAIN_PULSES
 Array = npt.NDArray[np.float64]
 REL = 1e-12
 INTERPS = ("loglog", "linear", "nearest", "pchip")
-DISTS = ("enhanced", "simple", "one-point", "global", "enhanced-log")
+DISTS = ("enhanced", "simple", "one-point", "global", "enhanced-log", "enhanced-lookup-xi")
 D_NO_ZERO = [-1e4, -1e3, -100, -10, -1, 1, 10, 100, 1e3, 1e4]
 P_NO_ZERO = [-106651, -12109, -1797, -361, -100, 100, 280, 1639, 12103, 109140]
 
@@ -125,6 +125,8 @@ def _update_vector(
         k = min(max(math.floor(jl + xil + 0.5), 0), d.size - 1)
         delta[k] = step
     else:
+        if dist in ("enhanced", "simple"):  # the source's ξ, linear in d (eq. 38, 55-57)
+            xi = (e_i - d[j]) / (d[j + 1] - d[j])
         wl, wr = (1.0 - xi, xi) if dist == "simple" else _enhanced_weights(xi)
         g = (p_gamma + step) / p_gamma if p_gamma != 0.0 else 0.0
         if dist == "enhanced-log" and d[j] * d[j + 1] > 0.0 and g > 0.0:

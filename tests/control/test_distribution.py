@@ -10,7 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from aicd.control import AICMap, MapUpdateError
-from aicd.control.distribution import enhanced_weights
+from aicd.control.distribution import deltas, enhanced_weights, split_fraction
 
 from .conftest import D25, P25
 
@@ -61,10 +61,63 @@ def test_enhanced_pass_through_only_at_knots_in_other_modes(mode: str) -> None:
     assert abs(m.lookup(e_i) - target) > 1e-3 * abs(r.upsilon_us)
 
 
-def test_loglog_uses_the_lookup_fraction() -> None:
-    m = AICMap(D25, P25, "loglog")
-    r = m.update(math.sqrt(1000.0), 3.0, 0.1)
-    assert r.xi == pytest.approx(0.5)  # log fraction, not (31.6-10)/90
+def test_enhanced_xi_is_linear_in_d_and_the_variant_keeps_the_lookup_fraction() -> None:
+    e_i = math.sqrt(1000.0)  # halfway between 10 and 100 on a log axis
+    r = AICMap(D25, P25, "loglog").update(e_i, 3.0, 0.1, "enhanced")
+    assert r.xi == pytest.approx((e_i - 10.0) / 90.0)  # eq. 55-57 with eq. 38: 0.2403
+    r = AICMap(D25, P25, "loglog").update(e_i, 3.0, 0.1, "enhanced-lookup-xi")
+    assert r.xi == pytest.approx(0.5)  # the log-log lookup's own fraction
+
+
+# Eq. 61-62 at a linear ξ, by hand (independent of the code):
+#   e_i = 40 on [10, 100]: ξ = 30/90 = 1/3, D = 1 - 2/3 + 2/9 = 5/9,
+#       weights (2/3)/(5/9) = 6/5 and (1/3)/(5/9) = 3/5;
+#   e_i = 55 on [10, 100]: ξ = 1/2, D = 1/2, weights 1 and 1;
+#   e_i = -400 on [-1000, -100]: ξ = 600/900 = 2/3, D = 5/9, weights 3/5 and 6/5;
+#   e_i = 3 on [1, 10]: ξ = 2/9, D = 1 - 4/9 + 8/81 = 53/81, weights 63/53 and 18/53.
+HAND_EQ_61_62 = [
+    (40.0, (10.0, 100.0), 1.2, 0.6),
+    (55.0, (10.0, 100.0), 1.0, 1.0),
+    (-400.0, (-1000.0, -100.0), 0.6, 1.2),
+    (3.0, (1.0, 10.0), 63.0 / 53.0, 18.0 / 53.0),
+]
+
+
+@pytest.mark.parametrize(("e_i", "seg", "w_left", "w_right"), HAND_EQ_61_62)
+@pytest.mark.parametrize("mode", ["loglog", "linear", "pchip"])
+@pytest.mark.parametrize("lam", [1.0, 0.1])
+def test_enhanced_deltas_match_eq_61_62_by_hand(
+    e_i: float, seg: tuple[float, float], w_left: float, w_right: float, mode: str, lam: float
+) -> None:
+    m = AICMap(D25, P25, mode)
+    r = m.update(e_i, 0.05 * e_i, lam, "enhanced")
+    assert r.outcome == "applied"
+    assert (r.d_left_counts, r.d_right_counts) == seg
+    delta = m.p - np.array(P25, dtype=float)
+    jl, jr = D25.index(seg[0]), D25.index(seg[1])
+    step = lam * r.upsilon_us
+    assert delta[jl] == pytest.approx(w_left * step, rel=1e-12)
+    assert delta[jr] == pytest.approx(w_right * step, rel=1e-12)
+    others = [k for k in range(len(P25)) if k not in (jl, jr)]
+    assert np.all(delta[others] == 0.0)
+
+
+def test_enhanced_deltas_by_hand_on_plain_lists() -> None:
+    # λΥ = 10 µs at e_i = 40 (ξ = 1/3): Δp = 12 and 6 µs; λΥ = -20 at -400: -12 and -24
+    d, p = [-1000.0, -100.0, 0.0, 10.0, 100.0], [-9000.0, -1500.0, 0.0, 300.0, 1600.0]
+    got, touched = deltas(
+        d, p, 3, split_fraction(d, 3, 0.6, 40.0, "enhanced"), 40.0, 10.0, 800.0, "enhanced"
+    )
+    assert touched == (3, 4) and got == pytest.approx([0.0, 0.0, 0.0, 12.0, 6.0])
+    got, touched = deltas(
+        d, p, 0, split_fraction(d, 0, 0.4, -400.0, "enhanced"), -400.0, -20.0, -4000.0, "enhanced"
+    )
+    assert touched == (0, 1) and got == pytest.approx([-12.0, -24.0, 0.0, 0.0, 0.0])
+    # the variant takes the ξ it is given (here the lookup's 0.6 at e_i = 40):
+    # D = 1 - 1.2 + 0.72 = 0.52, weights 0.4/0.52 and 0.6/0.52
+    xi = split_fraction(d, 3, 0.6, 40.0, "enhanced-lookup-xi")
+    got, _ = deltas(d, p, 3, xi, 40.0, 10.0, 800.0, "enhanced-lookup-xi")
+    assert got[3:] == pytest.approx([10 * 0.4 / 0.52, 10 * 0.6 / 0.52])
 
 
 @pytest.mark.parametrize("mode", ["loglog", "linear", "nearest", "pchip"])
