@@ -2,7 +2,8 @@
 
 Headline: AIC's mean settling time as a fraction of the Yang & Tomizuka average (the
 mean of the three Y&T methods' mean settling times), per tolerance, for steps below and
-above 2000 counts. Fractions below 1 mean AIC settles faster.
+above 2000 counts, with every unsettled reference booked at the time it was abandoned
+(:func:`aicd.bench.settling.booked_s`). Fractions below 1 mean AIC settles faster.
 """
 
 from __future__ import annotations
@@ -26,8 +27,10 @@ def headline(
     for tol in tols:
         row: dict[str, Any] = {"tol": tol}
         for key, lo, hi in (("below_2000", 0.0, 2000.0), ("above_2000", 2000.0, 1e9)):
-            aic = mean_in_range(records.get(("aic", tol), ()), lo, hi)
-            yts = [mean_in_range(records.get((m, tol), ()), lo, hi) for m in YT_METHODS]
+            aic = mean_in_range(records.get(("aic", tol), ()), lo, hi, booked=True)
+            yts = [
+                mean_in_range(records.get((m, tol), ()), lo, hi, booked=True) for m in YT_METHODS
+            ]
             yts = [v for v in yts if math.isfinite(v)]
             yt = sum(yts) / len(yts) if yts else math.nan
             row[key] = aic / yt if math.isfinite(aic) and yt > 0 else math.nan
@@ -68,13 +71,14 @@ def write_report(
         )
     parts.append(
         "</table><h2>All methods</h2><table><tr><th>method</th><th>tol</th>"
-        "<th>settles</th><th>unsettled</th><th>mean settling [s]</th>"
-        "<th>mean pulses</th></tr>"
+        "<th>settles</th><th>unsettled</th><th>mean booked [s]</th>"
+        "<th>mean over settled [s]</th><th>mean pulses</th></tr>"
     )
     for r in summary["results"]:
         parts.append(
             f"<tr><td>{html.escape(r['method'])}</td><td>{r['tol']}</td><td>{r['settles']}</td>"
-            f"<td>{r['unsettled']}</td><td>{_f(r['mean_settling_s'])}</td>"
+            f"<td>{r['unsettled']}</td><td>{_f(r['mean_booked_s'])}</td>"
+            f"<td>{_f(r['mean_settling_s'])}</td>"
             f"<td>{_f(r['mean_pulses'], '{:.2f}')}</td></tr>"
         )
     parts.append("</table><h2>Figures</h2>")

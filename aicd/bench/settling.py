@@ -3,7 +3,14 @@
 Settling time of one measurement = time from applying the reference until the output
 enters the tolerance band ``|r - y| <= tol`` and stays there (until the move is declared
 met). A measurement that never settles (``n_max`` pulses, or PID's 2.0 s cap) is
-``unsettled`` and kept out of the means; the summary counts it.
+``unsettled``. Every summary shows three figures (the source's protocol):
+
+* ``mean_settling_s``: the mean over the settled measurements only;
+* ``unsettled``: how many did not settle;
+* ``mean_booked_s``: the mean over all measurements with each unsettled one booked at
+  the time it was abandoned (:func:`booked_s`: the time spent on the reference until the
+  engine gave up, i.e. the ``n_max``-th pulse's settle; PID at its 2.0 s cap, as the
+  source booked it).
 
 Bins: 30 equal bins of commanded step magnitude over 0-4000 counts (``|d|`` in
 ``[lo, hi)``; the last bin includes 4000). Each bin reports its count, mean settling
@@ -23,6 +30,7 @@ import numpy as np
 
 N_BINS = 30
 BIN_MAX_COUNTS = 4000.0
+PID_BOOK_S = 2.0  # the source booked an unsettled PID run at 2.0 s
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,13 @@ class SettleRecord:
 
 
 RECORD_FIELDS = tuple(f.name for f in fields(SettleRecord))
+
+
+def booked_s(r: SettleRecord) -> float:
+    """Settling time [s], or for an unsettled measurement the time it was abandoned."""
+    if r.met:
+        return r.settling_s
+    return PID_BOOK_S if r.method == "pid" else r.duration_s
 
 
 def write_records(path: Path, records: Sequence[SettleRecord]) -> None:
@@ -132,13 +147,20 @@ def summarise(method: str, tol: int, records: Sequence[SettleRecord]) -> dict[st
         "settles": len(met),
         "unsettled": len(records) - len(met),
         "mean_settling_s": float(np.mean([r.settling_s for r in met])) if met else math.nan,
+        "mean_booked_s": float(np.mean([booked_s(r) for r in records])) if records else math.nan,
         "mean_pulses": float(np.mean([r.pulses for r in records])) if records else math.nan,
         "bins": bins_for(records),
     }
 
 
-def mean_in_range(records: Iterable[SettleRecord], lo: float, hi: float) -> float:
-    vals = [r.settling_s for r in records if r.met and lo <= abs(r.step_counts) < hi]
+def mean_in_range(
+    records: Iterable[SettleRecord], lo: float, hi: float, *, booked: bool = False
+) -> float:
+    """Mean settling time over ``lo <= |d| < hi``: settled only, or ``booked`` (all)."""
+    if booked:
+        vals = [booked_s(r) for r in records if lo <= abs(r.step_counts) < hi]
+    else:
+        vals = [r.settling_s for r in records if r.met and lo <= abs(r.step_counts) < hi]
     return float(np.mean(vals)) if vals else math.nan
 
 
@@ -148,15 +170,34 @@ def paired_difference(
     """Mean of ``other - base`` settling time over references both met (a paired study).
 
     Both must be the same trajectory (``--paired``); returns the mean difference [s], its
-    standard error, ``t`` = mean/SE and the number of pairs.
+    standard error, ``t`` = mean/SE and the number of pairs; ``booked_*``: the same over
+    every reference with the unsettled ones booked (:func:`booked_s`).
     """
     if [r.reference for r in base] != [r.reference for r in other]:
         raise ValueError("paired_difference needs two runs of the same trajectory (--paired)")
     d = np.array(
         [o.settling_s - b.settling_s for b, o in zip(base, other, strict=True) if b.met and o.met]
     )
+    db = np.array([booked_s(o) - booked_s(b) for b, o in zip(base, other, strict=True)])
+    out = _mean_se("", d)
+    out.update(_mean_se("booked_", db))
+    return out
+
+
+def _mean_se(prefix: str, d: np.ndarray) -> dict[str, float]:
     if d.size < 2:
-        return {"mean_s": math.nan, "se_s": math.nan, "t": math.nan, "n": int(d.size)}
+        nan = math.nan
+        return {
+            f"{prefix}mean_s": nan,
+            f"{prefix}se_s": nan,
+            f"{prefix}t": nan,
+            f"{prefix}n": d.size,
+        }
     se = float(d.std(ddof=1) / math.sqrt(d.size))
     mean = float(d.mean())
-    return {"mean_s": mean, "se_s": se, "t": mean / se if se > 0 else math.nan, "n": int(d.size)}
+    return {
+        f"{prefix}mean_s": mean,
+        f"{prefix}se_s": se,
+        f"{prefix}t": mean / se if se > 0 else math.nan,
+        f"{prefix}n": int(d.size),
+    }

@@ -4,7 +4,11 @@ Every method runs through the same engine and controller code the daemon runs, i
 virtual time. Per method x tolerance: a cold start (AIC trains itself; Y&T from
 b = 1e-7 counts/µs²; the fixed law from 1000 output-STR iterations; PID with ZN gains
 from the P-only boundary found on the model), then ``--settles`` random references
-``r ∈ [-8000, 8000]``. Output in ``--out``: ``summary.json``, ``raw/*.csv`` (one per job),
+``r ∈ [-8000, 8000]``. The source's protocol: a pulse law gives up after n_max = 200
+pulses, PID after 2.0 s; every unsettled reference is counted and the summary gives the
+mean over settled moves, the number unsettled and the booked mean (each unsettled move
+booked at the time it was abandoned, PID at 2.0 s; :mod:`aicd.bench.settling`).
+Output in ``--out``: ``summary.json``, ``raw/*.csv`` (one per job),
 figures (PNG + SVG) and ``report.html``.
 """
 
@@ -114,14 +118,15 @@ def run(args: argparse.Namespace) -> int:
         for r in results:
             print(
                 f"{r['method']:>10} tol {r['tol']:>2}: {r['settles']:>5} settles, "
-                f"{r['unsettled']:>4} unsettled, mean {r['mean_settling_s']:.3f} s, "
-                f"{r['mean_pulses']:.2f} pulses"
+                f"{r['unsettled']:>4} unsettled, mean {r['mean_settling_s']:.3f} s over "
+                f"settled, booked {r['mean_booked_s']:.3f} s, {r['mean_pulses']:.2f} pulses"
             )
         for row in summary.get("paired_vs_" + methods[0], []):
             print(
                 f"paired {row['method']:>10} - {methods[0]} at tol {row['tol']:>2}: "
                 f"{row['mean_s']:+.4f} s (SE {row['se_s']:.4f}, t {row['t']:+.1f}, "
-                f"n {row['n']})"
+                f"n {row['n']}); booked {row['booked_mean_s']:+.4f} s "
+                f"(t {row['booked_t']:+.1f})"
             )
         print(f"wall time {wall_s:.0f} s; output in {out}")
     return 0

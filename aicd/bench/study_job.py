@@ -39,13 +39,14 @@ from aicd.engine.link import LocalEngineLink
 #: carry the variant's name.
 AIC_VARIANTS: dict[str, dict[str, Any]] = {
     "aic-log": {"distribution": "enhanced-log"},  # exact pass-through under log-log
+    "aic-lookup-xi": {"distribution": "enhanced-lookup-xi"},  # the log-log lookup's ξ
     "aic-pchip": {"interp": "pchip"},
     "aic-fast": {"lam": 0.3},
 }
 
 FIXED_INIT_PULSES = 1000
 FIXED_INIT_LAST = 100
-STUDY_N_MAX = 50
+STUDY_N_MAX = 200  # the source: n_max "between 20 and 200"; its study's upper end
 
 
 #: Y&T free parameters, chosen on the model by ``aicbench tune-yt`` (seed 1001, tol 1;

@@ -145,3 +145,23 @@ def test_paired_difference_over_references_both_met() -> None:
     assert d["se_s"] == pytest.approx(np.std([-0.1, -0.2, 0.0], ddof=1) / math.sqrt(3))
     with pytest.raises(ValueError, match="same trajectory"):
         paired_difference(base, other[::-1])
+
+
+def test_unsettled_moves_are_booked_when_abandoned_and_pid_at_two_seconds() -> None:
+    from aicd.bench.settling import PID_BOOK_S, booked_s, mean_in_range, paired_difference
+
+    # rec(step, t, met): an unmet record's duration_s (the time spent on it) is t
+    laws = [rec(100, 0.2), rec(200, 0.4), rec(300, 5.5, met=False)]
+    s = summarise("aic", 1, laws)
+    assert s["settles"] == 2 and s["unsettled"] == 1
+    assert s["mean_settling_s"] == pytest.approx(0.3)  # settled moves only
+    assert s["mean_booked_s"] == pytest.approx((0.2 + 0.4 + 5.5) / 3)  # abandoned at 5.5 s
+    pid = [rec(100, 0.3, method="pid"), rec(200, 2.0004, met=False, method="pid")]
+    assert booked_s(pid[1]) == PID_BOOK_S == 2.0
+    assert summarise("pid", 1, pid)["mean_booked_s"] == pytest.approx(1.15)
+    assert mean_in_range(laws, 0, 1000, booked=True) == pytest.approx(6.1 / 3)
+    assert mean_in_range(laws, 0, 1000) == pytest.approx(0.3)
+    other = [rec(100, 0.1), rec(200, 0.3), rec(300, 0.5)]
+    d = paired_difference(laws, other)
+    assert d["n"] == 2 and d["booked_n"] == 3
+    assert d["booked_mean_s"] == pytest.approx((-0.1 - 0.1 - 5.0) / 3)
