@@ -7,6 +7,13 @@ training pulses are reported apart) against the output-error STR (from b = 1e-7,
 the study's tuned λ1 and Kc) and the fixed law (b from the STR's initialisation). After
 every pulse the parameters are recorded as ``d/p²`` [counts/µs²]: one curve per map
 point for AIC, the single ``b`` for the STR. Plots as PNG and SVG in ``--out``.
+
+``--seeds N`` repeats the experiment on N plant seeds (``--seed`` ... ``--seed + N - 1``:
+other belt pre-tension, brake texture and friction noise) and prints, per method, the
+mean ± sample sd of the pulses (AIC's training pulses apart) and of the references met;
+the figures are those of the first seed. The cold start's training is a named entry of
+``TRAININGS`` (``--training``; ``source``: the source's vector, the engine's
+``map.train``); another training scheme registers itself there.
 """
 
 from __future__ import annotations
@@ -14,8 +21,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
@@ -26,6 +36,9 @@ from aicd.engine.link import LocalEngineLink
 
 TEN_POINT_GRID = (-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4)
 TRAJECTORY = [2000, 0] * 6
+#: AIC's cold start by name: a callable that trains the engine's AIC law and returns the
+#: training's ``done`` event (with ``pulses``)
+TRAININGS: dict[str, Callable[[LocalEngineLink], dict[str, Any]]] = {"source": train_cold}
 
 
 class _Recorder:
@@ -54,7 +67,7 @@ class _Recorder:
         return [float(self._law.b)]  # the STR and the fixed law: one b
 
 
-def run_method(method: str, preset: str, seed: int) -> dict[str, Any]:
+def run_method(method: str, preset: str, seed: int, training: str = "source") -> dict[str, Any]:
     if method == "aic":
         law: Any = make_controller("aic", d_grid=TEN_POINT_GRID)
     elif method == "yt-output":
@@ -67,7 +80,7 @@ def run_method(method: str, preset: str, seed: int) -> dict[str, Any]:
     out: dict[str, Any] = {"method": method}
     try:
         if method == "aic":
-            out["training_pulses"] = int(train_cold(link)["pulses"])
+            out["training_pulses"] = int(TRAININGS[training](link)["pulses"])
             rec.history.clear()
         out["initial"] = rec.snapshot()
         per_ref = []
@@ -126,6 +139,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods", default="aic,yt-output,fixed")
     parser.add_argument("--out", default="out/evolution")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--seeds", type=int, default=1, help="plant seeds from --seed on")
+    parser.add_argument("--training", default="source", choices=sorted(TRAININGS))
+
+
+def spread(values: list[float]) -> dict[str, float]:
+    """Mean and sample standard deviation (0 for a single value)."""
+    a = np.array(values, dtype=float)
+    return {"mean": float(a.mean()), "sd": float(a.std(ddof=1)) if a.size > 1 else 0.0}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -133,13 +154,30 @@ def run(args: argparse.Namespace) -> int:
     bad = [m for m in methods if m not in ("aic", "yt-output", "fixed")]
     if bad or not methods:
         raise SystemExit(f"aicbench evolution: methods {bad} unknown; expected aic,yt-output,fixed")
-    results = {m: run_method(m, args.preset, args.seed) for m in methods}
+    if args.seeds < 1:
+        raise SystemExit("aicbench evolution: --seeds must be >= 1")
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    runs = {m: [run_method(m, args.preset, s, args.training) for s in seeds] for m in methods}
+    results = {m: r[0] for m, r in runs.items()}
     plot(results, Path(args.out))
+    stats: dict[str, dict[str, Any]] = {}
+    for m, rs in runs.items():
+        stats[m] = {"seeds": seeds, "pulses": spread([r["pulses"] for r in rs])}
+        stats[m]["met"] = spread([r["met"] for r in rs])
+        if "training_pulses" in rs[0]:
+            stats[m]["training_pulses"] = spread([r["training_pulses"] for r in rs])
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps({"training": args.training, "per_seed": runs, "stats": stats}))
     else:
-        for m, r in results.items():
-            extra = f" (+{r['training_pulses']} training)" if "training_pulses" in r else ""
-            print(f"{m:>10}: {r['pulses']} pulses{extra}, {r['met']}/{len(TRAJECTORY)} met")
+        for m, st in stats.items():
+            p, met = st["pulses"], st["met"]
+            extra = ""
+            if "training_pulses" in st:
+                extra = f" (+{st['training_pulses']['mean']:.1f} training)"
+            print(
+                f"{m:>10}: {p['mean']:.1f} ± {p['sd']:.1f} pulses{extra}, met "
+                f"{met['mean']:.2f} ± {met['sd']:.2f} of {len(TRAJECTORY)} "
+                f"({len(seeds)} plant seeds, training {args.training})"
+            )
         print(f"figures in {args.out}")
     return 0

@@ -45,3 +45,22 @@ def test_response_has_the_samples_of_the_move_and_marks_its_settle(tmp_path: Pat
     assert after.size and (after[:, 1] == 300).all()  # inside the band from then on
     assert (abs(samples[:, 4]) <= 1.0).all()
     assert {p.suffix for p in plot_response(done, samples, pulses, args)} == {".png", ".svg"}
+
+
+def test_evolution_over_plant_seeds_reports_mean_and_sd(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    from aicd.bench.evolution import run, spread
+
+    assert spread([3.0]) == {"mean": 3.0, "sd": 0.0}
+    assert spread([2.0, 4.0]) == {"mean": 3.0, "sd": math.sqrt(2.0)}
+    ns = argparse.Namespace(
+        preset="ecp220", seed=1, methods="aic", out=str(tmp_path), json=True, seeds=2,
+        training="source",
+    )  # fmt: skip
+    assert run(ns) == 0
+    doc = json.loads(capsys.readouterr().out)
+    per_seed = [r["pulses"] for r in doc["per_seed"]["aic"]]
+    assert len(per_seed) == 2 and doc["stats"]["aic"]["seeds"] == [1, 2]
+    assert doc["stats"]["aic"]["pulses"] == spread(per_seed)
+    assert doc["stats"]["aic"]["training_pulses"]["mean"] == 10
