@@ -8,6 +8,9 @@ Continuous model (SI; motor frame m, load/wheel frame w; n = rw/rm = 4)::
              C_fs = ceil(Vsat / (|Av| LSB_dac)) = 807 codes, so effort +1 -> 10.009 V
              before the clamp, i.e. exactly +Vsat at the motor; effort steps are 12.4 mV.
     amp      v = clamp(Av * v_dac, -Vsat, +Vsat)           Av = -5.08 V/V, Vsat = 10 V
+             at DAC code 0 (after every pulse) with k0 > 0: v = clamp(-k0 i, +-Vsat),
+             the amplifier drives the winding current to zero (k0 =
+             zero_command_current_gain_v_per_a; 0 = off: it holds 0 V)
     motor    L di/dt = v - R i - Ke w_m                      (eq. 19)
              tau_a = Kt i                                    (eq. 17)
     belt     s = rw th_w - rm th_m,  T = T1 - T2 = 2 kb s + 2 cb ds/dt   (eq. 12-13)
@@ -27,7 +30,10 @@ into n = ceil(duration_s / max_step_s) equal substeps h <= max_step_s (so any du
 sub-sample or not, ends exactly on its boundary). Each substep, with the velocities at its
 start: (1) current exactly for frozen w_m: i' = i_ss + (i - i_ss) exp(-h R/L),
 i_ss = (v - Ke w_m)/R; (2) both bristle states exactly (lugre_update); (3) semi-implicit
-Euler for the two inertias: w' = w + h * torque / J, th' = th + h * w'.
+Euler for the two inertias: w' = w + h * torque / J, th' = th + h * w'. At code 0 with
+k0 > 0 the winding sees v = -k0 i: while |k0 i| < Vsat, exactly
+i' = i_ss + (i - i_ss) exp(-h (R + k0)/L), i_ss = -Ke w_m/(R + k0); beyond, v = -sgn(i) Vsat
+frozen over the substep (the step above).
 Dynamic braking after a pulse is just v = 0 across the winding (the amplifier holds 0 V).
 Kernels allocate nothing and are compiled without numba's runtime (:func:`aicd.jit.kernel`: no
 reference counting at calls with array arguments). ``plant_advance`` allows the compiler
@@ -102,7 +108,8 @@ P_NOISE_DT = 36
 P_NOISE_RHO = 37
 P_HMAX = 38
 P_TAB_N = 39
-P_TAB0 = 40  # first of TAB_N + 1 table entries (the last repeats the first)
+P_AMP_K0 = 40  # V/A, the amplifier's current feedback at DAC code 0 (0 = holds 0 V)
+P_TAB0 = 41  # first of TAB_N + 1 table entries (the last repeats the first)
 TAB_N = 1024  # a power of two (see _position_factor)
 TAB_OFFSET = float(2**20)
 N_PARAMS = P_TAB0 + TAB_N + 1
@@ -168,6 +175,11 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
     r = params[P_R]
     e_i = math.exp(-h * r / params[P_L])
     inv_r = 1.0 / r
+    k0 = params[P_AMP_K0]
+    regulate = k0 > 0.0 and v == 0.0  # code 0: the amplifier drives i to zero
+    e_i0 = math.exp(-h * (r + k0) / params[P_L])
+    inv_rk = 1.0 / (r + k0)
+    vsat = params[P_VSAT]
     inv_h = 1.0 / h
     inv_jm = 1.0 / params[P_JM]
     inv_jw = 1.0 / params[P_JW]
@@ -212,8 +224,13 @@ def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effo
                 noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
                 noise_t += noise_dt
         # (1) R-L winding, exact for frozen back-EMF
-        i_ss = (v - ke * wm) * inv_r
-        cur = i_ss + (cur - i_ss) * e_i
+        if regulate and abs(k0 * cur) < vsat:
+            i_ss = -ke * wm * inv_rk
+            cur = i_ss + (cur - i_ss) * e_i0
+        else:
+            vv = v if not regulate else (-vsat if cur > 0.0 else vsat)
+            i_ss = (vv - ke * wm) * inv_r
+            cur = i_ss + (cur - i_ss) * e_i
         tau_a = kt * cur
         # belt differential tension
         stretch = rw * thw - rm * thm
@@ -323,6 +340,7 @@ def build_params(preset: Preset, seed: int) -> np.ndarray:
     p[P_CB] = belt.cb_n_s_per_m
     p[P_AV] = amp.gain_v_per_v
     p[P_VSAT] = amp.vsat_v
+    p[P_AMP_K0] = amp.zero_command_current_gain_v_per_a
     dac_lsb = 2.0 * cv.dac_range_v / 2**cv.dac_bits
     p[P_DAC_LSB] = dac_lsb
     p[P_DAC_FS] = math.ceil(amp.vsat_v / (abs(amp.gain_v_per_v) * dac_lsb) - 1e-9)

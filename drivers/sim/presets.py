@@ -40,6 +40,13 @@ class AmplifierParams(_Strict):
 
     gain_v_per_v: float = Field(-5.08, lt=0, description="inverting voltage gain")
     vsat_v: float = Field(10.0, gt=0)
+    zero_command_current_gain_v_per_a: float = Field(
+        0.0,
+        ge=0.0,
+        le=1000.0,
+        description="at DAC code 0 the output is v = clamp(-k i, +-vsat): the amplifier"
+        " drives the winding current to zero (k [V/A]; 0 = off: it holds 0 V)",
+    )
 
 
 class ConverterParams(_Strict):

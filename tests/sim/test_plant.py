@@ -214,3 +214,44 @@ def test_lugre_stick_slip_canudas() -> None:
 def test_lugre_rejects_bad_seconds() -> None:
     with pytest.raises(ValueError, match="seconds"):
         stick_slip(0.0)
+
+
+def _amp_preset(k0: float) -> Preset:
+    d = yaml.safe_load((PRESET_DIR / "ecp220.yaml").read_text())
+    d["amplifier"]["zero_command_current_gain_v_per_a"] = k0
+    for key in ("noise_std", "texture_std"):
+        d["load_friction"][key] = 0.0
+    return Preset.model_validate(d)
+
+
+@pytest.mark.parametrize("k0", [0.0, 2.0, 50.0])
+def test_after_a_pulse_the_amplifier_holds_0_v_or_drives_the_current_to_zero(k0: float) -> None:
+    """k0 = 0: 0 V, the current decays at L/R and back-EMF brakes the motor; k0 > 0: the
+    drive forces the current to zero (the rail, then v = -k0 i), so there is no braking
+    current beyond -Ke w / (R + k0)."""
+    plant = Ecp220Plant(_amp_preset(k0), seed=1)
+    plant.advance(0.004, 1.0)
+    s, p = plant.state, plant.params
+    i_end = float(s[pl.S_I])
+    assert i_end > 3.0
+    tau_s = p[pl.P_L] / p[pl.P_R]
+    plant.advance(tau_s, 0.0)
+    i_after = float(s[pl.S_I])
+    if k0 == 0.0:  # decays only at the L/R rate: more than e^-1 of it is left or braking
+        assert i_after > 0.3 * i_end or i_after < 0.0
+    else:  # the rail drives it down to the linear band within one L/R
+        assert abs(p[pl.P_AMP_K0] * i_after) < p[pl.P_VSAT]
+        plant.advance(5 * p[pl.P_L] / (p[pl.P_R] + k0), 0.0)
+        bound = p[pl.P_KE] * abs(s[pl.S_WM]) / (p[pl.P_R] + k0)
+        assert abs(s[pl.S_I]) <= 1.05 * bound + 1e-3
+
+
+def test_current_cut_never_injects_energy() -> None:
+    plant = Ecp220Plant(_amp_preset(20.0), seed=1)
+    plant.advance(0.01, 1.0)
+    e_prev = plant.energy_j()
+    for _ in range(400):
+        plant.advance(2e-4, 0.0)
+        e = plant.energy_j()
+        assert e <= e_prev + 1e-12
+        e_prev = e
