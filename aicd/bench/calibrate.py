@@ -36,6 +36,9 @@ ZN PID (``pid_*``)
 belt (``belt_peak_difference_10``)
     The single pulse that moves the load 10 counts from y = 0 (bisection); the fingerprint
     is the peak |motor counts - load counts| (both encoders, load-equivalent) during it.
+small steps and Table 4 (``fixed_first_pulse_10``, ``<law>_settle_*``, ``pid_unsettled_*``)
+    :mod:`aicd.bench.small_steps` (the laws' learning before the measurement is stated
+    there); ``pid_unsettled_2000_tol7`` reads the ZN PID records above.
 training map (``ecp220-light``: ``map_p_at_d[d]``)
     The training pulses +-100 ... +-1e6 us applied open loop from rest, displacement
     averaged over ``N_START`` start positions, then the (d, p) pairs interpolated
@@ -57,6 +60,7 @@ import numpy.typing as npt
 import yaml
 from numba import njit
 
+from aicd.bench import small_steps as small
 from aicd.bench.common import preset_arg
 from aicd.control.fixed_law import fixed_b_from_output_str
 from aicd.control.pid import PID, pid_step
@@ -103,10 +107,14 @@ ECP220_NAMES = (
     "pid_cycle_period_s",
     "pid_cycle_amplitude_10",
     "belt_peak_difference_10",
+    *small.NAMES,
 )
-#: the closed-loop fingerprints (band 0.5-2.0); the others are open-loop (0.75-1.33)
-CLOSED_LOOP = frozenset(ECP220_NAMES[8:14])
-OPEN_LOOP = frozenset(n for n in ECP220_NAMES if n not in CLOSED_LOOP)
+#: the closed-loop fingerprints (band 0.5-2.0); the count window and the PID flag have
+#: their own test (:func:`in_band`); the others are open-loop (0.75-1.33)
+CLOSED_LOOP = frozenset((*ECP220_NAMES[8:14], *small.SETTLE_NAMES))
+OWN_TEST = frozenset((small.FIRST_PULSE, small.PID_UNSETTLED))
+OPEN_LOOP = frozenset(n for n in ECP220_NAMES if n not in CLOSED_LOOP | OWN_TEST)
+PARTS = ("breakaway", "pulses", "closed", "belt", "small")
 TRAINING_US = (100.0, 1000.0, 1e4, 1e5, 1e6)
 MAP_GRID = (-1e5, -1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
 
@@ -221,10 +229,13 @@ class Resolution:
     bisect_iters: int = 22
     ku_iters: int = 14
     str_iters: int = 1000
+    law_repeats: int = 3  # plant seeds per closed-loop law figure (median)
 
     @classmethod
     def reduced(cls) -> Resolution:
-        return cls(n_positions=32, n_start=4, bisect_iters=14, ku_iters=9, str_iters=300)
+        return cls(
+            n_positions=32, n_start=4, bisect_iters=14, ku_iters=9, str_iters=300, law_repeats=2
+        )
 
 
 def breakaway_torque(plant: Ecp220Plant, y: float) -> float:
@@ -399,6 +410,7 @@ def _zn_single(plant: Ecp220Plant, pid: PID) -> dict[str, float]:
     out["amp2000"] = amp
     out["period"] = period * SAMPLE_S
     out["hunts"] = float(np.max(np.abs(2000.0 - tail)) > 2.0)
+    out["settled7"] = float(small.pid_settled(y, 2000.0, 7.0, SAMPLE_S, 1.8))
     y10, _m10 = closed_loop(plant, pid, 2000.0, 10.0, 2.0)
     amp10, _p10, _n10 = _oscillation(y10[int(0.5 / SAMPLE_S) :])
     out["amp10"] = amp10
@@ -423,13 +435,15 @@ def zn_pid_metrics(
     preset: Preset, seed: int, ku: float, pu: float, vfs: float, repeats: int = 3
 ) -> dict[str, float]:
     """ZN PID step tests, repeated on ``repeats`` seeds (days); the median of each figure."""
-    keys = ("settle", "amp2000", "period", "amp10", "hunts")
+    keys = ("settle", "amp2000", "period", "amp10", "hunts", "unsettled7")
     if not (math.isfinite(ku) and math.isfinite(pu)):
         return {k: math.nan for k in keys}
     pid = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
     runs = [_zn_single(Ecp220Plant(preset, seed=seed + k), pid) for k in range(repeats)]
-    out = {k: float(np.nanmedian([r[k] for r in runs])) for k in keys if k != "hunts"}
+    flags = ("hunts", "unsettled7")
+    out = {k: float(np.nanmedian([r[k] for r in runs])) for k in keys if k not in flags}
     out["hunts"] = float(np.mean([r["hunts"] for r in runs]) > 0.5)
+    out["unsettled7"] = float(np.mean([r["settled7"] for r in runs]) <= 0.5)
     return out
 
 
@@ -458,7 +472,7 @@ def measure_ecp220(
     seed: int = 1,
     res: Resolution | None = None,
     volts: str = "dac",
-    parts: tuple[str, ...] = ("breakaway", "pulses", "closed", "belt"),
+    parts: tuple[str, ...] = PARTS,
 ) -> dict[str, float]:
     """Measure the ``ecp220`` fingerprints (``parts`` selects groups, for the fit)."""
     res = res or Resolution()
@@ -487,8 +501,13 @@ def measure_ecp220(
         m["pid_cycle_period_s"] = z["period"]
         m["pid_cycle_amplitude_10"] = z["amp10"]
         m["pid_hunts"] = z["hunts"]
+        m[small.PID_UNSETTLED] = z["unsettled7"]
     if "belt" in parts:
         m["belt_peak_difference_10"] = belt_peak(plant, res)
+    if "small" in parts:
+        starts = start_positions(plant, res.n_start)
+        m[small.FIRST_PULSE] = mean_displacement(plant, small.first_pulse_us(), starts)[0]
+        m.update(small.law_settle_times(preset, seed, res.law_repeats))
     return m
 
 
@@ -537,17 +556,31 @@ def fingerprint_table(name: str, model: dict[str, float]) -> list[dict[str, Any]
         return rows
     src = fp[name if name in fp else "ecp220"]
     for key in ECP220_NAMES:
+        if key not in model:  # a part not measured (--parts)
+            continue
         s = float(src[key])
         v = float(model[key])
-        rows.append({"name": key, "model": v, "source": s, "ratio": v / s})
+        rows.append({"name": key, "model": v, "source": s, "ratio": v / s, "band": band(key)})
     return rows
 
 
+def band(name: str) -> str:
+    if name == small.FIRST_PULSE:
+        return "counts 3..17"
+    if name == small.PID_UNSETTLED:
+        return "== 1"
+    return "0.5-2.0" if name in CLOSED_LOOP else "0.75-1.33"
+
+
 def in_band(row: dict[str, Any]) -> bool:
+    name = str(row["name"])
+    if name == small.FIRST_PULSE:
+        return small.first_pulse_in_window(float(row["model"]))
+    if name == small.PID_UNSETTLED:
+        return float(row["model"]) == 1.0
     r = float(row["ratio"])
     if not math.isfinite(r):
         return False
-    name = str(row["name"])
     if name in OPEN_LOOP or name.startswith("map_p_at_d"):
         return 0.75 <= r <= 1.33
     return 0.5 <= r <= 2.0
@@ -567,29 +600,65 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--reduced", action="store_true", help="coarse, fast resolution")
     parser.add_argument(
+        "--parts",
+        default=",".join(PARTS),
+        help=f"ecp220: comma list of experiment groups among {','.join(PARTS)} (default all)",
+    )
+    parser.add_argument(
+        "--small-step-sensitivity",
+        action="store_true",
+        help="only: mean displacement of ~10..1e4-count pulses with one parameter changed"
+        " at a time (aicd.bench.small_steps.SENSITIVITY)",
+    )
+    parser.add_argument(
         "--units-evidence",
         action="store_true",
         help="also run the source's literal PID gains under both readings of its volts",
     )
 
 
+def _sensitivity(preset: Preset, seed: int, res: Resolution, as_json: bool) -> int:
+    base = preset.model_dump(mode="json")
+    rows = []
+    for label, section, key, x in small.SENSITIVITY:
+        var = small.sensitivity_variant(base, section, key, x)
+        plant = Ecp220Plant(var, seed=seed)
+        starts = start_positions(plant, res.n_start)
+        ds = [mean_displacement(plant, p, starts)[0] for p in small.SENSITIVITY_PULSES_US]
+        rows.append({"variant": label, "displacement_counts": ds})
+        if not as_json:
+            print(f"{label:36s} " + "  ".join(f"{d:9.1f}" for d in ds), flush=True)
+    if as_json:
+        print(json.dumps({"pulses_us": small.SENSITIVITY_PULSES_US, "rows": rows}))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    parts = tuple(x.strip() for x in str(args.parts).split(",") if x.strip())
+    bad = [x for x in parts if x not in PARTS]
+    if bad or not parts:
+        raise SystemExit(f"aicbench calibrate: --parts {bad or parts}: expected some of {PARTS}")
     preset = load_preset(args.preset)
     res = Resolution.reduced() if args.reduced else Resolution()
+    if args.small_step_sensitivity:
+        return _sensitivity(preset, args.seed, res, args.json)
     light = preset.name == "ecp220-light"
     if light:
         model = measure_light(preset, args.seed, res)
     else:
-        model = measure_ecp220(preset, args.seed, res, args.volts)
+        model = measure_ecp220(preset, args.seed, res, args.volts, parts)
     rows = fingerprint_table(preset.name, model)
     doc: dict[str, Any] = {"preset": preset.name, "fingerprints": rows}
     if not light:
         doc["volts"] = args.volts
-        doc["pid_hunts"] = bool(model["pid_hunts"] == 1.0)
-        doc["breakaway_peaks_per_rev"] = int(model["breakaway_peaks"])
+        if "closed" in parts:
+            doc["pid_hunts"] = bool(model["pid_hunts"] == 1.0)
+        if "breakaway" in parts:
+            doc["breakaway_peaks_per_rev"] = int(model["breakaway_peaks"])
         if args.units_evidence:
             doc["source_gains"] = source_gains_evidence(preset, args.seed)
-    doc["all_in_band"] = all(in_band(r) for r in rows) and (light or doc["pid_hunts"])
+    hunts = light or "closed" not in parts or doc["pid_hunts"]
+    doc["all_in_band"] = all(in_band(r) for r in rows) and hunts
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -597,9 +666,9 @@ def run(args: argparse.Namespace) -> int:
             flag = "ok " if in_band(r) else "OUT"
             print(
                 f"{flag} {r['name']:28s} model {r['model']:<12.5g} source {r['source']:<12.5g}"
-                f" ratio {r['ratio']:.3f}"
+                f" ratio {r['ratio']:.3f}  band {r.get('band', '0.75-1.33')}"
             )
-        if not light:
+        if "pid_hunts" in doc:
             print(f"ZN PID hunts: {doc['pid_hunts']}  (volts at the {args.volts})")
             for volts, ev in doc.get("source_gains", {}).items():
                 print(f"source gains as {volts} volts: {ev}")

@@ -24,8 +24,18 @@ ecp220 (chapter-5 brake)
     stage ``closed`` (all fingerprints): load ws (exp), load tc/ts, motor tc/ts (sig
     0.3..1), load sigma1 (exp), total inertia: the knobs that set the Stribeck drop
     and the damping that decide whether and how far ZN PID hunts.
-    In both, the load ts is rescaled so that the mean break-away stays where stage
-    ``breakaway`` put it.
+    stage ``small`` (all fingerprints, the small-step ones of
+    :mod:`aicd.bench.small_steps` included): the amplifier's current feedback at DAC
+    code 0 (exp; what the drive does after a pulse: hold 0 V, or drive the winding
+    current to zero), total inertia (exp, split kept), load tc/ts (sig 0.3..1), load
+    sigma2 (exp), load negative_scale (exp): the current's tail after the
+    pulse decides how far a 3 ms pulse carries the load (docs/plant.md); the others
+    keep the long pulses where they were. ``SHARE_KNOB`` (the motor/load inertia split)
+    is available for other stages; measured, it barely moves the small steps.
+    In ``open``, ``closed`` and ``small`` the load ts is rescaled so that the mean
+    break-away stays where stage ``breakaway`` put it.
+    The count window of ``fixed_first_pulse_10`` costs
+    ``w_small * hinge(|log(d/10)|, log 1.5)^2`` (free inside 6.7..15 counts, w_small 4).
 ecp220-light (chapter-4 brake): the same rig with a lighter brake, so the motor, belt,
     inertias and motor friction are copied from the fitted ``ecp220`` preset (``--shared``)
     and the brake is fitted: load ts (exp), tc/ts (sig 0.3..1), ws, sigma2,
@@ -54,6 +64,7 @@ import yaml
 from scipy.optimize import minimize
 
 from aicd.bench import calibrate as cal
+from aicd.bench import small_steps as small
 from drivers.sim.presets import Preset, load_preset, preset_path
 
 Knob = tuple[str, Callable[[dict[str, Any], float], None], Callable[[dict[str, Any]], float]]
@@ -72,11 +83,32 @@ def _n(d: dict[str, Any]) -> float:
     return float(d["belt"]["rw_m"]) / float(d["belt"]["rm_m"])
 
 
+def _motor_share(d: dict[str, Any]) -> float:
+    n = _n(d)
+    jm, jw = float(d["motor"]["jm_kgm2"]), float(d["jw_kgm2"]) / (n * n)
+    return jm / (jm + jw)
+
+
 def _set_j(d: dict[str, Any], x: float) -> None:
+    """Total motor-referred inertia ``exp(x)``, the motor/load split kept."""
     j = math.exp(x)
     n = _n(d)
-    d["motor"]["jm_kgm2"] = 0.45 * j
-    d["jw_kgm2"] = 0.55 * j * n * n
+    share = _motor_share(d)
+    d["motor"]["jm_kgm2"] = share * j
+    d["jw_kgm2"] = (1.0 - share) * j * n * n
+
+
+def _set_share(d: dict[str, Any], x: float) -> None:
+    """Motor-side share of the total motor-referred inertia (logistic 0.2..0.9), total kept."""
+    n = _n(d)
+    j = float(d["motor"]["jm_kgm2"]) + float(d["jw_kgm2"]) / (n * n)
+    share = _sig(x, 0.2, 0.9)
+    d["motor"]["jm_kgm2"] = share * j
+    d["jw_kgm2"] = (1.0 - share) * j * n * n
+
+
+def _get_share(d: dict[str, Any]) -> float:
+    return _unsig(_motor_share(d), 0.2, 0.9)
 
 
 def _get_j(d: dict[str, Any]) -> float:
@@ -122,6 +154,7 @@ def _lin_knob(section: str, key: str) -> Knob:
 
 
 J_KNOB: Knob = ("inertia_total", _set_j, _get_j)
+SHARE_KNOB: Knob = ("inertia_motor_share", _set_share, _get_share)
 
 STAGES: dict[str, list[Knob]] = {
     "breakaway": [
@@ -144,6 +177,13 @@ STAGES: dict[str, list[Knob]] = {
         _ratio_knob("motor_friction", 0.3, 1.0),
         _exp_knob("load_friction", "sigma1_nm_s_per_rad"),
         J_KNOB,
+    ],
+    "small": [
+        _exp_knob("amplifier", "zero_command_current_gain_v_per_a"),
+        J_KNOB,
+        _ratio_knob("load_friction", 0.3, 1.0),
+        _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
+        _exp_knob("load_friction", "negative_scale"),
     ],
     "light": [
         _exp_knob("load_friction", "ts_nm", keep_ratio=True),
@@ -169,11 +209,13 @@ STAGE_PARTS = {
     "breakaway": ("breakaway",),
     "open": ("breakaway", "pulses", "belt"),
     "closed": ("breakaway", "pulses", "closed", "belt"),
+    "small": cal.PARTS,
 }
 
 
 OPEN_MARGIN = 0.05
 CLOSED_MARGIN = 0.35
+FIRST_PULSE_MARGIN = math.log(1.5)  # free inside 6.7..15 counts (the window is 3..17)
 
 
 def _hinge(r: float, margin: float) -> float:
@@ -183,7 +225,7 @@ def _hinge(r: float, margin: float) -> float:
 
 
 def _loss_terms(
-    name: str, model: dict[str, float], w_closed: float, w_hunt: float
+    name: str, model: dict[str, float], w_closed: float, w_hunt: float, w_small: float = 4.0
 ) -> tuple[float, dict[str, float]]:
     fp = cal.load_fingerprints()
     terms: dict[str, float] = {}
@@ -199,7 +241,11 @@ def _loss_terms(
             if key not in model:
                 continue
             r = model[key] / float(src[key])
-            if key in cal.OPEN_LOOP:
+            if key == small.FIRST_PULSE:  # the count window 3..17, aimed at its core
+                terms[key] = w_small * _hinge(r, FIRST_PULSE_MARGIN)
+            elif key == small.PID_UNSETTLED:
+                terms[key] = 0.0 if model[key] == 1.0 else w_hunt
+            elif key in cal.OPEN_LOOP:
                 terms[key] = _hinge(r, OPEN_MARGIN)
             else:
                 terms[key] = w_closed * _hinge(r, CLOSED_MARGIN)
@@ -225,7 +271,7 @@ def fit_stage(
     parts = STAGE_PARTS.get(stage, ())
     x0 = np.array([get(base) for _n, _s, get in knobs])
     mean_break = None
-    if stage in ("open", "closed"):
+    if stage in ("open", "closed", "small"):
         m0 = cal.measure_ecp220(Preset.model_validate(base), seed, res, parts=("breakaway",))
         mean_break = 0.5 * (m0["breakaway_at_10"] + m0["breakaway_at_2000"])
     best: dict[str, Any] = {"loss": math.inf, "d": base, "terms": {}}

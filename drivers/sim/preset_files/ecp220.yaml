@@ -2,7 +2,9 @@
 # motor-side values in the motor frame (pulleys rm, rw: n = rw/rm = 4).
 # Fitted by `aicbench fit` (no hand-edited values), stages in order, seed 1:
 #   breakaway (maxfev 80) -> open (best checkpoint after 123 evaluations) -> closed (150),
-# starting from the first guess of commit 233e894. See docs/plant.md.
+# starting from the first guess of commit 233e894; then `aicbench fit --preset ecp220
+# --stages small --maxfev 30` from amplifier k0 = 5 V/A (the new parameter's first guess).
+# See docs/plant.md.
 name: ecp220
 description: ECP 220 with the chapter-5 brake, fitted to the source's fingerprints
 motor:
@@ -10,10 +12,11 @@ motor:
   ke_v_s_per_rad: 0.061
   r_ohm: 1.896
   l_h: 0.00266
-  jm_kgm2: 5.762e-05
+  jm_kgm2: 5.94453e-05
 amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
+  zero_command_current_gain_v_per_a: 5.14347
 converters:
   dac_bits: 12
   dac_range_v: 5.0
@@ -31,7 +34,7 @@ belt:
   cb_n_s_per_m: 6.0
   pretension_std: 0.05
   pretension_friction_gain: 0.5
-jw_kgm2: 0.00112679
+jw_kgm2: 0.00116248
 motor_friction:
   tc_nm: 0.00525303
   ts_nm: 0.00804774
@@ -41,13 +44,13 @@ motor_friction:
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.401083
+  tc_nm: 0.395277
   ts_nm: 0.538311
   ws_rad_per_s: 0.0631134
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.45375
-  sigma2_nm_s_per_rad: 0.0049437
-  negative_scale: 0.794357
+  sigma2_nm_s_per_rad: 0.00527298
+  negative_scale: 0.96405
   a1: 0.275594
   phi1_rad: 1.77533
   a2: -0.200687
