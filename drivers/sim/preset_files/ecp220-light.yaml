@@ -1,8 +1,10 @@
 # ECP Model 220, chapter-4 (lighter) brake setting. SI units; load-side values in the load
 # frame, motor-side values in the motor frame (pulleys rm, rw: n = rw/rm = 4).
-# Fitted by `aicbench fit --preset ecp220-light --shared ecp220` (stage light, maxfev 200,
-# seed 1; no hand-edited values): motor, amplifier, converters, encoders, belt, jw and
-# integrator copied from ecp220; brake and motor brush-friction level fitted. See
+# Fitted by `aicbench fit --preset ecp220-light --shared ecp220` (stage light, seed 1; no
+# hand-edited values): motor, amplifier (with its zero-command k0), converters, encoders,
+# belt, jw and integrator copied from ecp220; brake and motor brush-friction level fitted:
+# maxfev 80, then a second run (maxfev 250) stopped after 72 evaluations, its best
+# checkpoint used (loss 0.262 at reduced resolution). See
 # docs/plant.md.
 name: ecp220-light
 description: ECP 220 with the chapter-4 (lighter) brake, fitted to the training table
@@ -11,10 +13,11 @@ motor:
   ke_v_s_per_rad: 0.061
   r_ohm: 1.896
   l_h: 0.00266
-  jm_kgm2: 5.762e-05
+  jm_kgm2: 5.94453e-05
 amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
+  zero_command_current_gain_v_per_a: 5.14347
 converters:
   dac_bits: 12
   dac_range_v: 5.0
@@ -32,23 +35,23 @@ belt:
   cb_n_s_per_m: 6.0
   pretension_std: 0.05
   pretension_friction_gain: 0.5
-jw_kgm2: 0.00112679
+jw_kgm2: 0.00116248
 motor_friction:
-  tc_nm: 0.00313709
-  ts_nm: 0.00480608
+  tc_nm: 0.000191968
+  ts_nm: 0.000294098
   ws_rad_per_s: 0.5
   sigma0_nm_per_rad: 100.0
   sigma1_nm_s_per_rad: 0.06
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.000188189
-  ts_nm: 0.000196359
-  ws_rad_per_s: 0.698062
+  tc_nm: 0.000389639
+  ts_nm: 0.000394919
+  ws_rad_per_s: 0.359574
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.5
-  sigma2_nm_s_per_rad: 0.00286824
-  negative_scale: 0.462552
+  sigma2_nm_s_per_rad: 0.0164204
+  negative_scale: 4.50065
   a1: 0.31
   phi1_rad: 1.59
   a2: -0.17
