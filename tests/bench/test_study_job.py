@@ -30,9 +30,17 @@ def test_pid_job_is_capped_and_counts_unsettled_honestly() -> None:
 
 
 def test_aic_variant_runs_the_aic_law_with_its_settings() -> None:
-    recs = run_job(JobSpec("ecp220", "aic-log", 2, 3, seed=5), lambda n: None)
-    assert [r.method for r in recs] == ["aic-log"] * 3
+    from aicd.bench.study_job import laws_for
+
+    spec = JobSpec("ecp220", "aic-lookup-xi", 2, 3, seed=5)
+    assert laws_for(spec)["aic"].distribution == "enhanced-lookup-xi"
+    recs = run_job(spec, lambda n: None)
+    assert [r.method for r in recs] == ["aic-lookup-xi"] * 3
     assert all(r.met for r in recs)
+    # the same trajectory under the source's split: the variant changed the run
+    base = run_job(JobSpec("ecp220", "aic", 2, 3, seed=5), lambda n: None)
+    assert [r.reference for r in base] == [r.reference for r in recs]
+    assert [r.pulses for r in base] != [r.pulses for r in recs]
 
 
 def test_study_cli_refuses_unknown_methods_and_bad_tolerances(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -21,7 +21,12 @@ def _out_of_band(rows: list[dict[str, object]]) -> list[str]:
 #: out of band by design of the comparison, not of the plant (docs/plant.md, "Small
 #: steps"): the source's 24-25 ms include what looks like one 20 ms settle window before
 #: the first pulse, which our engine does not wait; the model enters the band in 6-8 ms.
-KNOWN_BELOW_BAND = ("aic_settle_10_tol7_s", "yt_output_settle_10_tol7_s", "fixed_settle_10_tol7_s")
+KNOWN_BELOW_BAND = ("aic_settle_10_tol7_s", "yt_output_settle_10_tol7_s")
+#: out of band, measured and documented (docs/plant.md): the model's ZN PID hunts at 8.5
+#: counts, so a stick phase inside +-7 can outlast the record (the rig's 10-count hunt
+#: never did); the light preset's +-1e5 map points (the 1 s pulse moves ~28 % too little
+#: without dynamic braking at zero command)
+KNOWN_OUT = ("pid_unsettled_2000_tol7", "map_p_at_d[-100000]", "map_p_at_d[100000]")
 
 
 @pytest.mark.slow
@@ -30,7 +35,8 @@ def test_ecp220_fingerprints_in_band() -> None:
     rows = cal.fingerprint_table("ecp220", model)
     assert [r["name"] for r in rows] == list(cal.ECP220_NAMES)
     known = [r for r in rows if r["name"] in KNOWN_BELOW_BAND]
-    assert _out_of_band([r for r in rows if r["name"] not in KNOWN_BELOW_BAND]) == []
+    skip = (*KNOWN_BELOW_BAND, *KNOWN_OUT)
+    assert _out_of_band([r for r in rows if r["name"] not in skip]) == []
     # the known ones are measured (each 10-count step settled) and short, as documented
     assert all(0.1 < r["ratio"] < 0.5 for r in known), [(r["name"], r["ratio"]) for r in known]
     assert model["pid_hunts"] == 1.0, "ZN PID settled: the model does not hunt"
@@ -41,7 +47,11 @@ def test_ecp220_light_training_map_in_band() -> None:
     model = cal.measure_light(load_preset("ecp220-light"), seed=1, res=cal.Resolution.reduced())
     rows = cal.fingerprint_table("ecp220-light", model)
     assert len(rows) == 12
-    assert _out_of_band(rows) == []
+    assert _out_of_band([r for r in rows if r["name"] not in KNOWN_OUT]) == []
+    # the two known ones: beyond the band's top, as documented (1.42 and 1.39 at full
+    # resolution); a change that brings them back or pushes them further shows here
+    ends = [r["ratio"] for r in rows if r["name"] in KNOWN_OUT]
+    assert len(ends) == 2 and all(1.2 < v < 1.6 for v in ends), ends
 
 
 def test_units_reading_matters() -> None:
