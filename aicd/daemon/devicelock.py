@@ -6,7 +6,7 @@ nothing is opened):
 
 * port I/O (``pc7166``, ``das08``, ``ecp220-isa``): ``isa-port-0x300-0x307`` per card,
   first and last port of the range the card decodes (``base`` .. ``base + span - 1``;
-  the PC7166's span comes from its layout, the DAS08's is 8 ports). The ``emulated``
+  the PC7166's span comes from its layout, the DAS08's is 16 ports, as comedi reserves). The ``emulated``
   backend touches no hardware: no key.
 * ``can-servo``: ``can-<interface>-<channel>-node<id>`` (characters outside
   ``[A-Za-z0-9._-]`` become ``_``). The python-can ``virtual`` interface is a bus inside
@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 DEFAULT_LOCK_DIR: Final = Path("/run/lock/aicd")
 #: ports a DAS08 decodes (drivers/das08.py DAS08_SPAN; a test keeps them equal)
-DAS08_PORTS: Final = 8
+DAS08_PORTS: Final = 16
 PORT_IO_DRIVERS: Final = frozenset({"pc7166", "das08", "ecp220-isa"})
 _PORT_KEY = re.compile(r"isa-port-0x([0-9a-f]+)-0x([0-9a-f]+)")
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]")

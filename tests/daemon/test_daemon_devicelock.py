@@ -27,7 +27,7 @@ CONFIG = Path(__file__).resolve().parents[2] / "config"
     ("config", "keys"),
     [
         ("sim.yaml", []),
-        ("ecp220-isa.yaml", ["isa-port-0x300-0x307", "isa-port-0x310-0x317"]),
+        ("ecp220-isa.yaml", ["isa-port-0x300-0x307", "isa-port-0x310-0x31f"]),
         ("ecp220-isa-emulated.yaml", []),  # emulated port I/O touches no hardware
         ("can-servo.yaml", ["can-socketcan-can0-node1"]),
         ("can-servo-simulated.yaml", []),  # the virtual bus lives inside one process
