@@ -6,8 +6,8 @@ nothing is opened):
 
 * port I/O (``pc7166``, ``das08``, ``ecp220-isa``): ``isa-port-0x300-0x307`` per card,
   first and last port of the range the card decodes (``base`` .. ``base + span - 1``;
-  the PC7166's span comes from its layout, the DAS08's is 16 ports, as comedi reserves). The ``emulated``
-  backend touches no hardware: no key.
+  the PC7166's span comes from its layout, the DAS08's is 16 ports, as comedi
+  reserves). The ``emulated`` backend touches no hardware: no key.
 * ``can-servo``: ``can-<interface>-<channel>-node<id>`` (characters outside
   ``[A-Za-z0-9._-]`` become ``_``). The python-can ``virtual`` interface is a bus inside
   one process: no key.

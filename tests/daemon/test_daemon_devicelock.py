@@ -46,7 +46,7 @@ def test_device_keys_of_single_cards_and_odd_channels() -> None:
     das = load_config_text(
         "driver:\n  name: das08\n  params:\n    base: 0x318\n    portio:\n      backend: ioperm\n"
     )
-    assert device_keys(das) == ["isa-port-0x318-0x31f"]
+    assert device_keys(das) == ["isa-port-0x318-0x327"]
     can = load_config_text(
         "driver:\n  name: can-servo\n  params:\n    interface: slcan\n"
         "    channel: /dev/ttyACM0\n    node_id: 12\n"
