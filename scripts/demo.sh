@@ -25,24 +25,12 @@ export AICD_SOCKET="$sock"
 daemon=$!
 cleanup() { kill -TERM "$daemon" 2>/dev/null || true; wait "$daemon" 2>/dev/null || true; }
 trap cleanup EXIT
-for _ in $(seq 1 300); do
-  if .venv/bin/aicctl status >/dev/null 2>&1; then break; fi
-  if ! kill -0 "$daemon" 2>/dev/null; then echo "aicd exited; its log:" >&2; cat "$log" >&2; exit 1; fi
-  sleep 0.1
-done
-# a cold start trains the AIC map first (open-loop pulses); wait until the engine is idle
-for _ in $(seq 1 600); do
-  state=$(.venv/bin/aicctl --json status | .venv/bin/python -c \
-    'import json,sys; s=json.load(sys.stdin); print(s["engine_state"], s["map"]["source"])')
-  case "$state" in
-    "idle disk" | "idle trained") break ;;
-    fault\ *) echo "engine fault at start-up:" >&2; .venv/bin/aicctl status >&2; exit 1 ;;
-  esac
-  sleep 0.1
-done
+trap 'echo "a step failed; the end of the daemon log ($log):" >&2; tail -20 "$log" >&2' ERR
+# no polling: aicctl waits for the daemon to come up (--wait-daemon, 60 s by default for a
+# motion), and the first move waits in the motion queue behind the cold-start training
 set -x
-.venv/bin/aicctl status
 .venv/bin/aicctl move 2000 --tol 0
+.venv/bin/aicctl status
 .venv/bin/aicctl move -1234 --tol 0
 printf '%s\n' '# a short trajectory, one reference per line' 500 -500 3000 0 \
   | .venv/bin/aicctl run --tol 1 -
