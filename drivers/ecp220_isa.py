@@ -34,6 +34,7 @@ from drivers.das08 import (
 )
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import AxisSource, make_source
+from drivers.latch import OutputLatch
 from drivers.pc7166 import PC7166Card, PC7166CardParams
 from drivers.portio import EmulatedPortIO, PortIOCard, PortIODriver, PortIOParams
 
@@ -98,6 +99,18 @@ class ECP220ISADriver(PortIODriver):
     def _on_activate(self) -> None:
         assert self.daq is not None
         self.daq.zero()
+
+    def read_output(self) -> float | None:
+        """The emulated amplifier's output from its latch (``emulator.output_latch``); None
+        on real hardware: the DAS08/JR-AO's DAC registers cannot be read back."""
+        emu = self.params.emulator if isinstance(self.params, ECP220ISAParams) else None
+        if emu is None or not emu.output_latch:
+            return None
+        latch = OutputLatch(emu.output_latch)
+        try:
+            return latch.get()
+        finally:
+            latch.close()
 
     def _zero_output(self) -> None:
         daq = getattr(self, "daq", None)

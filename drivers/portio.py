@@ -467,11 +467,23 @@ class PortIODriver(Driver):
 
     def _emergency_io(self) -> PortIO | None:
         """A backend opened only to zero the output of a driver that is not open (what
-        ``aicd safe-stop`` needs after the daemon died); None for ``emulated`` (its register
-        models lived in the process that died). No /proc/ioports check: zeroing wins."""
-        pio: PortIOParams | None = getattr(getattr(self, "params", None), "portio", None)
-        if pio is None or pio.backend == "emulated":
+        ``aicd safe-stop`` and the supervisor need after the engine died). For ``emulated``:
+        None, since its register models lived in the process that died, unless the
+        emulator keeps its amplifier's output in a latch (``emulator.output_latch``): then
+        the card outlives that process as real hardware does, and the zero goes through
+        freshly mapped emulators to it. No /proc/ioports check: zeroing wins."""
+        params = getattr(self, "params", None)
+        pio: PortIOParams | None = getattr(params, "portio", None)
+        if pio is None:
             return None
+        if pio.backend == "emulated":
+            emu = getattr(params, "emulator", None)
+            if emu is None or not getattr(emu, "output_latch", None):
+                return None
+            io = open_portio(pio, self.clock)
+            if isinstance(io, EmulatedPortIO):
+                self._map_emulators(io)
+            return io
         return open_portio(pio.model_copy(update={"check_ioports": False}), self.clock)
 
     def _cards(self) -> list[PortIOCard]:

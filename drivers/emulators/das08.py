@@ -173,6 +173,9 @@ class Amplifier:
         self.clamp_v = clamp_v
         self.dac_channel = dac_channel
         self.motor_v = 0.0
+        #: where the output is mirrored (drivers.latch), None = nowhere; written on DAC
+        #: writes only, never at power-on: a second instance is the same powered card
+        self.latch: Any = None
 
     def on_dac(self, ch: int, volts: float, t_ns: int) -> None:
         if ch != self.dac_channel:
@@ -180,3 +183,5 @@ class Amplifier:
         v = max(-self.clamp_v, min(self.clamp_v, self.gain * volts))
         self.motor_v = v
         self.source.set_effort(t_ns, v / self.clamp_v)
+        if self.latch is not None:
+            self.latch.set(v / self.clamp_v)

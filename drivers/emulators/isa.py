@@ -20,6 +20,7 @@ from drivers.base import DriverParams
 from drivers.emulators.das08 import DAS08JRAO, Amplifier, Justification, UpdateMode
 from drivers.emulators.ls7166 import LS7166, PC7166Board, QuadratureSignal
 from drivers.emulators.source import AxisSource, SourceParams, make_source
+from drivers.latch import OutputLatch
 from drivers.portio import EmulatedPortIO
 
 
@@ -42,6 +43,11 @@ class EmulatorParams(DriverParams):
     )
     index_counts_per_rev: int = Field(16000, ge=1, description="x4 counts between pulses")
     index_offset_counts: int = Field(0, description="load position of the index pulse")
+    output_latch: str | None = Field(
+        None,
+        description="a drivers.latch key: the amplifier's output (effort) in shared memory, "
+        "so that it outlives the engine process as a real amplifier's does; null = none",
+    )
 
 
 def attach_pc7166(
@@ -95,6 +101,8 @@ def attach_das08(
     amp_clamp_v: float,
 ) -> tuple[DAS08JRAO, Amplifier]:
     amp = Amplifier(source, amp_gain_v_per_v, amp_clamp_v, dac_channel)
+    if emu.output_latch:
+        amp.latch = OutputLatch(emu.output_latch)
 
     def sense(t_ns: int) -> float:
         return current_sign * source.sample(t_ns).current_a * sense_ohms
