@@ -29,7 +29,10 @@ Algorithm, for the training vector ``P`` [µs]:
    zig-zags back toward where it started).
 
 3. Training stops early, with the pulses measured so far, at the first pulse for which
-   neither sign fits, or when the engine cut a pulse short (:meth:`stop`). :attr:`stopped`
+   neither sign fits, or when the engine cut a pulse short (:meth:`stop`). With
+   ``cut_guard`` (the engine's travel cut is in force) the first pulse that does not fit
+   still runs once, in the direction with more room: the cut ends it near the limit, so
+   it measures a pair there instead of leaving that decade to extrapolation. :attr:`stopped`
    then says why and :attr:`skipped` lists the pulses left out.
 
 The prediction is not a bound in the break-away region (the growth per decade rises
@@ -62,6 +65,7 @@ class TrainingPlan:
     hi_counts: float | None = None
     margin_counts: float = 0.0
     b_bound: float = 0.0
+    cut_guard: bool = False
     measured: list[tuple[float, float]] = field(default_factory=list)
     skipped: list[float] = field(default_factory=list)
     stopped: str | None = None
@@ -75,6 +79,7 @@ class TrainingPlan:
         if not math.isfinite(self.b_bound) or self.b_bound < 0:
             raise ValueError(f"b_bound must be >= 0 counts/µs², got {self.b_bound!r}")
         self._remaining = [float(p) for p in self.pulses_us]
+        self._guarded = False
 
     @property
     def total(self) -> int:
@@ -136,6 +141,16 @@ class TrainingPlan:
                 self._remaining.remove(p)
                 return p
         travel = self.predict_travel(first)
+        if self.cut_guard and not self._guarded:
+            # the engine cuts a pulse at its travel bound: the first pulse predicted not to
+            # fit still runs, toward the side with more room, and measures a (shorter)
+            # pulse near the limit; if it is cut, the engine ends the plan (stop)
+            self._guarded = True
+            up = math.inf if self.hi_counts is None else self.hi_counts - y_counts
+            down = math.inf if self.lo_counts is None else y_counts - self.lo_counts
+            p = max(candidates, key=lambda c: up if c > 0 else down)
+            self._remaining.remove(p)
+            return p
         self.skipped.extend(self._remaining)
         self._remaining.clear()
         self.stopped = (

@@ -826,6 +826,7 @@ class Engine:
             e.soft_limit_max_counts,
             margin_counts=e.training_margin_counts,
             b_bound=e.training_b_bound,
+            cut_guard=True,
         )
         self._emit({"ev": "state", "state": "training"})
         self._next_training()

@@ -101,3 +101,21 @@ def test_the_other_sign_goes_first_when_the_next_one_does_not_fit() -> None:
 def test_bad_input_is_refused(kwargs: dict[str, object], match: str) -> None:
     with pytest.raises(ValueError, match=match):
         TrainingPlan(**kwargs)  # type: ignore[arg-type]
+
+
+def test_with_the_cut_guard_the_first_pulse_that_does_not_fit_runs_once() -> None:
+    plan = TrainingPlan([1e4, -1e4, 1e5, -1e5, 1e6], -5000, 5000, margin_counts=200,
+                        cut_guard=True)  # fmt: skip
+    plan.record(1e3, 0.0)
+    assert plan.next_pulse(0.0) == 1e4
+    plan.record(1e4, 175.0)
+    assert plan.next_pulse(175.0) == -1e4
+    plan.record(-1e4, -191.0)
+    # 1e5 is predicted at 175 * 100 = 17500 counts: it does not fit, but runs once (the
+    # engine cuts it), toward the side with more room: from y = 3000, downward
+    assert plan.next_pulse(3000.0) == -1e5
+    plan.record(-1e5, -2500.0)  # it was not cut after all: the plan goes on
+    assert plan.stopped is None
+    # the next that does not fit ends the plan
+    assert plan.next_pulse(500.0) is None and plan.stopped is not None
+    assert plan.skipped == [1e5, 1e6]
