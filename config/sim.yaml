@@ -12,9 +12,10 @@ engine:
   settle_samples: 200
   settle_timeout_s: 2.0
   max_pulse_us: 2000000
-  # supervisor heartbeat watchdog: this VM's host stalls reach ~95 ms, so 100 ms trips by
-  # itself here; on a PREEMPT_RT lab PC 100 ms is comfortable.
-  watchdog_ms: 500
+  # supervisor heartbeat watchdog: on the shared 2-vCPU CI guests the heartbeat helper
+  # was seen stalled 502-954 ms under a loaded test run (500 ms tripped by itself), so the
+  # simulated default allows 1 s; on a PREEMPT_RT lab PC 100 ms is comfortable.
+  watchdog_ms: 1000
   realtime:
     sched_fifo_priority: 80
     cpu: 1

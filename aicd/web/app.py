@@ -62,6 +62,7 @@ HTTP_STATUS: dict[int, int] = {
     -32007: 409,  # no usable map
     -32008: 503,  # shutting down
     -32009: 409,  # recording error
+    -32010: 409,  # the actuator is disabled
     -32603: 500,  # internal error
 }
 

@@ -95,7 +95,9 @@ def test_move_busy_and_stop(control_web: WebProcess, daemon: Any) -> None:
         "POST", "/api/move", {"reference": 300, "wait": False}, token=TOKEN
     )
     assert code == 200 and ans["accepted"] is True, ans
-    code, busy = control_web.request("POST", "/api/move", {"reference": 1}, token=TOKEN)
+    code, busy = control_web.request(
+        "POST", "/api/move", {"reference": 1, "queue": False}, token=TOKEN
+    )  # a move asked not to queue behind the running one
     assert code == 409 and busy["error"]["code"] == -32001
     code, st = control_web.request("POST", "/api/stop", None, token=TOKEN)
     assert code == 200 and st["stopped"] == ans["cmd_id"]
