@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import uuid
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from daemon_harness import Harness, make_loaded
@@ -137,3 +138,31 @@ def test_can_servo_left_on_by_a_dead_engine_is_quick_stopped_by_the_safe_stop() 
         assert drive.status()["state"] != "OPERATION ENABLED"
     finally:
         drive.close()
+
+
+def test_a_failed_final_map_save_exits_1_and_leaves_no_temp_file(
+    tiny_tmpfs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 11, failure 3: SIGTERM after a failed final save exited 0 and left a 0-byte
+    map.json.tmp-PID behind."""
+    import os
+
+    state = tiny_tmpfs / "state"
+    h = Harness(tiny_tmpfs.parent, state_dir=str(state), map_save_interval_s=3600.0)
+    h.socket = str(tiny_tmpfs.parent / "s")
+    h.daemon["socket_path"] = h.socket
+    h.start()
+    # fill the state dir's file system, then give the daemon a map to save
+    fd = os.open(tiny_tmpfs / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        while True:
+            os.write(fd, b"\0" * 4096)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+    h.call("move", {"reference": 100})  # learns: the map is dirty
+    assert h.stop() == 1
+    out = capsys.readouterr().out
+    assert "the final map save failed" in out
+    assert not [p for p in os.listdir(state) if ".tmp-" in p]
