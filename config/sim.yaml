@@ -23,7 +23,9 @@ engine:
 
 controller:
   method: aic
-  n_max: 50
+  # the source's protocol allows 20-200 pulses per reference; a map fresh from the cold
+  # start's training can need more than 50 at tolerance 0 on the refitted ECP 220
+  n_max: 200
 
 daemon:
   socket_path: /run/aicd/aicd.sock

@@ -115,6 +115,9 @@ class FakeEngineLink:
                     if self.active is not None:
                         self._done(self.active[0], self.active[1], False, "disabled")
                         self.active = None
+                    for cid2, r, _ in self.queue:
+                        self._done(cid2, r, False, "disabled")
+                    self.queue.clear()
                 self.events.append(
                     {"ev": "ack", "cmd_id": cid, "cmd": cmd, "enabled": self.enabled}
                 )

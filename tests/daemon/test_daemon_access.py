@@ -77,8 +77,11 @@ def test_stop_is_not_limited_by_inflight_requests(harness: Harness) -> None:
     harness.start()
     c = harness.client()
     c.send("move", {"reference": 4000})
-    c.send("status")  # over the per-connection limit
-    assert c.read_message()["error"]["code"] == rpc.TOO_MANY_REQUESTS
+    status_id = c.send("status")  # over the per-connection limit
+    msg = c.read_message()
+    while msg.get("id") != status_id:  # past the move's progress notifications
+        msg = c.read_message()
+    assert msg["error"]["code"] == rpc.TOO_MANY_REQUESTS
     sid = c.send("stop")  # the same connection, still at its limit
     while True:
         msg = c.read_message()

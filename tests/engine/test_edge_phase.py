@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import toy_link
+from enginekit import toy_link
 
 from aicd.engine.edge_phase import EdgePhaseMap
 

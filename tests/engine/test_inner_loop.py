@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import FixedLaw, toy_link
+from enginekit import FixedLaw, toy_link
 
 from aicd.engine import kernels as K
 from aicd.engine.clock import VirtualClock

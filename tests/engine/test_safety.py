@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from conftest import FixedLaw, toy_link
+from enginekit import FixedLaw, toy_link
 from toyplant import P_EXT, S_X
 
 from aicd.engine import kernels as K

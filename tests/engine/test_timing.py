@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import toy_link
+from enginekit import toy_link
 
 from aicd.engine import kernels as K
 
@@ -105,7 +105,7 @@ def test_slow_decision_is_an_overrun_and_the_pulse_still_starts_on_time() -> Non
     """A law that takes 250 µs to decide (virtual clock moved inside next_pulse): the
     deadlines it eats are counted (overruns, missed, never caught up), and the pulse
     still lasts exactly |p| from the moment it could be written."""
-    from conftest import FixedLaw
+    from enginekit import FixedLaw
 
     link, drv = toy_link(fast=False)
 

@@ -1,0 +1,60 @@
+"""Engine test helpers (configs, the toy plant's link, a recording law), in a module of
+their own: ``from conftest import ...`` would find whichever test folder's conftest was
+imported first under that name."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from toyplant import ToyDriver
+
+from aicd.config import AicdConfig
+from aicd.engine.link import LocalEngineLink
+
+
+def make_config(**engine: Any) -> AicdConfig:
+    return AicdConfig.model_validate({"driver": {"name": "toy"}, "engine": engine})
+
+
+class FixedLaw:
+    """A test impulse law: returns the queued pulses in order, records observe calls."""
+
+    name = "fixed-test"
+
+    def __init__(self, pulses: list[float]) -> None:
+        self.pulses = list(pulses)
+        self.observed: list[tuple[float, float, float]] = []
+
+    def next_pulse(self, e_i: float) -> float:
+        return self.pulses.pop(0) if self.pulses else 0.0
+
+    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
+        self.observed.append((e_i, p_us, e_f))
+
+    def status(self) -> dict[str, Any]:
+        return {"name": self.name}
+
+
+def toy_link(
+    *,
+    fast: bool = True,
+    watchdog: bool = False,
+    driver_cls: type[ToyDriver] = ToyDriver,
+    laws: dict[str, Any] | None = None,
+    driver_params: dict[str, Any] | None = None,
+    **engine: Any,
+) -> tuple[LocalEngineLink, ToyDriver]:
+    cfg = make_config(**engine)
+    link = LocalEngineLink(
+        cfg, driver=_driver(driver_cls, driver_params), fast=fast, watchdog=watchdog, laws=laws
+    )
+    drv = link.driver
+    assert isinstance(drv, ToyDriver)
+    link.start()
+    return link, drv
+
+
+def _driver(cls: type[ToyDriver], params: dict[str, Any] | None) -> ToyDriver:
+    from aicd.engine.clock import VirtualClock
+
+    return cls(params or {}, VirtualClock())
