@@ -55,18 +55,22 @@ def test_kill_9_of_the_engine_mid_pulse_on_the_emulated_isa_path(short_dir: Path
             stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
     try:
-        # the cold start's training pulses (up to 1 s at full voltage) put effort on it
-        # a long one (0.1 s or 1 s): still on 30 ms after it was first seen
+        # the cold start's training pulses (up to 1 s at full voltage) put effort on it;
+        # wait for the 1 s one (still on 150 ms after it was first seen: the 0.1 s ones
+        # are over by then) and kill the engine well inside it
         deadline = time.monotonic() + 180
         engine = None
+        while engine is None:
+            assert proc.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, "no engine process"
+            engine = _engine_pid(proc.pid)
+            time.sleep(0.05)
         while True:
             assert proc.poll() is None, log.read_text()[-3000:]
-            assert time.monotonic() < deadline, "no long training pulse seen"
+            assert time.monotonic() < deadline, "no 1 s training pulse seen"
             if amp.get() != 0.0:
-                time.sleep(0.03)
+                time.sleep(0.15)
                 if amp.get() != 0.0:
-                    engine = engine or _engine_pid(proc.pid)
-                    assert engine is not None
                     os.kill(engine, signal.SIGKILL)
                     break
             time.sleep(0.0005)
