@@ -4,6 +4,7 @@ that goes away, stop by id, disable, position set, refusals that leave nothing b
 
 from __future__ import annotations
 
+import socket
 from typing import Any
 
 import pytest
@@ -83,16 +84,23 @@ def test_a_client_that_goes_away_takes_its_queued_motion_with_it(harness: Harnes
     assert not [p for p in harness.link.posted if p["cmd"] == "move"]
 
 
-def test_a_client_that_goes_away_mid_move_stops_it(harness: Harness) -> None:
+@pytest.mark.parametrize("how", ["close", "shutdown"])
+def test_a_client_that_goes_away_mid_move_stops_it(harness: Harness, how: str) -> None:
+    """Issue 11: a motion nobody waits for any more is stopped (it used to run on: the
+    old protocol test asserted that a vanished client did not cancel its motion)."""
     harness.link.pulses_per_move = 10_000
     harness.start()
     c = harness.client()
     c.send("move", {"reference": 4000})
     wait_for(lambda: harness.link.active is not None)
+    if how == "shutdown":  # vanished without a close (a killed client)
+        c.sock.shutdown(socket.SHUT_RDWR)
     c.close()
     wait_for(lambda: harness.link.active is None)
     assert harness.link.posted[-1]["cmd"] == "stop" and harness.link.effort == 0.0
-    assert harness.call("status")["motion"] is None
+    st = harness.call("status")
+    assert st["motion"] is None
+    assert st["last_done"]["reference"] == 4000 and st["last_done"]["reason"] == "stopped"
 
 
 def test_a_detached_motion_runs_on_without_its_client(harness: Harness) -> None:

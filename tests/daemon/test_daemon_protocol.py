@@ -258,18 +258,6 @@ def test_slow_subscriber_is_dropped_and_nobody_waits(harness: Harness) -> None:
     slow.close()
 
 
-def test_vanished_client_does_not_cancel_the_motion(harness: Harness) -> None:
-    harness.link.pulses_per_move = 40
-    harness.start()
-    c = harness.client()
-    c.send("move", {"reference": 777})
-    wait_for(lambda: harness.link.active is not None)
-    c.sock.shutdown(socket.SHUT_RDWR)
-    c.close()
-    wait_for(lambda: harness.call("status")["motion"] is None)
-    assert harness.call("status")["last_done"]["reference"] == 777
-
-
 def test_many_concurrent_clients(daemon: Harness) -> None:
     clients = [daemon.client() for _ in range(32)]
     for c in clients:
