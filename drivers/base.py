@@ -78,6 +78,34 @@ class DriverFault(DriverError):
     """A run-time fault (lost bus, stuck ADC, impossible encoder jump, ...)."""
 
 
+class CompiledPlant(Protocol):
+    """A simulated plant the engine can advance inside its compiled loop.
+
+    ``advance(state, params, effort, dt_s)`` and ``read(state, params, out)`` are numba
+    functions over the live ``state``/``params`` arrays (not copies). A caller that
+    advances ``state`` owns the plant's time from then on and hands it back with
+    ``sync(t_ns, effort)`` when the compiled loop returns. ``current_scale`` is (ADC code
+    of 0 A, amperes per ADC code), or None when the plant has no current sense.
+    """
+
+    @property
+    def advance(self) -> Any: ...
+
+    @property
+    def read(self) -> Any: ...
+
+    @property
+    def state(self) -> Any: ...
+
+    @property
+    def params(self) -> Any: ...
+
+    @property
+    def current_scale(self) -> tuple[float, float] | None: ...
+
+    def sync(self, t_ns: int, effort: float) -> None: ...
+
+
 class DriverParams(BaseModel):
     """Base of every driver's parameter model: unknown keys are errors."""
 
@@ -196,6 +224,17 @@ class Driver(abc.ABC):
         safe stop; True if it did. The default cannot (False): the safe stop then zeroes
         through the built driver only. Never raises past the caller's except."""
         return False
+
+    def compiled_plant(self) -> CompiledPlant | None:
+        """The plant's compiled functions and live arrays, for the engine's compiled
+        virtual-time loop, or None (the default): this driver has no compiled plant and
+        the engine runs its per-sample Python loop."""
+        return None
+
+    def probe(self) -> list[str]:
+        """What answers on the configured hardware, one line per finding, opened
+        read-only (``aicd probe``). The default lists :meth:`status`."""
+        return [f"{k}: {v}" for k, v in self.status().items()]
 
     def read_output(self) -> float | None:
         """The output the actuator holds now, read back from the device (effort, -1..1),

@@ -32,6 +32,7 @@ from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config, train_cold
 from aicd.control.factory import make_controller
+from aicd.control.protocols import LawContext
 from aicd.engine.link import LocalEngineLink
 
 TEN_POINT_GRID = (-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4)
@@ -52,8 +53,8 @@ class _Recorder:
     def __getattr__(self, name: str) -> Any:
         return getattr(self._law, name)
 
-    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
-        self._law.observe(e_i, p_us, e_f)
+    def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
+        self._law.observe(ctx, p_us, e_f)
         self.history.append(self.snapshot())
 
     def snapshot(self) -> list[float]:

@@ -122,8 +122,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         drv = cls(loaded.driver_params, _MonotonicClock())
         drv.configure()
-        probe = getattr(drv, "probe", None)
-        lines = probe() if callable(probe) else [f"{k}: {v}" for k, v in drv.status().items()]
+        lines = drv.probe()
         for line in lines:
             print(f"  {line}")
         r = drv.read()

@@ -1,4 +1,4 @@
-"""Control laws: pure math, no I/O, no clock (see :mod:`aicd.control.base`).
+"""Control laws: pure math, no I/O, no clock (see :mod:`aicd.control.protocols`).
 
 AIC (:class:`AICMap`, :class:`AICController`), Yang & Tomizuka's output STR, input
 STR and MRAC, the fixed law, and PID; :func:`make_controller` builds any by name.
@@ -6,10 +6,10 @@ STR and MRAC, the fixed law, and PID; :func:`make_controller` builds any by name
 
 from aicd.control.aic import AICController
 from aicd.control.aicmap import AICMap, MapUpdateError, UpdateResult
-from aicd.control.base import ImpulseController, SampleController
 from aicd.control.factory import LAWS, controller_from_config, make_controller
 from aicd.control.fixed_law import FixedInit, FixedLaw, fixed_b_from_output_str
 from aicd.control.pid import PID, pid_reset, pid_step
+from aicd.control.protocols import ImpulseLaw, LawContext, SampleLaw, TrainableLaw
 from aicd.control.stability import envelope_us, stability_b
 from aicd.control.yang_tomizuka import MRAC, InputSTR, OutputSTR
 
@@ -21,11 +21,13 @@ __all__ = [
     "AICMap",
     "FixedInit",
     "FixedLaw",
-    "ImpulseController",
+    "ImpulseLaw",
     "InputSTR",
+    "LawContext",
     "MapUpdateError",
     "OutputSTR",
-    "SampleController",
+    "SampleLaw",
+    "TrainableLaw",
     "UpdateResult",
     "controller_from_config",
     "envelope_us",

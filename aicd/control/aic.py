@@ -39,11 +39,12 @@ from aicd.control.interpolation import (
     check_finite,
     check_mode,
 )
+from aicd.control.protocols import LawContext
 from aicd.control.sensitivity import check_alpha
 
 
 class AICController:
-    """Adaptive Impulse Control (an :class:`~aicd.control.base.ImpulseController`).
+    """Adaptive Impulse Control (an :class:`~aicd.control.protocols.ImpulseLaw`).
 
     ``interp``, ``alpha``, ``stability_b`` and ``d_grid`` shape the maps :meth:`train`
     builds; a map given (``aic_map``) or assigned to ``.map`` keeps its own settings.
@@ -114,14 +115,14 @@ class AICController:
             raise RuntimeError("AIC has no map: train it (training_pulses/train) or load one")
         return self.map
 
-    def next_pulse(self, e_i: float) -> float:
-        p = self._need_map().lookup(e_i)
-        self.last = {"e_i": float(e_i), "p_us": p}
+    def next_pulse(self, ctx: LawContext) -> float:
+        p = self._need_map().lookup(ctx.e_i_counts)
+        self.last = {"e_i": float(ctx.e_i_counts), "p_us": p}
         return p
 
-    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
+    def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
         m = self._need_map()
-        ei = check_finite("e_i", e_i)
+        ei = check_finite("e_i", ctx.e_i_counts)
         pv = check_finite("p_us", p_us)
         ef = check_finite("e_f", e_f)
         if self.lam > 0.0 and ei != 0.0:

@@ -23,10 +23,10 @@ import inspect
 from typing import Any
 
 from aicd.control.aic import AICController
-from aicd.control.base import ImpulseController, SampleController
 from aicd.control.config import ControllerConfig
 from aicd.control.fixed_law import FixedLaw
 from aicd.control.pid import PID
+from aicd.control.protocols import ImpulseLaw, SampleLaw
 from aicd.control.yang_tomizuka import MRAC, InputSTR, OutputSTR
 
 LAWS: dict[str, type[Any]] = {
@@ -39,7 +39,7 @@ LAWS: dict[str, type[Any]] = {
 }
 
 
-def make_controller(name: str, **params: Any) -> ImpulseController | SampleController:
+def make_controller(name: str, **params: Any) -> ImpulseLaw | SampleLaw:
     """The law called ``name`` built with ``params`` (see module doc)."""
     if name not in LAWS:
         raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(LAWS)}")
@@ -55,7 +55,7 @@ def make_controller(name: str, **params: Any) -> ImpulseController | SampleContr
         inspect.signature(cls).bind(**params)
     except TypeError as exc:
         raise TypeError(f"{name}: {exc}; parameters are {', '.join(accepted)}") from None
-    law: ImpulseController | SampleController = cls(**params)
+    law: ImpulseLaw | SampleLaw = cls(**params)
     return law
 
 
@@ -79,5 +79,5 @@ def controller_params(cfg: ControllerConfig) -> dict[str, Any]:
     return cfg.pid.model_dump()
 
 
-def controller_from_config(cfg: ControllerConfig) -> ImpulseController | SampleController:
+def controller_from_config(cfg: ControllerConfig) -> ImpulseLaw | SampleLaw:
     return make_controller(cfg.method, **controller_params(cfg))

@@ -18,11 +18,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from aicd.control.interpolation import check_finite
+from aicd.control.protocols import LawContext
 from aicd.control.yang_tomizuka import OutputSTR, pulse_from_u
 
 
 class FixedLaw:
-    """``p = sgn(e)·sqrt(|e|/b)`` (an :class:`~aicd.control.base.ImpulseController`)."""
+    """``p = sgn(e)·sqrt(|e|/b)`` (an :class:`~aicd.control.protocols.ImpulseLaw`)."""
 
     name = "fixed"
 
@@ -36,12 +37,13 @@ class FixedLaw:
         self.steps = 0
         self.last: dict[str, float] = {}
 
-    def next_pulse(self, e_i: float) -> float:
-        e = check_finite("e_i", e_i)
+    def next_pulse(self, ctx: LawContext) -> float:
+        e = check_finite("e_i", ctx.e_i_counts)
         return math.copysign(math.sqrt(abs(e) / self.b), e) if e != 0.0 else 0.0
 
-    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
-        vals = {k: check_finite(k, v) for k, v in (("e_i", e_i), ("p_us", p_us), ("e_f", e_f))}
+    def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
+        pairs = (("e_i", ctx.e_i_counts), ("p_us", p_us), ("e_f", e_f))
+        vals = {k: check_finite(k, v) for k, v in pairs}
         self.steps += 1
         self.last = vals
 
@@ -88,9 +90,9 @@ def fixed_b_from_output_str(
         for e in errors:
             if len(history) == n_iter:
                 break
-            p = law.next_pulse(e)
+            p = law.next_pulse(LawContext.at_error(e))
             delta = check_finite("move(p_us) result", source(p))
-            law.observe(e, p, e - delta)
+            law.observe(LawContext.at_error(e), p, e - delta)
             history.append(law.b)
     else:
         if errors is not None:
@@ -102,7 +104,7 @@ def fixed_b_from_output_str(
                 raise ValueError(f"source[{i}] must be a (u_us2, delta_counts) pair")
             u = check_finite(f"source[{i}] u", pair[0])
             delta = check_finite(f"source[{i}] delta", pair[1])
-            law.observe(delta, pulse_from_u(u), 0.0)
+            law.observe(LawContext.at_error(delta), pulse_from_u(u), 0.0)
             history.append(law.b)
     if len(history) < n_iter:
         raise ValueError(f"need {n_iter} iterations, the source gave {len(history)}")

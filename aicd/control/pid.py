@@ -224,7 +224,7 @@ def ziegler_nichols(ku_v_per_count: float, pu_s: float) -> tuple[float, float, f
 
 
 class PID:
-    """Sample-rate PID (a :class:`~aicd.control.base.SampleController`); see module doc."""
+    """Sample-rate PID (a :class:`~aicd.control.protocols.SampleLaw`); see module doc."""
 
     name = "pid"
 

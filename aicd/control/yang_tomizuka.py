@@ -47,6 +47,7 @@ import math
 from typing import Any
 
 from aicd.control.interpolation import check_finite
+from aicd.control.protocols import LawContext
 
 
 def pulse_from_u(u: float) -> float:
@@ -94,15 +95,15 @@ class _YTBase:
     def _u(self, e_i: float) -> float:
         return self.kc * e_i / self.b
 
-    def next_pulse(self, e_i: float) -> float:
-        e = check_finite("e_i", e_i)
+    def next_pulse(self, ctx: LawContext) -> float:
+        e = check_finite("e_i", ctx.e_i_counts)
         return pulse_from_u(self._u(e))
 
     def _learn(self, e_i: float, u: float, delta: float) -> None:  # pragma: no cover
         raise NotImplementedError
 
-    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
-        ei = check_finite("e_i", e_i)
+    def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
+        ei = check_finite("e_i", ctx.e_i_counts)
         p = check_finite("p_us", p_us)
         ef = check_finite("e_f", e_f)
         u = p * abs(p)

@@ -7,7 +7,8 @@ Inner loop of the source (chapter 4, figure 17), for each reference ``r``::
 
     read y_i (the last sample);  e_i = r - y_i
     if |e_i| <= tol: done (met)            if pulses >= n_max: done (not met, "n_max")
-    p = law.next_pulse(e_i)                 |p| capped at max_pulse_us (record "clamped")
+    p = law.next_pulse(ctx)                 ctx: e_i, positions, last pulse (LawContext)
+                                            |p| capped at max_pulse_us (record "clamped")
     apply v = sgn(p)·Vsat for |p| µs        (kernel: starts pulse_lead_samples later, ends
                                              at t_start + |p| between samples; in real
                                              time the start may wait up to
@@ -16,7 +17,7 @@ Inner loop of the source (chapter 4, figure 17), for each reference ``r``::
                                              edge_phase.py)
     wait until settle_samples identical samples (or settle_timeout_s: "timeout")
     y_f = last sample;  e_f = r - y_f;  emit the pulse record [r, y_i, e_i, p, δ, e_f, t_f]
-    law.observe(e_i, p, e_f)   unless the pulse end came late (> late_pulse_bound_us) or
+    law.observe(ctx, p, e_f)   unless the pulse end came late (> late_pulse_bound_us) or
                                the settle timed out: the machine did not deliver that pulse
     repeat
 
@@ -29,7 +30,7 @@ first sample of the final unbroken run inside the tolerance (kernel ``T_IN``).
 
 Time bases: real time (``MonotonicClock``; :meth:`Engine.run_realtime`, Python loop
 per sample) and virtual time (``VirtualClock``; :meth:`Engine.run_virtual`: the compiled
-loop when the driver offers ``compiled_plant()`` and ``sync_compiled()``, else the
+loop when the driver's ``compiled_plant()`` gives one, else the
 same Python loop on the virtual clock). Every exit path zeroes the output (``finally``
 + SIGTERM handler).
 """
@@ -50,13 +51,14 @@ from typing import Any, Protocol
 import numpy as np
 
 from aicd.config import AicdConfig
+from aicd.control.protocols import LawContext
 from aicd.control.training_plan import TrainingPlan
 from aicd.engine import kernels as K
 from aicd.engine.channels import ByteRing, Channels
 from aicd.engine.clock import MonotonicClock, VirtualClock
 from aicd.engine.edge_phase import EdgePhaseMap
 from aicd.engine.rt import gc_quiet
-from drivers.base import Driver, DriverError
+from drivers.base import CompiledPlant, Driver, DriverError
 
 METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
 COUNT_LIMIT = 2**53
@@ -147,6 +149,7 @@ class _Job:
     plan: TrainingPlan | None = None
     relative: bool = False  # "jog": refs are offsets from the position at the job's start
     max_pulse_us: float = 0.0  # a cap below the engine's max_pulse_us; 0 = none
+    ctx: LawContext | None = None  # what the current pulse was decided on
 
 
 def default_factory(cfg: AicdConfig) -> Callable[[str], Any]:
@@ -217,14 +220,16 @@ class Engine:
         self._plant: tuple[Any, Any, Any, Any] | None = None
         self._amps: tuple[float, float] | None = None
         self.fast = False
-        # a compiled plant comes with sync_compiled(t_ns, effort), which hands the plant's
-        # time back to the driver when the compiled loop returns
-        compiled = getattr(driver, "compiled_plant", None)
-        if fast and self.virtual and callable(compiled) and hasattr(driver, "sync_compiled"):
-            adv, rd, pstate, pparams = compiled()
-            self._plant = (adv, rd, pstate, pparams)
-            self._amps = _current_scale(driver)
-            self._vrun = K.make_virtual_runner(adv, rd, self._amps)
+        # a compiled plant hands the plant's time back to the driver (sync) when the
+        # compiled loop returns
+        self._compiled: CompiledPlant | None = (
+            driver.compiled_plant() if fast and self.virtual else None
+        )
+        if self._compiled is not None:
+            cp = self._compiled
+            self._plant = (cp.advance, cp.read, cp.state, cp.params)
+            self._amps = cp.current_scale
+            self._vrun = K.make_virtual_runner(cp.advance, cp.read, self._amps)
             self.fast = True
         self.started = False
         #: the supervisor's pid: the real-time loop ends (output zero) when it changes
@@ -235,6 +240,9 @@ class Engine:
         self._defer_events = False
         self._decide_pending = False
         self._arm_base = -1
+        #: the previous pulse (any job): its planned start [engine ns, -1 = none] and µs
+        self._last_pulse_arm_ns = -1
+        self._last_p_us = 0.0
         #: the operator disabled the actuator (driver INACTIVE); survives a fault and reset
         self._disabled = False
 
@@ -430,12 +438,9 @@ class Engine:
 
     def _sync_driver(self) -> None:
         """After the compiled loop moved the plant, tell the driver where it is."""
-        if not self.fast:
+        if self._compiled is None:
             return
-        drv: Any = self.driver
-        t = int(self.si[K.I_PLANT_T])
-        eff = float(self.sf[K.F_PLANT_EFFORT])
-        drv.sync_compiled(t, eff)
+        self._compiled.sync(int(self.si[K.I_PLANT_T]), float(self.sf[K.F_PLANT_EFFORT]))
 
     # ---- the per-sample Python loop (real time, or virtual without a compiled plant) ---
     def _loop_python(self, t_stop: int, until_idle: bool) -> None:
@@ -603,7 +608,8 @@ class Engine:
         if not late and not timeout:
             law = self.law(job.method)
             try:
-                law.observe(job.e_i, job.p_us, float(job.r - y_f))
+                assert job.ctx is not None
+                law.observe(job.ctx, job.p_us, float(job.r - y_f))
             except Exception as exc:
                 self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"observe: {exc}"})
             self._map_dirty = True
@@ -706,8 +712,23 @@ class Engine:
             self._finish(False, "n_max")
             return
         law = self.law(job.method)
+        since_s = (
+            (int(si[K.I_T_SAMPLE]) - self._last_pulse_arm_ns) / 1e9
+            if self._last_pulse_arm_ns >= 0
+            else math.inf
+        )
+        ctx = LawContext(
+            e_i_counts=float(e),
+            y_counts=y,
+            r_counts=job.r,
+            ym_counts=int(si[K.I_YM]),
+            since_last_pulse_s=since_s,
+            pulses_this_reference=job.pulses,
+            last_p_us=self._last_p_us,
+        )
+        job.ctx = ctx
         try:
-            p = float(law.next_pulse(float(e)))
+            p = float(law.next_pulse(ctx))
         except Exception as exc:
             self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"next_pulse: {exc}"})
             self._finish(False, f"controller error: {exc}")
@@ -746,6 +767,8 @@ class Engine:
         si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
         si[K.I_PULSES] += 1
         si[K.I_MODE] = K.M_ARMED
+        self._last_pulse_arm_ns = arm_t
+        self._last_p_us = p
 
     def _travel_cut(self, p_us: float) -> int:
         """How far [counts] a training pulse may carry the load under power: its room to
@@ -1290,14 +1313,6 @@ def warm_up() -> None:
     K.mark_edge(si, sf, 0)
     K.schedule_next(si, 0, 0)
     K.trip(si, sf, K.F_NONE, 0)
-
-
-def _current_scale(driver: Any) -> tuple[float, float] | None:
-    f = getattr(driver, "compiled_current", None)
-    if f is None:
-        return None
-    off, scale = f()
-    return float(off), float(scale)
 
 
 def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int) -> dict[str, Any]:

@@ -18,18 +18,25 @@ The clock is the engine's: monotonic in real time (``clock: realtime``) or virtu
 the engine process as a real DAC does: after ``kill -9`` of the engine the latch still
 holds the pulse's effort until a safe stop (the supervisor's, or ``aicd safe-stop``)
 zeroes it, and :meth:`SimDriver.read_output` reads it back. The compiled virtual-time
-loop writes the plant directly; the latch then follows at each ``sync_compiled``.
+loop writes the plant directly; the latch then follows at each ``CompiledPlant.sync``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from drivers.base import Driver, DriverError, DriverParams, Reading, TimeSource
+from drivers.base import (
+    CompiledPlant,
+    Driver,
+    DriverError,
+    DriverParams,
+    Reading,
+    TimeSource,
+)
 from drivers.latch import OutputLatch
 from drivers.sim.plant import (
     P_ADC_HALF,
@@ -174,33 +181,18 @@ class SimDriver(Driver):
         if self._latch is not None:
             self._latch.close()
 
-    # -- for the engine's compiled virtual-time loops ----------------------------------
-    def compiled_plant(
-        self,
-    ) -> tuple[
-        Callable[[np.ndarray, np.ndarray, float, float], None],
-        Callable[[np.ndarray, np.ndarray, np.ndarray], None],
-        np.ndarray,
-        np.ndarray,
-    ]:
-        """(plant_advance, plant_read, state, params): the live arrays, not copies.
+    # -- for the engine's compiled virtual-time loop ------------------------------------
+    def compiled_plant(self) -> CompiledPlant:
+        """The plant's numba functions and its live arrays (see ``CompiledPlant``)."""
+        return _SimCompiledPlant(self)
 
-        A caller that advances ``state`` itself owns the plant's time from then on; the
-        driver's own catch-up uses the clock and must not be mixed with it in one run.
-        """
-        return plant_advance, plant_read, self.plant.state, self.plant.params
-
-    def sync_compiled(self, t_ns: int, effort: float) -> None:
+    def _sync_compiled(self, t_ns: int, effort: float) -> None:
         """A compiled loop advanced the plant to ``t_ns`` with ``effort`` in force last:
         take that as the driver's own time and effort, so its clock catch-up resumes there."""
         self._last_ns = int(t_ns)
         self._effort = float(effort)
         if self._latch is not None:
             self._latch.set(self._effort)
-
-    def compiled_current(self) -> tuple[float, float]:
-        """(ADC code of 0 A, amperes per ADC code): how a compiled loop reads the current."""
-        return self._adc_half, self._amps_per_code
 
     def status(self) -> dict[str, Any]:
         st = super().status()
@@ -221,3 +213,21 @@ class SimDriver(Driver):
     def effort(self) -> float:
         """The effort in force (zero unless ACTIVE and written)."""
         return self._effort if math.isfinite(self._effort) else 0.0
+
+
+class _SimCompiledPlant:
+    """:class:`~drivers.base.CompiledPlant` over one :class:`SimDriver`'s plant."""
+
+    def __init__(self, driver: SimDriver) -> None:
+        self._driver = driver
+        self.advance = plant_advance
+        self.read = plant_read
+        self.state = driver.plant.state
+        self.params = driver.plant.params
+        self.current_scale: tuple[float, float] | None = (
+            driver._adc_half,
+            driver._amps_per_code,
+        )
+
+    def sync(self, t_ns: int, effort: float) -> None:
+        self._driver._sync_compiled(t_ns, effort)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from aicd.control import AICController, AICMap, MapUpdateError
+from aicd.control.protocols import LawContext
 
 from .conftest import D25, P25, TRAIN_DISPL, TRAIN_PULSES
 
@@ -17,11 +18,11 @@ def test_cold_start_needs_training() -> None:
     assert c.needs_training()
     assert c.training_pulses() == [-100, 100, 1e3, -1e3, 1e4, -1e4, 1e5, -1e5, 1e6, -1e6]
     with pytest.raises(RuntimeError, match="train it"):
-        c.next_pulse(100.0)
+        c.next_pulse(LawContext.at_error(100.0))
     c.train(TRAIN_PULSES, TRAIN_DISPL)
     assert not c.needs_training()
     assert np.round(c.map.p).tolist() == P25  # type: ignore[union-attr]
-    assert c.next_pulse(10.0) == 280.0
+    assert c.next_pulse(LawContext.at_error(10.0)) == 280.0
 
 
 def _plant(p_us: float, k: float = 1.3e-6) -> float:
@@ -41,9 +42,9 @@ def test_learning_reduces_pulses_per_move() -> None:
         n = 0
         while abs(r - y) > 1 and n < 50:
             e_i = r - y
-            p = c.next_pulse(e_i)
+            p = c.next_pulse(LawContext.at_error(e_i))
             y += _plant(p)
-            c.observe(e_i, p, r - y)
+            c.observe(LawContext.at_error(e_i), p, r - y)
             n += 1
         counts.append(n)
     assert np.mean(counts[-40:]) < np.mean(counts[:40])
@@ -55,18 +56,18 @@ def test_learning_reduces_pulses_per_move() -> None:
 
 def test_observe_rules_and_guard() -> None:
     c = AICController(AICMap(D25, P25), lam=0.1, update_guard="raise")
-    c.observe(0.0, 0.0, 0.0)  # nothing to learn at e_i = 0
+    c.observe(LawContext.at_error(0.0), 0.0, 0.0)  # nothing to learn at e_i = 0
     assert c.map is not None and c.map.last_update is None
     before = c.status()
     with pytest.raises(MapUpdateError):
-        c.observe(10.0, 280.0, -50.0)
+        c.observe(LawContext.at_error(10.0), 280.0, -50.0)
     assert c.status() == before
     for args in ((1.0, float("nan"), 0.0), (float("inf"), 1.0, 0.0)):
         with pytest.raises(ValueError, match="must be finite"):
-            c.observe(*args)
+            c.observe(LawContext.at_error(args[0]), *args[1:])
     assert c.status() == before
     lam0 = AICController(AICMap(D25, P25), lam=0.0)
-    lam0.observe(50.0, 900.0, 10.0)
+    lam0.observe(LawContext.at_error(50.0), 900.0, 10.0)
     assert lam0.map is not None and lam0.map.p.tolist() == P25
 
 

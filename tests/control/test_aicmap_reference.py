@@ -19,6 +19,7 @@ import numpy.typing as npt
 import pytest
 
 from aicd.control import AICController, AICMap, MapUpdateError
+from aicd.control.protocols import LawContext
 
 from .conftest import D25, P25, TRAIN_DISPL, TRAIN_PULSES
 
@@ -368,8 +369,8 @@ def test_controller_on_the_trained_map_matches_the_reference() -> None:
     for _ in range(300):
         ei = _error(rng, m.d.tolist())
         ef = ei * rng.uniform(-0.5, 1.2)
-        diff.check("next_pulse", c.next_pulse(ei), ref.lookup(ei))
-        c.observe(ei, c.last["p_us"], ef)
+        diff.check("next_pulse", c.next_pulse(LawContext.at_error(ei)), ref.lookup(ei))
+        c.observe(LawContext.at_error(ei), c.last["p_us"], ef)
         ref.update(ei, ef, 0.1, "enhanced", "limit")
         for g, w in zip(m.p.tolist(), ref.visible(ref.p).tolist(), strict=True):
             diff.check("p", g, w)

@@ -12,12 +12,13 @@ from aicd.control import (
     PID,
     AICController,
     AICMap,
-    ImpulseController,
-    SampleController,
+    ImpulseLaw,
+    SampleLaw,
     controller_from_config,
     make_controller,
 )
 from aicd.control.config import ControllerConfig
+from aicd.control.protocols import LawContext
 
 from .conftest import D25, P25
 
@@ -26,7 +27,7 @@ from .conftest import D25, P25
 def test_every_law_builds_and_follows_its_protocol(name: str) -> None:
     law = make_controller(name, **({"b": 9.8e-7} if name == "fixed" else {}))
     assert law.name == name
-    proto = SampleController if name == "pid" else ImpulseController
+    proto = SampleLaw if name == "pid" else ImpulseLaw
     assert isinstance(law, proto)
     assert law.status()["name"] == name
 
@@ -87,9 +88,9 @@ def test_status_is_plain_json(name: str) -> None:
         params = {"aic_map": AICMap(D25, P25)}
     law = make_controller(name, **params)
     for e in (500.0, -30.0, 7.0):
-        if isinstance(law, SampleController):
+        if isinstance(law, SampleLaw):
             law.step(e, 1e-4)
         else:
-            p = law.next_pulse(e)
-            law.observe(e, p, 0.1 * e)
+            p = law.next_pulse(LawContext.at_error(e))
+            law.observe(LawContext.at_error(e), p, 0.1 * e)
     json.dumps(law.status(), allow_nan=False)

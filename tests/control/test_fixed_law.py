@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 from aicd.control import FixedLaw, fixed_b_from_output_str
+from aicd.control.protocols import LawContext
 
 
 def test_fixed_law_pulses() -> None:
     law = FixedLaw(9.8e-7)
-    assert law.next_pulse(2000.0) == pytest.approx(math.sqrt(2000.0 / 9.8e-7))
-    assert law.next_pulse(-1.0) == pytest.approx(-math.sqrt(1.0 / 9.8e-7))
-    assert law.next_pulse(0.0) == 0.0
-    law.observe(2000.0, 45175.0, 3.0)
+    assert law.next_pulse(LawContext.at_error(2000.0)) == pytest.approx(math.sqrt(2000.0 / 9.8e-7))
+    assert law.next_pulse(LawContext.at_error(-1.0)) == pytest.approx(-math.sqrt(1.0 / 9.8e-7))
+    assert law.next_pulse(LawContext.at_error(0.0)) == 0.0
+    law.observe(LawContext.at_error(2000.0), 45175.0, 3.0)
     assert law.status() == {
         "name": "fixed",
         "b": 9.8e-7,
@@ -67,7 +68,7 @@ def test_bad_input() -> None:
         fixed_b_from_output_str([(math.nan, 1.0)], n_iter=1, n_last=1)
     law = FixedLaw(1e-6)
     with pytest.raises(ValueError, match="e_i must be finite"):
-        law.observe(math.nan, 1.0, 1.0)
+        law.observe(LawContext.at_error(math.nan), 1.0, 1.0)
     assert law.status()["steps"] == 0
 
 

@@ -9,6 +9,7 @@ from typing import Any
 from toyplant import ToyDriver
 
 from aicd.config import AicdConfig
+from aicd.control.protocols import LawContext
 from aicd.engine.link import LocalEngineLink
 
 
@@ -25,11 +26,11 @@ class FixedLaw:
         self.pulses = list(pulses)
         self.observed: list[tuple[float, float, float]] = []
 
-    def next_pulse(self, e_i: float) -> float:
+    def next_pulse(self, ctx: LawContext) -> float:
         return self.pulses.pop(0) if self.pulses else 0.0
 
-    def observe(self, e_i: float, p_us: float, e_f: float) -> None:
-        self.observed.append((e_i, p_us, e_f))
+    def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
+        self.observed.append((ctx.e_i_counts, p_us, e_f))
 
     def status(self) -> dict[str, Any]:
         return {"name": self.name}

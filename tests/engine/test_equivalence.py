@@ -42,7 +42,9 @@ def _session(fast: bool, rt_order: bool = False) -> tuple[list[dict[str, Any]], 
     link.engine.flush_events()
     evs = [e for e in link.poll_events(100_000) if e["ev"] in ("pulse", "done", "fault", "error")]
     samples = link.read_samples(10_000_000)
-    state = link.driver.compiled_plant()[2].copy()  # type: ignore[attr-defined]
+    compiled = link.driver.compiled_plant()
+    assert compiled is not None
+    state = compiled.state.copy()
     link.stop()
     return evs, samples, state
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from enginekit import toy_link
 
+from aicd.control.protocols import LawContext
 from aicd.engine import kernels as K
 
 PERIOD_NS = 100_000
@@ -110,10 +111,10 @@ def test_slow_decision_is_an_overrun_and_the_pulse_still_starts_on_time() -> Non
     link, drv = toy_link(fast=False)
 
     class SlowLaw(FixedLaw):
-        def next_pulse(self, e_i: float) -> float:
+        def next_pulse(self, ctx: LawContext) -> float:
             clock = link.engine.clock
             clock.wait_until(clock.now_ns() + 250_000)
-            return super().next_pulse(e_i)
+            return super().next_pulse(ctx)
 
     law = SlowLaw([500.0])
     link.engine.set_law("aic", law)

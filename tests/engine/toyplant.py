@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from drivers.base import Driver, DriverParams, Reading
+from drivers.base import CompiledPlant, Driver, DriverParams, Reading
 
 S_X = 0
 S_V = 1
@@ -162,13 +162,10 @@ class ToyDriver(Driver):
         self.writes.append((int(self.clock.now_ns()), float(effort)))
 
     # -- the compiled-loop interface the engine uses ----------------------------------
-    def compiled_plant(self) -> tuple[Any, Any, Any, Any]:
-        return toy_advance, toy_read, self.pstate, self.pparams
+    def compiled_plant(self) -> CompiledPlant | None:
+        return _ToyCompiledPlant(self)
 
-    def compiled_current(self) -> tuple[float, float]:
-        return 2048.0, 0.01
-
-    def sync_compiled(self, t_ns: int, effort: float) -> None:
+    def _sync_compiled(self, t_ns: int, effort: float) -> None:
         self._last_ns = int(t_ns)
         self._effort = float(effort)
 
@@ -185,7 +182,21 @@ class ToyDriver(Driver):
         ]
 
 
+class _ToyCompiledPlant:
+    def __init__(self, driver: ToyDriver) -> None:
+        self._driver = driver
+        self.advance = toy_advance
+        self.read = toy_read
+        self.state = driver.pstate
+        self.params = driver.pparams
+        self.current_scale: tuple[float, float] | None = (2048.0, 0.01)
+
+    def sync(self, t_ns: int, effort: float) -> None:
+        self._driver._sync_compiled(t_ns, effort)
+
+
 class NoCompiledToyDriver(ToyDriver):
     """The toy without a compiled plant: the engine must use its Python loop."""
 
-    compiled_plant = None  # type: ignore[assignment]
+    def compiled_plant(self) -> CompiledPlant | None:
+        return None

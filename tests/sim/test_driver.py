@@ -126,7 +126,8 @@ def test_negative_positions_unwrap() -> None:
 
 def test_compiled_plant_shares_state() -> None:
     drv, _clock = make()
-    adv, rd, state, params = drv.compiled_plant()
+    cp = drv.compiled_plant()
+    adv, rd, state, params = cp.advance, cp.read, cp.state, cp.params
     assert state is drv.plant.state
     assert params is drv.plant.params
     import numpy as np
