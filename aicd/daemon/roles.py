@@ -3,7 +3,8 @@
 Two roles, ordered ``observe`` < ``control``:
 
 * ``observe``: read-only, exactly :data:`OBSERVE_METHODS` (status, watching events,
-  reading and exporting the map).
+  reading and exporting the map), and ``stop``: a stop only ever zeroes the output and
+  ends motion, so anyone who can see the axis may stop it (an e-stop on the lab bench).
 * ``control``: every method.
 
 A method not listed in :data:`OBSERVE_METHODS` needs ``control``: new methods (jog,
@@ -41,8 +42,11 @@ Role = Literal["observe", "control"]
 OBSERVE: Final[Role] = "observe"
 CONTROL: Final[Role] = "control"
 
-#: the only methods an observer may call; everything else needs control
-OBSERVE_METHODS: Final = frozenset({"status", "subscribe", "unsubscribe", "map.get", "map.export"})
+#: the only methods an observer may call; everything else needs control. ``stop`` is here
+#: on purpose: it is always safe (output zero, motion ended), never a way to move
+OBSERVE_METHODS: Final = frozenset(
+    {"status", "subscribe", "unsubscribe", "map.get", "map.export", "stop"}
+)
 
 _RANK: Final = {OBSERVE: 0, CONTROL: 1}
 

@@ -43,7 +43,6 @@ import json
 import os
 import signal
 import time
-import typing
 from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +52,7 @@ import structlog
 
 from aicd.config import LoadedConfig, load_config
 from aicd.configfile import ConfigError
-from aicd.control.config import Method
+from aicd.control.registry import law_names
 from aicd.daemon import rpc
 from aicd.daemon.config import DaemonConfig
 from aicd.daemon.devicelock import DeviceLock, device_keys
@@ -77,7 +76,6 @@ from aicd.engine.api import CLEAN_EXITS, Command, EngineLink, Event
 
 log = structlog.get_logger("aicd.supervisor")
 
-METHODS: tuple[str, ...] = typing.get_args(Method)
 EVENT_KINDS: tuple[str, ...] = (
     "pulse", "done", "fault", "error", "map", "state", "ack", "status",
 )  # fmt: skip
@@ -1029,7 +1027,7 @@ class Supervisor:
         tol = p.get_int(
             "tolerance", 0, minval=0, maxval=self.dcfg.max_tolerance_counts, unit="counts"
         )
-        method = p.get_str("method", None, choices=METHODS, nullable=True)
+        method = p.get_str("method", None, choices=law_names(), nullable=True)
         queue, detach = self._queue_params(p)
         p.finish()
         self._check_can_move_now()
@@ -1208,7 +1206,7 @@ class Supervisor:
         }
 
     async def _m_method_set(self, client: Client, p: rpc.Params) -> dict[str, Any]:
-        method = p.get_str("method", choices=METHODS)
+        method = p.get_str("method", choices=law_names())
         p.finish()
         self._check_can_command()
         self._check_idle()

@@ -4,7 +4,8 @@ For protocol/server/supervisor unit tests only; the end-to-end tests use the rea
 and SimDriver. Moves are simulated step by step: each ``poll_events`` advances the active
 command by one pulse (``pulses_per_move`` pulses, then ``done``), so a test can watch a
 motion in progress, stop it, or inject a fault. The output effort it would write is kept
-in ``effort`` (0.0 whenever it is not "pulsing") so safety tests can assert on it.
+in ``effort`` (0.0 whenever it is not "pulsing") so safety tests can assert on it;
+``hold_pulse`` keeps a pulse on until something zeroes it.
 """
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ class FakeEngineLink:
         self.trainings = 0
         self.train_hook: Any = None  # replaces the training's outcome in a test
         self.miss = False  # moves end one count short (not met at tol 0)
+        #: set: the active move's first pulse stays on (effort +-1) until stop, disable,
+        #: a fault or a dead engine, so a safety test can see the output go to zero
+        self.hold_pulse = False
         self._hb_mem = mmap.mmap(-1, mmap.PAGESIZE)  # shared: the helper process beats
         self._hb_cells = np.frombuffer(self._hb_mem, dtype=np.int64, count=1)
         self._hb = 0
@@ -201,6 +205,8 @@ class FakeEngineLink:
         cid, r, tol, n = self.active
         e_i = r - self.position
         self.effort = 1.0 if e_i > 0 else -1.0
+        if self.hold_pulse:
+            return
         last = n + 1 >= self.pulses_per_move
         self.position += e_i // 2 if not last else e_i - (1 if self.miss and e_i else 0)
         self.events.append(

@@ -192,7 +192,7 @@ def test_policy_from_config_has_the_observers_and_the_socket_group() -> None:
 
 @pytest.mark.parametrize(
     "method",
-    ["move", "run", "stop", "reset", "method.set", "map.import", "map.reset", "map.train",
+    ["move", "run", "reset", "method.set", "map.import", "map.reset", "map.train",
      "record.start", "record.stop", "jog", "position.set", "enable", "disable", "nonsense"],
 )  # fmt: skip
 def test_everything_but_the_observe_methods_needs_control(method: str) -> None:
@@ -201,7 +201,9 @@ def test_everything_but_the_observe_methods_needs_control(method: str) -> None:
 
 
 def test_observe_methods() -> None:
-    assert {"status", "subscribe", "unsubscribe", "map.get", "map.export"} == OBSERVE_METHODS
+    assert {"status", "subscribe", "unsubscribe", "map.get", "map.export", "stop"} == (
+        OBSERVE_METHODS
+    )
     assert all(may_call("observe", m) for m in OBSERVE_METHODS)
 
 
