@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any
 from aicd.daemon import rpc
 
 if TYPE_CHECKING:
-    from aicd.daemon.supervisor import Op
+    from aicd.daemon.ops import Op
 
 PROGRESS_MIN_S = 0.1
 PROGRESS_EVERY_S = 0.5

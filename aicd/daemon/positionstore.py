@@ -18,7 +18,11 @@ import os
 import time
 from pathlib import Path
 
+import structlog
+
 from aicd.daemon.mapstore import _fsync_dir
+
+log = structlog.get_logger("aicd.supervisor")
 
 POSITION_FILE = "position.json"
 SCHEMA = 1
@@ -64,3 +68,31 @@ def save_offset(state_dir: str | Path, offset_counts: int) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+class PositionOffset:
+    """The supervisor's copy of the engine's offset [counts] and the trouble saving it."""
+
+    def __init__(self, state_dir: str | Path) -> None:
+        self.state_dir = Path(state_dir)
+        self.offset_counts = 0
+        self.error: str | None = None
+
+    def changed(self, offset_counts: int) -> None:
+        """The engine took a new offset (its ``position.set`` ack): save it."""
+        self.offset_counts = offset_counts
+        try:
+            save_offset(self.state_dir, offset_counts)
+            self.error = None
+        except OSError as exc:
+            self.error = f"saving the position offset failed: {exc}"
+            log.error("position offset not saved", error=str(exc))
+
+    def saved(self) -> int | None:
+        """The saved offset to give the engine at start-up (None or 0: nothing to do)."""
+        try:
+            return load_offset(self.state_dir)
+        except PositionFileError as exc:
+            self.error = f"position offset not restored: {exc}"
+            log.error("position offset not restored", error=str(exc))
+            return None

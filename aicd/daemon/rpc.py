@@ -25,74 +25,31 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Final
 
-PARSE_ERROR: Final = -32700
-INVALID_REQUEST: Final = -32600
-METHOD_NOT_FOUND: Final = -32601
-INVALID_PARAMS: Final = -32602
-INTERNAL_ERROR: Final = -32603
-# server-defined (-32000 .. -32099)
-BUSY: Final = -32001
-ENGINE_FAULT: Final = -32002
-NOT_READY: Final = -32003
-ENGINE_REFUSED: Final = -32004
-TOO_MANY_REQUESTS: Final = -32005
-LINE_TOO_LONG: Final = -32006
-NO_MAP: Final = -32007
-STOPPED: Final = -32008
-IO_ERROR: Final = -32009
-DISABLED: Final = -32010
+from aicd.daemon.params import Params as Params
+from aicd.daemon.rpcerrors import BUSY as BUSY
+from aicd.daemon.rpcerrors import DISABLED as DISABLED
+from aicd.daemon.rpcerrors import ENGINE_FAULT as ENGINE_FAULT
+from aicd.daemon.rpcerrors import ENGINE_REFUSED as ENGINE_REFUSED
+from aicd.daemon.rpcerrors import INTERNAL_ERROR as INTERNAL_ERROR
+from aicd.daemon.rpcerrors import INVALID_PARAMS as INVALID_PARAMS
+from aicd.daemon.rpcerrors import INVALID_REQUEST as INVALID_REQUEST
+from aicd.daemon.rpcerrors import IO_ERROR as IO_ERROR
+from aicd.daemon.rpcerrors import LINE_TOO_LONG as LINE_TOO_LONG
+from aicd.daemon.rpcerrors import METHOD_NOT_FOUND as METHOD_NOT_FOUND
+from aicd.daemon.rpcerrors import NO_MAP as NO_MAP
+from aicd.daemon.rpcerrors import NOT_READY as NOT_READY
+from aicd.daemon.rpcerrors import PARSE_ERROR as PARSE_ERROR
+from aicd.daemon.rpcerrors import STOPPED as STOPPED
+from aicd.daemon.rpcerrors import TOO_MANY_REQUESTS as TOO_MANY_REQUESTS
+from aicd.daemon.rpcerrors import RequestId as RequestId
+from aicd.daemon.rpcerrors import RpcError as RpcError
+from aicd.daemon.rpcerrors import short_repr, type_name
 
-RequestId = int | str | None
-_MISSING: Final = object()
-_MAX_REPR = 80
 MAX_INT_DIGITS: Final = 100
-
-
-class RpcError(Exception):
-    """A JSON-RPC error answer: ``code``, one-line ``message``, optional ``data``."""
-
-    def __init__(
-        self, code: int, message: str, data: Any = None, request_id: RequestId = None
-    ) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-        self.data = data
-        self.request_id = request_id
-
-    def to_response(self, request_id: RequestId = None) -> dict[str, Any]:
-        err: dict[str, Any] = {"code": self.code, "message": self.message}
-        if self.data is not None:
-            err["data"] = self.data
-        rid = request_id if request_id is not None else self.request_id
-        return {"jsonrpc": "2.0", "id": rid, "error": err}
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= _MAX_REPR else text[: _MAX_REPR - 3] + "..."
-
-
-def _type_name(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "boolean"
-    if isinstance(value, int):
-        return "integer"
-    if isinstance(value, float):
-        return "number"
-    if isinstance(value, str):
-        return "string"
-    if isinstance(value, list):
-        return "array"
-    if isinstance(value, dict):
-        return "object"
-    return type(value).__name__
 
 
 # --- strict JSON ---------------------------------------------------------------------
@@ -211,14 +168,14 @@ def parse_request(line: bytes | str) -> Request:
         )
     if not isinstance(msg, dict):
         raise RpcError(
-            INVALID_REQUEST, f"invalid request: expected a JSON object, got {_type_name(msg)}"
+            INVALID_REQUEST, f"invalid request: expected a JSON object, got {type_name(msg)}"
         )
     has_id = "id" in msg
     rid = msg.get("id")
     if has_id and (isinstance(rid, bool) or not isinstance(rid, int | str | None)):
         raise RpcError(
             INVALID_REQUEST,
-            f"invalid request: 'id' must be an integer, a string or null, got {_type_name(rid)}",
+            f"invalid request: 'id' must be an integer, a string or null, got {type_name(rid)}",
         )
     if isinstance(rid, str) and len(rid) > 128:
         raise RpcError(INVALID_REQUEST, "invalid request: 'id' longer than 128 characters")
@@ -228,7 +185,7 @@ def parse_request(line: bytes | str) -> Request:
     if msg.get("jsonrpc") != "2.0":
         raise RpcError(
             INVALID_REQUEST,
-            f"invalid request: 'jsonrpc' must be \"2.0\", got {_short(msg.get('jsonrpc'))}",
+            f"invalid request: 'jsonrpc' must be \"2.0\", got {short_repr(msg.get('jsonrpc'))}",
             request_id=ok_id,
         )
     extra = sorted(set(msg) - {"jsonrpc", "method", "params", "id"})
@@ -243,198 +200,18 @@ def parse_request(line: bytes | str) -> Request:
     if not isinstance(method, str):
         raise RpcError(
             INVALID_REQUEST,
-            f"invalid request: 'method' must be a string, got {_type_name(method)}",
+            f"invalid request: 'method' must be a string, got {type_name(method)}",
             request_id=ok_id,
         )
     if not _METHOD_RE.match(method):
-        raise RpcError(METHOD_NOT_FOUND, f"method not found: {_short(method)}", request_id=ok_id)
+        raise RpcError(
+            METHOD_NOT_FOUND, f"method not found: {short_repr(method)}", request_id=ok_id
+        )
     params = msg.get("params", {})
     if not isinstance(params, dict):
         raise RpcError(
             INVALID_PARAMS,
-            f"{method}: params must be an object of named parameters, got {_type_name(params)}",
+            f"{method}: params must be an object of named parameters, got {type_name(params)}",
             request_id=ok_id,
         )
     return Request(method, Params(method, params), ok_id, not has_id)
-
-
-class Params:
-    """Typed access to a request's named parameters (Klipper-webhooks style)."""
-
-    def __init__(self, method: str, raw: Mapping[str, Any]) -> None:
-        self.method = method
-        self.raw = dict(raw)
-        self._used: set[str] = set()
-
-    def _fail(self, name: str, expected: str, got: Any = _MISSING) -> RpcError:
-        if got is _MISSING:
-            msg = f"{self.method}: param {name!r} is required (expected {expected})"
-            data: dict[str, Any] = {"param": name, "expected": expected}
-        else:
-            msg = f"{self.method}: param {name!r}: expected {expected}, got {_short(got)}"
-            data = {"param": name, "expected": expected, "got": _short(got)}
-        return RpcError(INVALID_PARAMS, msg, data)
-
-    def _get(self, name: str, default: Any, expected: str) -> Any:
-        self._used.add(name)
-        if name not in self.raw:
-            if default is _MISSING:
-                raise self._fail(name, expected)
-            return default
-        return self.raw[name]
-
-    def has(self, name: str) -> bool:
-        return name in self.raw
-
-    def get_int(
-        self,
-        name: str,
-        default: Any = _MISSING,
-        minval: int | None = None,
-        maxval: int | None = None,
-        unit: str = "",
-    ) -> int:
-        expected = _int_expectation(minval, maxval, unit)
-        value = self._get(name, default, expected)
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if not _is_int(value) or not _in_range(value, minval, maxval):
-            raise self._fail(name, expected, value)
-        return int(value)
-
-    def get_float(
-        self,
-        name: str,
-        default: Any = _MISSING,
-        minval: float | None = None,
-        maxval: float | None = None,
-        unit: str = "",
-    ) -> float:
-        expected = _range_text("a finite number", minval, maxval, unit)
-        value = self._get(name, default, expected)
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self._fail(name, expected, value)
-        fval = float(value)
-        if not math.isfinite(fval) or not _in_range(fval, minval, maxval):
-            raise self._fail(name, expected, value)
-        return fval
-
-    def get_bool(self, name: str, default: Any = _MISSING) -> bool:
-        value = self._get(name, default, "true or false")
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if not isinstance(value, bool):
-            raise self._fail(name, "true or false", value)
-        return value
-
-    def get_str(
-        self,
-        name: str,
-        default: Any = _MISSING,
-        choices: Sequence[str] | None = None,
-        pattern: str | None = None,
-        max_len: int = 256,
-        nullable: bool = False,
-    ) -> Any:
-        if choices is not None:
-            expected = "one of " + ", ".join(repr(c) for c in choices)
-        elif pattern is not None:
-            expected = f"a string matching {pattern} (at most {max_len} characters)"
-        else:
-            expected = f"a string of at most {max_len} characters"
-        if nullable:
-            expected += " or null"
-        value = self._get(name, default, expected)
-        if value is default and name not in self.raw:
-            return value
-        if value is None and nullable:
-            return None
-        if not isinstance(value, str) or len(value) > max_len:
-            raise self._fail(name, expected, value)
-        if choices is not None and value not in choices:
-            raise self._fail(name, expected, value)
-        if pattern is not None and not re.fullmatch(pattern, value):
-            raise self._fail(name, expected, value)
-        return value
-
-    def get_int_list(
-        self,
-        name: str,
-        default: Any = _MISSING,
-        minval: int | None = None,
-        maxval: int | None = None,
-        min_len: int = 0,
-        max_len: int = 1_000_000,
-        unit: str = "",
-    ) -> list[int]:
-        item = _int_expectation(minval, maxval, unit)
-        expected = f"an array of {min_len}..{max_len} items, each {item}"
-        value = self._get(name, default, expected)
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if not isinstance(value, list) or not min_len <= len(value) <= max_len:
-            got = f"an array of {len(value)} items" if isinstance(value, list) else value
-            raise self._fail(name, expected, got)
-        for i, v in enumerate(value):
-            if not _is_int(v) or not _in_range(v, minval, maxval):
-                raise self._fail(f"{name}[{i}]", item, v)
-        return [int(v) for v in value]
-
-    def get_str_list(
-        self, name: str, default: Any = _MISSING, choices: Sequence[str] = ()
-    ) -> list[str]:
-        expected = "an array of strings, each one of " + ", ".join(repr(c) for c in choices)
-        value = self._get(name, default, expected)
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if not isinstance(value, list):
-            raise self._fail(name, expected, value)
-        for i, v in enumerate(value):
-            if not isinstance(v, str) or (choices and v not in choices):
-                raise self._fail(f"{name}[{i}]", "one of " + ", ".join(map(repr, choices)), v)
-        return list(value)
-
-    def get_object(self, name: str, default: Any = _MISSING) -> dict[str, Any]:
-        value = self._get(name, default, "an object")
-        if value is default and name not in self.raw:
-            return value  # type: ignore[no-any-return]
-        if not isinstance(value, dict):
-            raise self._fail(name, "an object", value)
-        return value
-
-    def finish(self) -> None:
-        """Refuse parameters no getter asked for (a typo must not be silently ignored)."""
-        unknown = sorted(set(self.raw) - self._used)
-        if unknown:
-            known = ", ".join(sorted(self._used)) or "none"
-            raise RpcError(
-                INVALID_PARAMS,
-                f"{self.method}: unknown param(s) {', '.join(map(repr, unknown))} "
-                f"(expected: {known})",
-                {"unknown": unknown, "expected": sorted(self._used)},
-            )
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _in_range(value: float, minval: float | None, maxval: float | None) -> bool:
-    return (minval is None or value >= minval) and (maxval is None or value <= maxval)
-
-
-def _range_text(kind: str, minval: float | None, maxval: float | None, unit: str) -> str:
-    text = kind
-    if minval is not None and maxval is not None:
-        text += f" in [{minval}, {maxval}]"
-    elif minval is not None:
-        text += f" >= {minval}"
-    elif maxval is not None:
-        text += f" <= {maxval}"
-    return f"{text} ({unit})" if unit else text
-
-
-def _int_expectation(minval: int | None, maxval: int | None, unit: str) -> str:
-    return _range_text("an integer", minval, maxval, unit)

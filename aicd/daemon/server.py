@@ -32,8 +32,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
-import socket
-import stat
 import time
 from collections.abc import Awaitable, Callable
 from pathlib import Path
@@ -49,8 +47,8 @@ from aicd.daemon.roles import (
     may_call,
     peer_credentials,
     required_role,
-    resolve_gid,
 )
+from aicd.daemon.socketfile import prepare_socket_path, set_socket_access, socket_in_use
 
 __all__ = ["PERMISSION_DENIED", "AccessPolicy", "Client", "RpcServer", "socket_in_use"]
 
@@ -106,14 +104,7 @@ class RpcServer:
 
     async def start(self, path: str | Path, mode: int = 0o660, group: str | None = None) -> None:
         p = Path(path)
-        try:
-            p.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise OSError(
-                f"cannot create socket directory {p.parent}: {exc.strerror or exc} "
-                "(choose another with --socket PATH)"
-            ) from None
-        _remove_stale_socket(p)
+        prepare_socket_path(p)
         old_umask = os.umask(0o177)  # the socket is born 0600, widened below on purpose
         try:
             self._server = await asyncio.start_unix_server(
@@ -122,17 +113,7 @@ class RpcServer:
         finally:
             os.umask(old_umask)
         self.path = p
-        if group is not None:
-            gid = resolve_gid(group)
-            if gid is None:
-                log.warning(
-                    "socket group does not exist; the socket keeps the daemon's group",
-                    group=group,
-                    socket=str(p),
-                )
-            else:
-                os.chown(p, -1, gid)
-        os.chmod(p, mode)
+        set_socket_access(p, mode, group)
         self._reaper = asyncio.create_task(self._reap_idle())
 
     async def close(self) -> None:
@@ -376,36 +357,3 @@ class RpcServer:
             "idle_disconnects": self.idle_disconnects,
             "stops_over_limit": self.overflow_stops,
         }
-
-
-def socket_in_use(path: str | Path, timeout_s: float = 0.5) -> bool:
-    """True if a live listener answers ``connect()`` on the Unix socket ``path`` (another
-    daemon serves it); False if there is no file, it is not a socket, or nobody listens."""
-    p = Path(path)
-    try:
-        if not stat.S_ISSOCK(p.lstat().st_mode):
-            return False
-    except OSError:
-        return False
-    probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    probe.settimeout(timeout_s)
-    try:
-        probe.connect(str(p))
-    except OSError:
-        return False
-    finally:
-        probe.close()
-    return True
-
-
-def _remove_stale_socket(path: Path) -> None:
-    """Remove a socket left by a dead daemon; refuse if a live daemon answers on it."""
-    try:
-        st = path.lstat()
-    except FileNotFoundError:
-        return
-    if not stat.S_ISSOCK(st.st_mode):
-        raise OSError(f"{path} exists and is not a socket; refusing to replace it")
-    if socket_in_use(path):
-        raise OSError(f"{path}: another aicd is already listening there")
-    path.unlink(missing_ok=True)

@@ -1,0 +1,123 @@
+"""RPC handlers of the law's learned state (AIC's map): ``map.get``, ``map.export``,
+``map.import``, ``map.train``, ``map.reset``.
+
+* ``map.get``: the state the engine holds, its source and why motion is refused (if so);
+* ``map.export``: the state as a document of the store's format (aicd.daemon.mapstore),
+  fingerprinted with the running config;
+* ``map.import``: exactly one of ``document`` (an exported file; its fingerprint must
+  match unless ``force``) or ``map`` (a bare state); validated before anything is
+  posted; idle only; saved at once when the engine acknowledges it;
+* ``map.train``: a training ticket (queued like any motion);
+* ``map.reset``: idle only: the engine forgets its state, ``map.json`` is set aside
+  (``map.json.reset-<UTC time>``), then a training runs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import TYPE_CHECKING, Any
+
+import structlog
+
+from aicd.daemon import rpc
+from aicd.daemon.handlers.motion import await_ticket, queue_params
+from aicd.daemon.mapstore import MapFileError, check_map, make_document, parse_document
+from aicd.daemon.motion import Ticket
+from aicd.daemon.ops import acked
+from aicd.daemon.params import Params
+from aicd.daemon.server import Client
+
+if TYPE_CHECKING:
+    from aicd.daemon.supervisor import Supervisor
+
+log = structlog.get_logger("aicd.supervisor")
+
+
+async def map_get(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    p.finish()
+    law = sup.law_state
+    return {"map": law.current(sup.engine()), "source": law.source, "refused": law.refused}
+
+
+async def map_export(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    p.finish()
+    m = sup.law_state.current(sup.engine())
+    if m is None:
+        raise rpc.RpcError(rpc.NO_MAP, "no map to export (the method is not AIC)")
+    try:
+        return make_document(m, sup.store.belongs, saves=sup.store.saves)
+    except MapFileError as exc:
+        raise rpc.RpcError(rpc.INTERNAL_ERROR, f"the engine's map is invalid: {exc}") from None
+
+
+async def map_import(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    doc = p.get_object("document", None)
+    bare = p.get_object("map", None)
+    force = p.get_bool("force", False)
+    p.finish()
+    if (doc is None) == (bare is None):
+        raise rpc.RpcError(
+            rpc.INVALID_PARAMS,
+            "map.import: expected exactly one of 'document' (an exported aicd map file) "
+            "or 'map' (a bare map object)",
+        )
+    try:
+        if doc is not None:
+            m = parse_document(doc, None if force else sup.store.fingerprint)
+        else:
+            m = check_map(bare)
+    except MapFileError as exc:
+        raise rpc.RpcError(
+            rpc.INVALID_PARAMS, f"map.import: {exc}", {"param": "document" if doc else "map"}
+        ) from None
+    sup.check_can_command()
+    sup.check_idle()
+    law = sup.law_state
+    op = sup.ops.post(law.channel.set_command(m), "map.set")
+    if not await acked(op):
+        return {"cmd_id": op.cmd_id, "confirmed": False, "saved": None}
+    law.imported(law.current(sup.engine()) or m)
+    await asyncio.to_thread(law.save_now)
+    return {"cmd_id": op.cmd_id, "confirmed": True, "saved": str(sup.store.path)}
+
+
+async def map_train(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    queue, detach = queue_params(p)
+    p.finish()
+    sup.check_can_move_now("train")
+    return await await_ticket(sup, queue_training(sup, client, "train"), queue, detach)
+
+
+async def map_reset(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    _queue, detach = queue_params(p)
+    p.finish()
+    sup.check_can_move_now("train")
+    sup.check_idle()  # the state is replaced now: never behind a running motion
+    law = sup.law_state
+    sup.ops.post(law.channel.set_command(None), "map.set")
+    aside = await asyncio.to_thread(sup.store.set_aside, "reset")
+    law.dirty = False
+    log.warning("map reset: the learned map is forgotten", kept_as=aside)
+    return await await_ticket(sup, queue_training(sup, client, "reset"), False, detach)
+
+
+def queue_training(sup: Supervisor, client: Client | None, why: str) -> Ticket:
+    """A training ticket (the caller submits it; the cold start, client None, here)."""
+    n = len(sup.loaded.config.controller.aic.training_pulses_us)
+    law = sup.law_state
+    t = sup.ticket("train", law.channel.train_command(), client, expected=n)
+    t.future.add_done_callback(law.training_ended)
+    law.training_started()
+    log.info("training", why=why, client=None if client is None else client.id)
+    if client is None:
+        sup.queue.submit(t, queue=True)
+    return t
+
+
+HANDLERS = {
+    "map.get": map_get,
+    "map.export": map_export,
+    "map.import": map_import,
+    "map.train": map_train,
+    "map.reset": map_reset,
+}
