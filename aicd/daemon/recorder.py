@@ -291,5 +291,6 @@ class Recorder:
             "events_dropped": self.events_dropped,
             "error": self.error,
             "error_at": self.error_at,
+            "writer_pid": rec.writer_pid if rec else None,
             "last": self._last,
         }

@@ -98,6 +98,11 @@ class Recording:
                     self.ended = self.ended or msg.get("end") is True
         return msgs
 
+    @property
+    def writer_pid(self) -> int | None:
+        """The HDF5 writer process's pid (None: no samples file, or not started)."""
+        return None if self.proc is None else int(self.proc.pid)
+
     def kill_writer(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             self.proc.kill()

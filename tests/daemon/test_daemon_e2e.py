@@ -1,18 +1,21 @@
 """End to end, real processes: ``aicd run`` (supervisor + the real-time engine process
 + SimDriver in real time) driven by the ``aicctl`` binary over the real socket.
 
-Order matters (one daemon for the module, as on a lab PC): move, a 20-reference
-trajectory at tol 0, 32 concurrent status clients during a trajectory, then ``kill -9``
-of the supervisor in the middle of a pulse (the output must be zero within the
-engine's watchdog period and the map on disk valid), then a restart that loads that map
-instead of training.
+One daemon for the module, as on a lab PC, and no test depends on another's: each one
+gets a running daemon (started again if an earlier test ended it) whose map is trained
+or loaded. Move, a 20-reference trajectory at tol 0, recording, 32 concurrent status
+clients during a trajectory, SIGHUP, ``kill -9`` of the supervisor in the middle of a
+pulse (the output must be zero within the engine's watchdog period and the map on disk
+valid, then a restart loads that map instead of training), SIGTERM mid-pulse, and
+``kill -9`` of the engine. The output is read where the simulated DAC holds it (its
+output latch, drivers.latch), never in the engine's internals.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-import re
 import signal
 import socket
 import subprocess
@@ -29,7 +32,8 @@ import yaml
 
 from aicd.client import AicdClient, ConnectionFailed
 from aicd.config import DEFAULT_CONFIG, load_config
-from aicd.daemon.mapstore import MapStore, belongs_to
+from aicd.daemon.mapstore import MapFileError, MapStore, belongs_to
+from drivers.latch import OutputLatch
 
 pytestmark = pytest.mark.slow
 
@@ -80,7 +84,12 @@ class Daemon:
                 return
             self.notes.append(dict(x.split("=", 1) for x in data.decode().splitlines()))
 
+    @property
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
     def start(self) -> None:
+        self.notes = []  # this run's sd_notify messages only (READY once per start)
         self.proc = subprocess.Popen(
             [
                 *AICD,
@@ -149,17 +158,41 @@ def aicctl(sock: str, *args: str, stdin: str | None = None) -> subprocess.Comple
 
 
 @pytest.fixture(scope="module")
-def daemon() -> Iterator[Daemon]:
+def module_daemon() -> Iterator[Daemon]:
+    import shutil
     import tempfile
 
     root = Path(tempfile.mkdtemp(prefix="aicd-e2e-"))
     d = Daemon(root)
-    d.start()
-    yield d
-    d.stop()
-    import shutil
+    try:
+        yield d
+    finally:
+        d.stop()
+        with contextlib.suppress(FileNotFoundError):
+            OutputLatch(d.latch_key).unlink()
+        shutil.rmtree(root, ignore_errors=True)
 
-    shutil.rmtree(root, ignore_errors=True)
+
+@pytest.fixture
+def daemon(module_daemon: Daemon) -> Daemon:
+    """The module's daemon, running and ready with a map (started again if a test
+    before this one ended it: each test stands alone, in any order)."""
+    if not module_daemon.running:
+        module_daemon.start()
+    return module_daemon
+
+
+def wait_for_saved_map(d: Daemon, loaded: Any) -> dict[str, Any]:
+    """Wait until ``map.json`` holds a valid map of this config (the first save after a
+    training comes from the pump, a moment after the training ended); return it."""
+    store = MapStore(d.state_dir, belongs_to(loaded))
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            return store.read(store.path)
+        except MapFileError as exc:
+            assert time.monotonic() < deadline, f"no valid map.json: {exc}"
+            time.sleep(0.05)
 
 
 def test_e2e_move(daemon: Daemon) -> None:
@@ -310,39 +343,28 @@ def test_e2e_sighup_with_a_bad_file_keeps_running(daemon: Daemon) -> None:
         time.sleep(0.1)
 
 
-def _shm_of(pid: int) -> str:
-    maps = Path(f"/proc/{pid}/maps").read_text()
-    m = re.search(r"/dev/shm/(aicd-[0-9a-f]+)", maps)
-    assert m, "the engine maps no aicd shared memory"
-    return m.group(1)
-
-
 def test_e2e_kill_9_mid_pulse_then_restart(daemon: Daemon) -> None:
-    from aicd.engine import kernels as K
-    from aicd.engine.channels import SharedChannels, sizes_from_config
-
     loaded = load_config(daemon.config)
+    wait_for_saved_map(daemon, loaded)  # what the restart must load
     st = daemon.status()
     engine_pid = int(st["engine"]["engine_pid"])
     watchdog_s = loaded.config.engine.watchdog_ms / 1000
-    sc = SharedChannels.attach(_shm_of(engine_pid), sizes_from_config(loaded.config.engine))
-    ch = sc.channels
-    assert ch is not None
+    dac = OutputLatch(daemon.latch_key)
     try:
         c = AicdClient(daemon.socket, timeout_s=300)
         c.send("run", {"references": [40000, -40000, 40000, -40000], "tolerance": 0})
         deadline = time.monotonic() + 60
-        while ch.sf[K.F_OUT_W] == 0.0:  # wait until a pulse is on
+        while dac.get() == 0.0:  # wait until a pulse is on
             assert time.monotonic() < deadline, "no pulse seen"
         assert daemon.proc is not None
         os.kill(daemon.proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
-        while ch.sf[K.F_OUT_W] != 0.0 and time.monotonic() - t_kill < 5:
+        while dac.get() != 0.0 and time.monotonic() - t_kill < 5:
             pass
         t_zero = time.monotonic() - t_kill
         daemon.proc.wait(10)
         c.close()
-        assert ch.sf[K.F_OUT_W] == 0.0, "the actuator was left on"
+        assert dac.get() == 0.0, "the actuator was left on"
         print(f"output zero {t_zero * 1e3:.1f} ms after kill -9 (watchdog {watchdog_s * 1e3} ms)")
         assert t_zero <= watchdog_s + 0.5
         deadline = time.monotonic() + 10
@@ -350,7 +372,7 @@ def test_e2e_kill_9_mid_pulse_then_restart(daemon: Daemon) -> None:
             assert time.monotonic() < deadline, "the engine outlived its supervisor"
             time.sleep(0.05)
     finally:
-        sc.close()
+        dac.close()
     store = MapStore(daemon.state_dir, belongs_to(loaded))
     res = store.load()
     assert res.status == "loaded" and res.path == str(daemon.state_dir / "map.json")
@@ -377,28 +399,24 @@ def _alive(pid: int) -> bool:
 
 
 def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> None:
-    from aicd.engine import kernels as K
-    from aicd.engine.channels import SharedChannels, sizes_from_config
-
     loaded = load_config(daemon.config)
     engine_pid = int(daemon.status()["engine"]["engine_pid"])
-    sc = SharedChannels.attach(_shm_of(engine_pid), sizes_from_config(loaded.config.engine))
-    ch = sc.channels
-    assert ch is not None and daemon.proc is not None
+    assert daemon.proc is not None
+    dac = OutputLatch(daemon.latch_key)
     try:
         c = AicdClient(daemon.socket, timeout_s=300)
         c.send("run", {"references": [-40000, 40000], "tolerance": 0})
         deadline = time.monotonic() + 60
-        while ch.sf[K.F_OUT_W] == 0.0:
+        while dac.get() == 0.0:
             assert time.monotonic() < deadline, "no pulse seen"
         daemon.proc.send_signal(signal.SIGTERM)
         assert daemon.proc.wait(30) == 0
         notes = daemon.notifications(until=lambda n: n.get("STOPPING") == "1")
         assert notes[-1].get("STOPPING") == "1"
         c.close()
-        assert ch.sf[K.F_OUT_W] == 0.0
+        assert dac.get() == 0.0
     finally:
-        sc.close()
+        dac.close()
     assert not _alive(engine_pid)
     assert not Path(daemon.socket).exists()
     doc = json.loads((daemon.state_dir / "map.json").read_text())
@@ -407,9 +425,7 @@ def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> 
 
 
 def test_e2e_kill_9_of_the_engine_mid_pulse(daemon: Daemon) -> None:
-    from drivers.latch import OutputLatch
-
-    daemon.start()
+    wait_for_saved_map(daemon, load_config(daemon.config))
     engine_pid = int(daemon.status()["engine"]["engine_pid"])
     assert daemon.proc is not None
     dac = OutputLatch(daemon.latch_key)
@@ -445,4 +461,3 @@ def test_e2e_kill_9_of_the_engine_mid_pulse(daemon: Daemon) -> None:
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "output zero (read back 0.0)" in r.stdout
-    OutputLatch(daemon.latch_key).unlink()

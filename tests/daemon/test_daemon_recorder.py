@@ -143,8 +143,9 @@ def test_full_disk_stops_writing_counts_drops_and_never_crashes(tiny_tmpfs: Path
 def test_a_crashing_hdf5_writer_is_reported_not_fatal(tmp_path: Path) -> None:
     rec = Recorder(tmp_path)
     rec.start("crash", "{}", "null")
-    assert rec._rec is not None and rec._rec.proc is not None
-    os.kill(rec._rec.proc.pid, signal.SIGSEGV)  # what libhdf5 does to a failed file
+    writer = rec.status()["writer_pid"]
+    assert isinstance(writer, int)
+    os.kill(writer, signal.SIGSEGV)  # what libhdf5 does to a failed file
     feed_until_error(rec)
     assert rec.status()["error"] == ("the HDF5 writer process ended early (killed by SIGSEGV)")
     summary = rec.stop("null")
@@ -182,12 +183,20 @@ def test_events_only_recording_counts_no_sample_drops(tmp_path: Path) -> None:
 def test_stop_returns_when_the_writer_is_stuck(tmp_path: Path) -> None:
     rec = Recorder(tmp_path, queue_chunks=4)
     rec.start("stall", "{}", "null", events=False)
-    assert rec._rec is not None and rec._rec.proc is not None
-    proc = rec._rec.proc
-    os.kill(proc.pid, signal.SIGSTOP)  # a writer that never returns (a stalled disk)
+    writer = rec.status()["writer_pid"]
+    assert isinstance(writer, int)
+    os.kill(writer, signal.SIGSTOP)  # a writer that never returns (a stalled disk)
     block = np.zeros((10_000, len(SAMPLE_COLUMNS)))
     wait_for(lambda: rec.add_samples(block) or rec.samples_dropped > 0)  # the queue is full
     summary = rec.stop("null", timeout_s=1.0)
     assert summary["error"].startswith("the recorder's writer was stuck for 1 s")
     assert summary["samples_dropped"] > 0
-    assert proc.wait(10) == -signal.SIGKILL and rec.status()["active"] is False
+    assert rec.status()["active"] is False and rec.status()["writer_pid"] is None
+    wait_for(lambda: _gone(writer))  # killed (a stopped process ignores anything else)
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] in ("Z", "X")
+    except OSError:
+        return True
