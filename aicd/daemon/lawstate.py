@@ -2,8 +2,9 @@
 
 ::
 
-    start-up   load from disk (aicd.daemon.mapstore: a bad file is set aside, the newest
-               good backup used) -> post the engine's set command, or queue a training
+    start-up   load from disk (aicd.daemon.mapstore: a bad file, or one of another law's
+               fingerprint, is set aside, the newest good backup used; an old map.json
+               is migrated) -> post the engine's set command, or queue a training
                (cold start, by config), or refuse motion (on_bad_map: refuse)
     running    the engine's state event marks it dirty; the pump saves it at most every
                map_save_interval_s (in a worker thread); import, reset and training change
@@ -108,8 +109,13 @@ class LawState:
         }
         for problem in res.problems:
             log.error("map file unusable", problem=problem)
+        for mismatch in res.mismatched:
+            log.warning("stored state belongs to another law: set aside, not loaded", why=mismatch)
         for aside in res.set_aside:
             log.warning("bad map file set aside", path=aside)
+        if res.migrated:
+            log.warning("map file migrated", detail=res.migrated)
+            self.info["migrated"] = res.migrated
         self.loaded = res
 
     def apply_initial(

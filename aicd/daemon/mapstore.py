@@ -1,171 +1,108 @@
-"""The learned map on disk: versioned, fingerprinted, checksummed, written atomically.
+"""The law-state store on disk: one file per law, fingerprinted, checksummed, atomic.
 
-File ``<state_dir>/map.json`` (schema ``aicd-map``, version 1)::
-
-    {"schema": "aicd-map", "version": 1,
-     "saved_at": "2026-12-12T08:00:00.000000+00:00", "saves": 17,
-     "fingerprint": "<sha256 hex of belongs_to>",
-     "belongs_to": {"driver.name": "sim", "driver.params": {...},
-                    "controller.aic.d_grid": [...]},
-     "checksum": "<sha256 hex of the canonical JSON of map>",
-     "map": {...the engine's AICMap dict...}}
-
-``belongs_to`` is the part of the config the map is only valid for (the plant: driver
-name and validated params; the AIC grid ``controller.aic.d_grid``); its fingerprint must
-match the running config, else the file is *mismatched*. ``map`` is what
-``aicd.control.aicmap.AICMap.to_dict`` gives and ``from_dict`` accepts.
+Each law's file holds one document (aicd.daemon.lawdoc: ``aicd-law-state`` version 2, a
+record ``{method, fingerprint, schema, state}``): AIC's is ``<state_dir>/map.json`` (the
+file it always had), any other law's ``<state_dir>/law-<method>.json``. An AIC
+``map.json`` of the older ``aicd-map`` version 1 is read as AIC's record and rewritten
+in version 2 on its first load (:attr:`LoadResult.migrated`; the old file is kept as
+``map.json.v1``).
 
 Write (crash-safe at every instant, after the first save there is always a valid
-``map.json``): write ``map.json.tmp-<pid>``, ``fsync`` it; rotate backups by
-hard-linking (``map.json`` -> ``map.json.1`` via a temporary link and ``rename``, the
-older ones shifted up first) at most every ``backup_interval_s`` (0 = every save);
-``rename`` the temp file over ``map.json``; ``fsync`` the directory.
+file): write ``<file>.tmp-<pid>``, ``fsync`` it; rotate backups by hard-linking
+(``<file>`` -> ``<file>.1`` via a temporary link and ``rename``, the older ones shifted
+up first) at most every ``backup_interval_s`` (0 = every save); ``rename`` the temp file
+over ``<file>``; ``fsync`` the directory.
 
-The rotation clock survives restarts: ``map.json.rotated`` holds the UNIX time (wall
+The rotation clock survives restarts: ``<file>.rotated`` holds the UNIX time (wall
 clock, s) of the last rotation, so a daemon in a crash loop (a save on every start)
 cannot push the whole history out. A missing or unreadable stamp, or one in the future
 (the clock was set back), counts as due. The first save of a fresh state directory
 starts the clock (there is nothing to back up yet).
 
-A failed save (``ENOSPC``, ``EIO``, ...) removes its temp file, leaves ``map.json`` as
-it was, raises :class:`MapSaveError` (an ``OSError``) naming the directory and the
-cause, and is kept in ``status()``: ``last_error``, ``last_error_at`` (UTC ISO 8601),
+A failed save (``ENOSPC``, ``EIO``, ...) removes its temp file, leaves the file as it
+was, raises :class:`MapSaveError` (an ``OSError``) naming the directory and the cause,
+and is kept in ``status()``: ``last_error``, ``last_error_at`` (UTC ISO 8601),
 ``failed_saves``. A later good save clears ``last_error``.
 
 Read: a file that is not JSON, has the wrong schema or version, a bad checksum, an
-invalid map, or a foreign fingerprint is *bad*: it is renamed to
-``map.json.bad-<UTC time>`` (set aside, kept for the operator) and reported; then the
-newest valid, matching backup is used if there is one (reported as such); else the
-result says there is no usable map and the caller cold-starts or refuses, by config.
+invalid state, a foreign config fingerprint, or a law fingerprint other than the
+configured law's is *bad*: it is renamed to ``<file>.bad-<UTC time>`` (set aside, kept
+for the operator) and reported (a law mismatch names both fingerprints); then the newest
+valid, matching backup is used if there is one (reported as such); else the result says
+there is no usable state and the caller cold-starts or refuses, by config.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import os
+import re
+import shutil
 import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, Literal
+from typing import Any, Final, Literal
 
-if TYPE_CHECKING:
-    from aicd.config import LoadedConfig
+from aicd.daemon.lawdoc import (
+    LawKey,
+    LawMismatchError,
+    MapFileError,
+    aic_key,
+    belongs_to,
+    check_map,
+    is_legacy,
+    make_document,
+    parse_document,
+    sha256_hex,
+)
 
-SCHEMA: Final = "aicd-map"
-VERSION: Final = 1
+__all__ = [
+    "LawKey",
+    "LawMismatchError",
+    "LoadResult",
+    "MapFileError",
+    "MapSaveError",
+    "MapStore",
+    "belongs_to",
+    "check_map",
+    "make_document",
+    "parse_document",
+    "state_file_name",
+]
+
 MAP_FILE: Final = "map.json"
 
-
-ROTATED_STAMP: Final = f"{MAP_FILE}.rotated"
-
-
-class MapFileError(ValueError):
-    """A map file or an imported map document is unusable; the message says why."""
+ROTATED_SUFFIX: Final = ".rotated"
+_METHOD_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
 
 
 class MapSaveError(OSError):
-    """The map could not be written; ``map.json`` is unchanged, no temp file is left."""
+    """The state could not be written; the file is unchanged, no temp file is left."""
 
 
-def canonical(value: Any) -> bytes:
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
-
-
-def sha256_hex(value: Any) -> str:
-    return hashlib.sha256(canonical(value)).hexdigest()
-
-
-def belongs_to(loaded: LoadedConfig) -> dict[str, Any]:
-    """What a map is only valid for: the plant (driver name and validated params, defaults
-    included) and the AIC displacement grid of the validated config."""
-    cfg = loaded.config
-    return {
-        "driver.name": cfg.driver.name,
-        "driver.params": loaded.driver_params.model_dump(mode="json"),
-        "controller.aic.d_grid": [float(x) for x in cfg.controller.aic.d_grid],
-    }
-
-
-def check_map(value: Any) -> dict[str, Any]:
-    """A valid AICMap dict (``aicd.control.aicmap.AICMap.from_dict`` accepts it, every
-    number finite); returned unchanged. Raises MapFileError naming the problem."""
-    from aicd.control.aicmap import AICMap
-
-    if not isinstance(value, dict) or not value:
-        raise MapFileError("map: expected a non-empty object (an AIC map)")
-    _check_finite(value, "map")
-    try:
-        AICMap.from_dict(value)
-    except (TypeError, ValueError) as exc:
-        raise MapFileError(
-            f"map: not a valid AIC map ({exc}); expected what AICMap.to_dict() gives"
-        ) from None
-    return value
-
-
-def _check_finite(value: Any, where: str) -> None:
-    if isinstance(value, float) and not math.isfinite(value):
-        raise MapFileError(f"{where}: non-finite number")
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _check_finite(v, f"{where}.{k}")
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            _check_finite(v, f"{where}[{i}]")
-
-
-def make_document(
-    map_dict: Mapping[str, Any], belongs: Mapping[str, Any], saves: int = 0
-) -> dict[str, Any]:
-    m = check_map(dict(map_dict))
-    return {
-        "schema": SCHEMA,
-        "version": VERSION,
-        "saved_at": datetime.now(UTC).isoformat(),
-        "saves": saves,
-        "fingerprint": sha256_hex(dict(belongs)),
-        "belongs_to": dict(belongs),
-        "checksum": sha256_hex(m),
-        "map": m,
-    }
-
-
-def parse_document(doc: Any, fingerprint: str | None) -> dict[str, Any]:
-    """Validate a map document; return its map. ``fingerprint=None`` skips the match."""
-    if not isinstance(doc, dict):
-        raise MapFileError("expected a JSON object (an aicd map document)")
-    if doc.get("schema") != SCHEMA:
-        raise MapFileError(f"schema is {doc.get('schema')!r}, expected {SCHEMA!r}")
-    if doc.get("version") != VERSION:
-        raise MapFileError(f"version is {doc.get('version')!r}, expected {VERSION}")
-    m = check_map(doc.get("map"))
-    if doc.get("checksum") != sha256_hex(m):
-        raise MapFileError("checksum does not match the map (the file is corrupt)")
-    belongs = doc.get("belongs_to")
-    if not isinstance(belongs, dict) or doc.get("fingerprint") != sha256_hex(belongs):
-        raise MapFileError("fingerprint does not match its belongs_to section (corrupt)")
-    if fingerprint is not None and doc["fingerprint"] != fingerprint:
-        raise MapFileError(
-            "the map belongs to another configuration (fingerprint "
-            f"{str(doc['fingerprint'])[:12]}, running config {fingerprint[:12]}; "
-            f"it was made for {json.dumps(belongs, sort_keys=True)[:200]})"
-        )
-    return m
+def state_file_name(method: str) -> str:
+    """The file of ``method``'s state in the state dir (AIC keeps ``map.json``)."""
+    if not _METHOD_RE.fullmatch(method):
+        raise ValueError(f"method {method!r}: expected a law name ({_METHOD_RE.pattern})")
+    return MAP_FILE if method == "aic" else f"law-{method}.json"
 
 
 @dataclass
 class LoadResult:
     status: Literal["loaded", "missing", "bad"]
-    map: dict[str, Any] | None = None
+    map: dict[str, Any] | None = None  # the law's state (AIC: its map)
     path: str | None = None
     problems: list[str] = field(default_factory=list)
     set_aside: list[str] = field(default_factory=list)
+    #: a law fingerprint other than the configured law's was met (and set aside)
+    mismatched: list[str] = field(default_factory=list)
+    #: set: the state came from an older format, rewritten (message for the log)
+    migrated: str | None = None
 
 
 def _fsync_dir(path: Path) -> None:
@@ -177,7 +114,7 @@ def _fsync_dir(path: Path) -> None:
 
 
 class MapStore:
-    """Load and save the map of one config in one state directory."""
+    """Load and save one law's state (AIC's by default) of one config in one state dir."""
 
     def __init__(
         self,
@@ -185,10 +122,13 @@ class MapStore:
         belongs: Mapping[str, Any],
         backups: int = 3,
         backup_interval_s: float = 3600.0,
+        key: LawKey | None = None,
     ) -> None:
         self.dir = Path(state_dir)
-        self.path = self.dir / MAP_FILE
         self.belongs = dict(belongs)
+        self.key = key if key is not None else aic_key(self.belongs)
+        self.file_name = state_file_name(self.key.method)
+        self.path = self.dir / self.file_name
         self.fingerprint = sha256_hex(self.belongs)
         self.backups = backups
         self.backup_interval_s = backup_interval_s
@@ -199,8 +139,12 @@ class MapStore:
         self.failed_saves = 0
         self._write_lock = threading.Lock()  # saves come from worker threads
 
+    @property
+    def stamp_path(self) -> Path:
+        return self.dir / f"{self.file_name}{ROTATED_SUFFIX}"
+
     def backup_path(self, n: int) -> Path:
-        return self.dir / f"{MAP_FILE}.{n}"
+        return self.dir / f"{self.file_name}.{n}"
 
     # --- reading -----------------------------------------------------------------------
 
@@ -216,20 +160,30 @@ class MapStore:
             doc = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
         except (UnicodeDecodeError, ValueError) as exc:
             raise MapFileError(f"not valid JSON ({exc})") from None
-        return parse_document(doc, self.fingerprint)
+        return parse_document(doc, self.fingerprint, self.key)
+
+    def _read_doc(self, path: Path) -> Any:
+        with contextlib.suppress(OSError, ValueError, UnicodeDecodeError):
+            return json.loads(path.read_bytes().decode("utf-8"), parse_constant=_no_constant)
+        return None
 
     def load(self) -> LoadResult:
-        """Load the map; set aside a bad file; fall back to the newest good backup."""
+        """Load the state; set aside a bad file; fall back to the newest good backup;
+        rewrite a state of the older format in the current one (migrated)."""
         self._clean_temp_files()
         result = LoadResult(status="missing")
         if self.path.exists():
             try:
                 result.map = self.read(self.path)
                 result.status, result.path = "loaded", str(self.path)
+                if is_legacy(self._read_doc(self.path)):
+                    self._migrate(result)
                 return result
             except MapFileError as exc:
                 result.status = "bad"
                 result.problems.append(f"{self.path}: {exc}")
+                if isinstance(exc, LawMismatchError):
+                    result.mismatched.append(str(exc))
                 aside = self._set_aside(self.path)
                 if aside:
                     result.set_aside.append(aside)
@@ -246,6 +200,21 @@ class MapStore:
             result.status = "loaded"
             return result
         return result
+
+    def _migrate(self, result: LoadResult) -> None:
+        """Keep the old file as ``<file>.v1``, write the state in the current format."""
+        assert result.map is not None
+        old = self.dir / f"{self.file_name}.v1"
+        try:
+            shutil.copy2(self.path, old)
+            self.save(result.map)
+        except (OSError, MapFileError) as exc:
+            result.migrated = f"{self.path} is of the older format; rewriting it failed: {exc}"
+            return
+        result.migrated = (
+            f"{self.path} migrated from aicd-map version 1 to aicd-law-state version 2 "
+            f"(the old file is kept as {old})"
+        )
 
     def set_aside(self, tag: str = "bad") -> str | None:
         """Rename ``map.json`` to ``map.json.<tag>-<UTC time>`` (kept for the operator)."""
@@ -264,7 +233,7 @@ class MapStore:
 
     def _clean_temp_files(self) -> None:
         """Remove temp files left by writers that died (a live writer's are its own)."""
-        for pattern in (f"{MAP_FILE}.tmp-*", f"{MAP_FILE}.*.link-*"):
+        for pattern in (f"{self.file_name}.tmp-*", f"{self.file_name}.*.link-*"):
             for tmp in self.dir.glob(pattern):
                 pid = tmp.name.rsplit("-", 1)[-1]
                 if pid.isdigit() and (int(pid) == os.getpid() or _alive(int(pid))):
@@ -277,17 +246,17 @@ class MapStore:
     def save(
         self, map_dict: Mapping[str, Any], now_s: float | None = None, wall_s: float | None = None
     ) -> Path:
-        """Write the map atomically (see the module docstring). ``now_s`` (monotonic) is
+        """Write the state atomically (see the module docstring). ``now_s`` (monotonic) is
         when, for ``last_save_s``; ``wall_s`` (UNIX time) the rotation clock. Raises
         MapFileError (an invalid map) or MapSaveError (the disk refused)."""
         with self._write_lock:
-            doc = make_document(map_dict, self.belongs, saves=self.saves + 1)
+            doc = make_document(map_dict, self.belongs, saves=self.saves + 1, key=self.key)
             try:
                 return self._save(doc, now_s, time.time() if wall_s is None else wall_s)
             except OSError as exc:
                 self.failed_saves += 1
                 self.last_error = (
-                    f"cannot save the map in {self.dir}: {exc.strerror or exc}"
+                    f"cannot save the {self.key.method} state in {self.dir}: {exc.strerror or exc}"
                     f"{f' (errno {exc.errno})' if exc.errno else ''}; "
                     f"{self.path.name} is unchanged"
                 )
@@ -299,7 +268,7 @@ class MapStore:
     def _save(self, doc: dict[str, Any], now_s: float | None, wall_s: float) -> Path:
         now = time.monotonic() if now_s is None else now_s
         self.dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.dir / f"{MAP_FILE}.tmp-{os.getpid()}"
+        tmp = self.dir / f"{self.file_name}.tmp-{os.getpid()}"
         data = json.dumps(doc, indent=1, sort_keys=True, allow_nan=False).encode() + b"\n"
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o640)
@@ -336,9 +305,9 @@ class MapStore:
         return age < 0 or age >= self.backup_interval_s
 
     def last_rotation_s(self) -> float | None:
-        """UNIX time of the last backup rotation (from ``map.json.rotated``), if known."""
+        """UNIX time of the last backup rotation (from ``<file>.rotated``), if known."""
         try:
-            value = float((self.dir / ROTATED_STAMP).read_text(encoding="ascii").strip())
+            value = float(self.stamp_path.read_text(encoding="ascii").strip())
         except (OSError, ValueError, UnicodeDecodeError):
             return None
         return value if math.isfinite(value) else None
@@ -346,7 +315,7 @@ class MapStore:
     def _write_stamp(self, wall_s: float) -> None:
         # best effort: a stamp that cannot be written must not fail the save itself
         with contextlib.suppress(OSError):
-            (self.dir / ROTATED_STAMP).write_text(f"{wall_s!r}\n", encoding="ascii")
+            self.stamp_path.write_text(f"{wall_s!r}\n", encoding="ascii")
 
     def _rotate(self) -> None:
         if not self.path.exists():
@@ -355,7 +324,7 @@ class MapStore:
             src = self.backup_path(n)
             if src.exists():
                 os.replace(src, self.backup_path(n + 1))
-        link = self.dir / f"{MAP_FILE}.1.link-{os.getpid()}"
+        link = self.dir / f"{self.file_name}.1.link-{os.getpid()}"
         with contextlib.suppress(FileNotFoundError):
             link.unlink()
         os.link(self.path, link)
@@ -365,7 +334,9 @@ class MapStore:
         last_rotation = self.last_rotation_s()
         return {
             "path": str(self.path),
+            "method": self.key.method,
             "fingerprint": self.fingerprint,
+            "law_fingerprint": self.key.fingerprint,
             "saves": self.saves,
             "failed_saves": self.failed_saves,
             "last_error": self.last_error,

@@ -139,7 +139,7 @@ def test_map_show_export_import(daemon: Harness, tmp_path: Path) -> None:
     assert rc == 0 and "d [counts]" in out
     f = tmp_path / "map.json"
     rc, _, _ = ctl(daemon, "map", "export", str(f))
-    assert rc == 0 and json.loads(f.read_text())["schema"] == "aicd-map"
+    assert rc == 0 and json.loads(f.read_text())["schema"] == "aicd-law-state"
     rc, out, _ = ctl(daemon, "map", "import", str(f))
     assert rc == 0 and "imported" in out
     f.write_text("{broken")

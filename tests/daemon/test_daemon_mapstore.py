@@ -1,10 +1,12 @@
-"""Map persistence: atomic writes, backups, bad files set aside (never used, never a
-crash), and a real writer process killed with SIGKILL at random moments."""
+"""Law-state persistence (AIC's map): atomic writes, backups, bad files set aside (never
+used, never a crash), a state of another law's fingerprint set aside, the older map.json
+format migrated, and a real writer process killed with SIGKILL at random moments."""
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import json
 import os
 import random
@@ -19,7 +21,15 @@ import pytest
 from daemon_harness import Harness, make_loaded
 from fake_engine import default_map
 
-from aicd.daemon.mapstore import MapFileError, MapSaveError, MapStore, belongs_to, make_document
+from aicd.daemon.lawdoc import LEGACY_SCHEMA, canonical, sha256_hex
+from aicd.daemon.mapstore import (
+    LawKey,
+    MapFileError,
+    MapSaveError,
+    MapStore,
+    belongs_to,
+    make_document,
+)
 
 BELONGS = {"driver.name": "sim", "driver.params": {"seed": 1}, "controller.aic.d_grid": [0, 1]}
 
@@ -34,8 +44,13 @@ def test_roundtrip_and_document(tmp_path: Path) -> None:
     store = MapStore(tmp_path, BELONGS)
     store.save(a_map())
     doc = json.loads((tmp_path / "map.json").read_text())
-    assert doc["schema"] == "aicd-map" and doc["version"] == 1
+    assert doc["schema"] == "aicd-law-state" and doc["version"] == 2
     assert doc["belongs_to"] == BELONGS and doc["fingerprint"] == store.fingerprint
+    assert doc["record"] == {
+        "method": "aic", "fingerprint": "aic/state-v1/d_grid=0,1", "schema": 1,
+        "state": a_map(),
+    }  # fmt: skip
+    assert doc["checksum"] == sha256_hex(doc["record"])
     res = MapStore(tmp_path, BELONGS).load()
     assert res.status == "loaded" and res.map == a_map()
     assert not list(tmp_path.glob("map.json.tmp-*"))
@@ -65,13 +80,13 @@ def _good_doc_text() -> str:
 
 def _tampered() -> str:
     doc = make_document(a_map(), BELONGS)
-    doc["map"]["p_us"][-1] += 1.0
+    doc["record"]["state"]["p_us"][-1] += 1.0
     return json.dumps(doc)
 
 
 def _wrong_version() -> str:
     doc = make_document(a_map(), BELONGS)
-    doc["version"] = 2
+    doc["version"] = 3
     return json.dumps(doc)
 
 
@@ -92,6 +107,9 @@ BAD_FILES = {
     "wrong-version": _wrong_version(),
     "bad-checksum": _tampered(),
     "mismatched-config": _mismatched(),
+    "another-law": json.dumps(
+        make_document(a_map(), BELONGS, key=LawKey("aic", "aic/state-v1/d_grid=0,2", 1))
+    ),
     "nan": _nan_map(),
 }
 
@@ -268,7 +286,7 @@ def test_export_import_roundtrip_and_mismatch(daemon: Harness) -> None:
     from aicd.client import RemoteError
 
     doc = daemon.call("map.export")
-    assert doc["schema"] == "aicd-map" and doc["map"] == daemon.link.map
+    assert doc["schema"] == "aicd-law-state" and doc["record"]["state"] == daemon.link.map
     assert daemon.call("map.import", {"document": doc})["confirmed"]
     foreign = make_document(a_map(3.0), {"driver.name": "elsewhere"})
     before = list(daemon.link.posted)
@@ -363,3 +381,66 @@ def test_backups_rotate_at_most_once_per_interval_across_restarts(tmp_path: Path
     restart_and_save(300.0, wall_s=0.0)  # the clock was set back: rotate, restart the clock
     assert backups() == [200 * unit, 119 * unit, 3 * unit]
     assert MapStore(tmp_path, BELONGS).last_rotation_s() == 0.0
+
+
+def legacy_document(m: dict[str, Any], belongs: dict[str, Any]) -> dict[str, Any]:
+    """A map file as aicd wrote it before the law-state store (aicd-map version 1)."""
+    return {
+        "schema": LEGACY_SCHEMA, "version": 1, "saved_at": "2026-12-12T08:00:00+00:00",
+        "saves": 3, "fingerprint": hashlib.sha256(canonical(belongs)).hexdigest(),
+        "belongs_to": belongs, "checksum": hashlib.sha256(canonical(m)).hexdigest(), "map": m,
+    }  # fmt: skip
+
+
+def test_an_old_map_file_is_migrated_on_first_load(tmp_path: Path) -> None:
+    old_text = json.dumps(legacy_document(a_map(1.5), BELONGS))
+    (tmp_path / "map.json").write_text(old_text)
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "loaded" and res.map == a_map(1.5)
+    assert res.migrated is not None and "migrated from aicd-map version 1" in res.migrated
+    assert (tmp_path / "map.json.v1").read_text() == old_text  # the old file is kept
+    doc = json.loads((tmp_path / "map.json").read_text())
+    assert doc["schema"] == "aicd-law-state" and doc["record"]["state"] == a_map(1.5)
+    again = MapStore(tmp_path, BELONGS).load()
+    assert again.status == "loaded" and again.migrated is None and again.map == a_map(1.5)
+
+
+def test_a_state_of_another_law_fingerprint_is_set_aside_naming_both(tmp_path: Path) -> None:
+    other = LawKey("aic", "aic/state-v1/d_grid=0,2", 1)
+    MapStore(tmp_path, BELONGS, key=other).save(a_map(2.0))
+    res = MapStore(tmp_path, BELONGS).load()
+    assert res.status == "bad" and res.map is None
+    (why,) = res.mismatched
+    assert "'aic/state-v1/d_grid=0,2'" in why and "'aic/state-v1/d_grid=0,1'" in why
+    assert not (tmp_path / "map.json").exists() and res.set_aside
+
+
+def test_another_law_has_its_own_file_and_record(tmp_path: Path) -> None:
+    key = LawKey("yt-mrac", "yt-mrac/state-v1", 1)
+    store = MapStore(tmp_path, BELONGS, key=key)
+    store.save({"law": "yt-mrac", "version": 1, "b": 0.5})
+    doc = json.loads((tmp_path / "law-yt-mrac.json").read_text())
+    assert doc["record"]["method"] == "yt-mrac" and doc["record"]["schema"] == 1
+    assert not (tmp_path / "map.json").exists()
+    res = MapStore(tmp_path, BELONGS, key=key).load()
+    assert res.status == "loaded" and res.map == {"law": "yt-mrac", "version": 1, "b": 0.5}
+    with pytest.raises(MapFileError, match="non-finite"):
+        store.save({"b": float("nan")})
+
+
+def test_an_old_exported_document_still_imports(daemon: Harness) -> None:
+    belongs = belongs_to(make_loaded(daemon.daemon))
+    assert daemon.call("map.import", {"document": legacy_document(a_map(2.5), belongs)})[
+        "confirmed"
+    ]
+    assert daemon.link.map == a_map(2.5)
+
+
+def test_the_daemon_migrates_an_old_map_file_and_logs_it(harness: Harness) -> None:
+    belongs = belongs_to(make_loaded(harness.daemon))
+    harness.state_dir.mkdir(parents=True)
+    (harness.state_dir / "map.json").write_text(json.dumps(legacy_document(a_map(1.2), belongs)))
+    harness.start()
+    st = harness.call("status")["map"]
+    assert st["source"] == "disk" and "migrated" in st["migrated"]
+    assert harness.link.trainings == 0 and harness.link.map == a_map(1.2)
