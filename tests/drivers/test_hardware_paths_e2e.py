@@ -71,4 +71,4 @@ def test_aicd_run_trains_and_moves_at_tol_0(config: str, tmp_path: Path) -> None
     assert rc == 0, (tmp_path / "aicd.log").read_text()[-2000:]
     assert "engine stopped; it zeroed the output itself" in (tmp_path / "aicd.log").read_text()
     map_doc = json.loads((tmp_path / "state" / "map.json").read_text())
-    assert map_doc["map"]["p_us"]  # the trained map was persisted
+    assert map_doc["record"]["state"]["p_us"]  # the trained map was persisted
