@@ -28,7 +28,7 @@ from typing import Any, Protocol
 import structlog
 
 from aicd.daemon import rpc
-from aicd.daemon.mapstore import LoadResult, MapFileError, MapStore
+from aicd.daemon.mapstore import LawKey, LoadResult, MapFileError, MapStore
 from aicd.engine.api import Command, EngineLink, Event
 
 log = structlog.get_logger("aicd.supervisor")
@@ -74,6 +74,59 @@ class AicMapChannel:
 
     def current(self, link: EngineLink) -> dict[str, Any] | None:
         return link.current_map()
+
+
+class LawStateChannel:
+    """The engine's generic law state (the engine branch's api): ``law_state`` events
+    ``{method, fingerprint, state}``, ``law.set_state`` and ``law.train``, for the law
+    of ``key``. The store keeps what the record's schema says: for AIC (schema 1) the
+    map itself, so the state is wrapped as the law's ``state_dict`` on the way in and
+    unwrapped on the way out; any other law's state is stored as the law gives it. A
+    ``law_state`` event of another fingerprint is not taken (logged, never saved).
+
+    Not in use until the engine emits ``law_state`` (then the supervisor constructs
+    its LawState with this channel instead of :class:`AicMapChannel`)."""
+
+    def __init__(self, key: LawKey) -> None:
+        self.key = key
+
+    def _wrap(self, state: dict[str, Any] | None) -> dict[str, Any] | None:
+        if state is None or self.key.method != "aic":
+            return state
+        return {"law": "aic", "version": self.key.schema, "map": state}
+
+    def state_in(self, ev: Event) -> tuple[bool, dict[str, Any] | None]:
+        if ev.get("ev") != "law_state" or ev.get("method") != self.key.method:
+            return False, None
+        if ev.get("fingerprint") != self.key.fingerprint:
+            log.warning(
+                "law state of another fingerprint: not kept",
+                method=self.key.method, got=ev.get("fingerprint"), want=self.key.fingerprint,
+            )  # fmt: skip
+            return False, None
+        state = ev.get("state")
+        if state is None:
+            return True, None
+        if not isinstance(state, dict):
+            return False, None
+        if self.key.method == "aic":
+            inner = state.get("map")
+            return (True, inner) if isinstance(inner, dict) else (False, None)
+        return True, state
+
+    def set_command(self, state: dict[str, Any] | None) -> Command:
+        return {
+            "cmd": "law.set_state",
+            "method": self.key.method,
+            "fingerprint": self.key.fingerprint,
+            "state": self._wrap(state),
+        }
+
+    def train_command(self) -> Command:
+        return {"cmd": "law.train", "method": self.key.method}
+
+    def current(self, link: EngineLink) -> dict[str, Any] | None:
+        return link.current_map() if self.key.method == "aic" else None
 
 
 class LawState:

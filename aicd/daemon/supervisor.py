@@ -121,6 +121,9 @@ class Supervisor:
             backups=self.dcfg.map_backups,
             backup_interval_s=self.dcfg.map_backup_interval_s,
         )
+        # the engine carries AIC's map as the ``map`` event today; once it emits
+        # ``law_state``, this is the one line to change:
+        # LawState(self.store, LawStateChannel(self.store.key))
         self.law_state = LawState(self.store)
         self.recorder = Recorder(self._record_dir(), self.dcfg.record_queue_chunks)
         self.server = RpcServer(

@@ -9,6 +9,7 @@ import os
 import socket
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,7 @@ class Harness:
         wait_ready: bool = True,
         loaded: LoadedConfig | None = None,
         config_path: str | None = None,
+        before_run: Callable[[Supervisor], None] | None = None,
     ) -> Supervisor:
         self.sup = Supervisor(
             loaded if loaded is not None else make_loaded(self.daemon),
@@ -63,6 +65,8 @@ class Harness:
             notifier=Notifier(self.notify_addr or ""),
             config_path=config_path,
         )
+        if before_run is not None:
+            before_run(self.sup)
         started = threading.Event()
 
         def main() -> None:

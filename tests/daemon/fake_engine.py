@@ -65,6 +65,9 @@ class FakeEngineLink:
         #: set: the active move's first pulse stays on (effort +-1) until stop, disable,
         #: a fault or a dead engine, so a safety test can see the output go to zero
         self.hold_pulse = False
+        #: set (a fingerprint): the engine of the law-state api: every ``map`` event is
+        #: followed by a ``law_state`` event of AIC, and law.set_state / law.train work
+        self.law_fingerprint: str | None = None
         self._hb_mem = mmap.mmap(-1, mmap.PAGESIZE)  # shared: the helper process beats
         self._hb_cells = np.frombuffer(self._hb_mem, dtype=np.int64, count=1)
         self._hb = 0
@@ -147,6 +150,21 @@ class FakeEngineLink:
                     self.map = None if m is None else dict(m)
                     self._ack(cid, cmd)
                     self.events.append({"ev": "map", "map": self.map})
+            elif cmd == "law.set_state" and self.law_fingerprint is not None:
+                state = command["state"]
+                if command["fingerprint"] != self.law_fingerprint:
+                    self.events.append({"ev": "error", "cmd_id": cid, "message": "fingerprint"})
+                else:
+                    self.map = None if state is None else dict(state["map"])
+                    self._ack(cid, cmd)
+                    self._map_event()
+            elif cmd == "law.train" and self.law_fingerprint is not None:
+                self.trainings += 1
+                self.map = default_map()
+                self._map_event()
+                self.events.append(
+                    {"ev": "done", "cmd_id": cid, "met": True, "reason": "trained", "pulses": 10}
+                )
             elif cmd == "map.train" and self.train_hook is not None:
                 self.trainings += 1
                 self.train_hook(command)
@@ -166,6 +184,15 @@ class FakeEngineLink:
                 )
             elif cmd == "shutdown":
                 self.stop()
+
+    def _map_event(self) -> None:
+        self.events.append({"ev": "map", "map": None if self.map is None else dict(self.map)})
+        if self.law_fingerprint is not None:
+            state = None if self.map is None else {"law": "aic", "version": 1, "map": self.map}
+            self.events.append(
+                {"ev": "law_state", "method": "aic", "fingerprint": self.law_fingerprint,
+                 "state": state}
+            )  # fmt: skip
 
     def _ack(self, cid: int, cmd: str) -> None:
         self.events.append({"ev": "ack", "cmd_id": cid, "cmd": cmd})

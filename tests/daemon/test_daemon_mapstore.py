@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from daemon_harness import Harness, make_loaded
-from fake_engine import default_map
+from daemon_harness import Harness, make_loaded, wait_for
+from fake_engine import FakeEngineLink, default_map
 
 from aicd.daemon.lawdoc import LEGACY_SCHEMA, canonical, sha256_hex
 from aicd.daemon.mapstore import (
@@ -444,3 +444,52 @@ def test_the_daemon_migrates_an_old_map_file_and_logs_it(harness: Harness) -> No
     st = harness.call("status")["map"]
     assert st["source"] == "disk" and "migrated" in st["migrated"]
     assert harness.link.trainings == 0 and harness.link.map == a_map(1.2)
+
+
+def test_the_law_state_channel_is_the_one_place_to_switch(harness: Harness) -> None:
+    """With the engine's ``law_state`` api (law_state events, law.set_state, law.train),
+    only the channel changes: the cold start trains through law.train, the state is saved
+    from law_state events, a restart gives it back through law.set_state with the
+    fingerprint, and the file is the same aicd-law-state document."""
+    from aicd.daemon.lawstate import LawStateChannel
+
+    def use_law_state(sup: Any) -> None:
+        sup.law_state.channel = LawStateChannel(sup.store.key)
+        harness.link.law_fingerprint = sup.store.key.fingerprint
+
+    harness.start(before_run=use_law_state)
+    assert [c["cmd"] for c in harness.link.posted] == ["law.train"]
+    store = _store_for(harness)
+    wait_for(lambda: _saved(store) == default_map())
+    harness.stop()
+    harness.link = FakeEngineLink()
+    harness.start(before_run=use_law_state)
+    (sets,) = [c for c in harness.link.posted if c["cmd"] == "law.set_state"]
+    assert sets["method"] == "aic" and sets["fingerprint"] == store.key.fingerprint
+    assert sets["state"] == {"law": "aic", "version": 1, "map": default_map()}
+    assert harness.link.trainings == 0 and harness.link.map == default_map()
+    assert harness.call("status")["map"]["source"] == "disk"
+
+
+def _saved(store: MapStore) -> dict[str, Any] | None:
+    """The state in the store's file now (read only), None while there is none."""
+    try:
+        return store.read(store.path)
+    except MapFileError:
+        return None
+
+
+def test_a_law_state_event_of_another_fingerprint_is_not_kept() -> None:
+    from aicd.daemon.lawstate import LawStateChannel
+
+    key = LawKey("aic", "aic/state-v1/d_grid=0,1", 1)
+    ch = LawStateChannel(key)
+    good = {"ev": "law_state", "method": "aic", "fingerprint": key.fingerprint}
+    assert ch.state_in({**good, "state": {"law": "aic", "version": 1, "map": a_map()}}) == (
+        True,
+        a_map(),
+    )
+    assert ch.state_in({**good, "state": None}) == (True, None)
+    assert ch.state_in({**good, "fingerprint": "aic/state-v1/d_grid=0,2"}) == (False, None)
+    assert ch.state_in({**good, "method": "yt-mrac"}) == (False, None)
+    assert ch.state_in({"ev": "map", "map": a_map()}) == (False, None)
