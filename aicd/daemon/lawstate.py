@@ -27,7 +27,7 @@ from typing import Any, Protocol
 
 import structlog
 
-from aicd.daemon import rpc
+from aicd.daemon import commands, rpc
 from aicd.daemon.mapstore import LawKey, LoadResult, MapFileError, MapStore
 from aicd.engine.api import Command, EngineLink, Event
 
@@ -67,10 +67,10 @@ class AicMapChannel:
         return (True, None) if m is None else (False, None)
 
     def set_command(self, state: dict[str, Any] | None) -> Command:
-        return {"cmd": "map.set", "map": state}
+        return commands.map_set(state)
 
     def train_command(self) -> Command:
-        return {"cmd": "map.train"}
+        return commands.map_train()
 
     def current(self, link: EngineLink) -> dict[str, Any] | None:
         return link.current_map()
@@ -115,15 +115,10 @@ class LawStateChannel:
         return True, state
 
     def set_command(self, state: dict[str, Any] | None) -> Command:
-        return {
-            "cmd": "law.set_state",
-            "method": self.key.method,
-            "fingerprint": self.key.fingerprint,
-            "state": self._wrap(state),
-        }
+        return commands.law_set_state(self.key.method, self.key.fingerprint, self._wrap(state))
 
     def train_command(self) -> Command:
-        return {"cmd": "law.train", "method": self.key.method}
+        return commands.law_train(self.key.method)
 
     def current(self, link: EngineLink) -> dict[str, Any] | None:
         return link.current_map() if self.key.method == "aic" else None

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 import structlog
 
-from aicd.daemon import rpc
+from aicd.daemon import commands, rpc
 from aicd.daemon.devicelock import DeviceLock, device_keys
 from aicd.daemon.server import socket_in_use
 from aicd.engine.api import CLEAN_EXITS
@@ -171,7 +171,7 @@ async def shutdown_sequence(sup: Supervisor, pump: asyncio.Task[None] | None) ->
             # zero now and let the engine finish the job (it flushes the state); the
             # pump is still running and collects the events
             with contextlib.suppress(Exception):
-                sup.link.post({"cmd": "stop", "id": sup.ops.new_id()})
+                sup.link.post(commands.stop(sup.ops.new_id()))
             with contextlib.suppress(Exception):
                 await asyncio.wait_for(asyncio.shield(motion.future), _STOP_GRACE_S)
             await asyncio.sleep(2 * sup.dcfg.poll_interval_ms / 1000)

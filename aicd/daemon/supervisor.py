@@ -36,7 +36,7 @@ from typing import Any
 import structlog
 
 from aicd.config import LoadedConfig
-from aicd.daemon import rpc
+from aicd.daemon import commands, rpc
 from aicd.daemon.config import DaemonConfig
 from aicd.daemon.devicelock import DeviceLock
 from aicd.daemon.handlers import handler_table
@@ -205,7 +205,7 @@ class Supervisor:
 
     def _post_stop(self) -> None:
         try:
-            self.engine().post({"cmd": "stop", "id": self.ops.new_id()})
+            self.engine().post(commands.stop(self.ops.new_id()))
         except Exception as exc:  # the queue's own clean-up: it must go on regardless
             log.warning("stop not posted", error=str(exc))
 
@@ -313,7 +313,7 @@ class Supervisor:
     def _restore_position_offset(self) -> None:
         off = self.position.saved()
         if off:
-            self.ops.post({"cmd": "position.set", "offset": off}, "position.set")
+            self.ops.post(commands.position_offset(off), "position.set")
             log.info("position offset restored", offset_counts=off)
 
     def _cold_start_training(self) -> None:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import structlog
 
 from aicd.control.registry import law_names
-from aicd.daemon import rpc
+from aicd.daemon import commands, rpc
 from aicd.daemon.ops import acked, stopped_result
 from aicd.daemon.params import Params
 from aicd.daemon.server import Client
@@ -35,7 +35,7 @@ async def reset(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
     if sup.state != "ready":
         raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {sup.state}, not ready")
     had_fault = sup.fault is not None
-    op = sup.ops.post({"cmd": "reset"}, "reset")
+    op = sup.ops.post(commands.simple("reset"), "reset")
     confirmed = await acked(op)
     was_fault = op.future.result().get("was_fault", had_fault) if confirmed else had_fault
     if confirmed:
@@ -53,7 +53,7 @@ async def reset(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
 async def enable(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
     p.finish()
     sup.check_can_command()
-    op = sup.ops.post({"cmd": "enable"}, "enable")
+    op = sup.ops.post(commands.simple("enable"), "enable")
     confirmed = await acked(op)
     log.warning("actuator enabled", client=client.id, uid=client.uid, confirmed=confirmed)
     return {"cmd_id": op.cmd_id, "enabled": sup.enabled, "confirmed": confirmed}
@@ -64,7 +64,7 @@ async def disable(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
     if sup.state not in ("ready", "stopping"):
         raise rpc.RpcError(rpc.NOT_READY, f"the daemon is {sup.state}, not ready")
     dequeued = sup.queue.clear(lambda t: stopped_result(t, "disabled"))
-    op = sup.ops.post({"cmd": "disable"}, "disable")
+    op = sup.ops.post(commands.simple("disable"), "disable")
     confirmed = await acked(op)
     log.warning("actuator disabled", client=client.id, uid=client.uid, confirmed=confirmed)
     return {
@@ -79,7 +79,7 @@ async def position_set(sup: Supervisor, client: Client, p: Params) -> dict[str, 
     p.finish()
     sup.check_can_command()
     sup.check_idle()
-    op = sup.ops.post({"cmd": "position.set", "position": pos}, "position.set")
+    op = sup.ops.post(commands.position_set(pos), "position.set")
     if not await acked(op):
         return {"cmd_id": op.cmd_id, "confirmed": False}
     r = op.future.result()
@@ -97,7 +97,7 @@ async def method_set(sup: Supervisor, client: Client, p: Params) -> dict[str, An
     p.finish()
     sup.check_can_command()
     sup.check_idle()
-    op = sup.ops.post({"cmd": "method.set", "method": method}, "method.set")
+    op = sup.ops.post(commands.method_set(method), "method.set")
     confirmed = await acked(op)
     return {"cmd_id": op.cmd_id, "method": method, "confirmed": confirmed}
 

@@ -26,12 +26,11 @@ from typing import TYPE_CHECKING, Any
 import structlog
 
 from aicd.control.registry import law_names
-from aicd.daemon import rpc
+from aicd.daemon import commands, rpc
 from aicd.daemon.motion import Ticket
 from aicd.daemon.ops import op_result_stopped, stopped_result
 from aicd.daemon.params import Params
 from aicd.daemon.server import Client
-from aicd.engine.api import Command
 
 if TYPE_CHECKING:
     from aicd.daemon.supervisor import Supervisor
@@ -86,14 +85,7 @@ async def start_motion(
                 f"{kind}: the AIC method has no map ({why[-1]}); "
                 "aicctl map train (or map.import) first",
             )
-    command: Command = {"cmd": kind, "tolerance": tol, "method": method}
-    if kind == "move":
-        command["reference"] = refs[0]
-    elif kind == "jog":
-        command["counts"] = refs[0]
-        command["max_pulse_us"] = sup.dcfg.jog_max_pulse_us
-    else:
-        command["references"] = refs
+    command = commands.motion(kind, refs, tol, method, sup.dcfg.jog_max_pulse_us)
     t = sup.ticket(kind, command, client, expected=len(refs), references=refs)
     if kind == "jog":
         t.references = []  # relative: the absolute reference is the engine's
@@ -143,7 +135,7 @@ async def stop(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
     )
     cid = sup.ops.new_id()
     try:
-        sup.engine().post({"cmd": "stop", "id": cid})
+        sup.engine().post(commands.stop(cid))
     except OverflowError:
         raise rpc.RpcError(rpc.BUSY, "the engine's command queue is full; retry") from None
     op = sup.motion
