@@ -9,8 +9,8 @@ changes nothing. A motion becomes a ticket of the motion queue (aicd.daemon.moti
 * each: ``tolerance`` (counts, 0..``max_tolerance_counts``), ``method`` (a law of the
   registry, aicd.control.registry.law_names, or null: the engine's), ``queue``
   (default true), ``detach`` (default false; ``wait: false`` is the older spelling);
-* a law that needs a learned state and has none is refused (NO_MAP) unless a training
-  is under way (the motion queues behind it).
+* AIC (named, or the engine's method) with no map is refused (NO_MAP) unless a
+  training is under way (the motion queues behind it).
 
 ``stop`` (any role: it only zeroes and ends motion) without ``cmd_id`` empties the
 queue and stops what runs; with ``cmd_id`` it takes that ticket off the queue, or
