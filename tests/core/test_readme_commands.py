@@ -351,4 +351,4 @@ def assert_map_saved(tour: Tour, steps: list[Step]) -> None:
     state_dir = re.search(r"--state-dir\s+(\S+)", daemon_line)
     assert state_dir, f"the README's daemon line names no --state-dir: {daemon_line}"
     saved = json.loads((tour.work / state_dir.group(1) / "map.json").read_text())
-    assert saved["map"], "no map saved on SIGTERM"
+    assert saved["record"]["state"], "no map saved on SIGTERM"
