@@ -50,9 +50,11 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from drivers.base import DriverError, DriverFault, DriverParams, Reading
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.isa import EmulatorParams, attach_das08
 from drivers.emulators.source import AxisSource, make_source
-from drivers.portio import Claim, EmulatedPortIO, PortIO, PortIOCard, PortIODriver, PortIOParams
+from drivers.isa_driver import ISAParams, PortIOCard, PortIODriver
+from drivers.portio import Claim, PortIO
 
 DAS08_SPAN = 16  # comedi das08_isa's io range for this board; registers use 0..7
 DAC_RANGE_V = 5.0
@@ -223,16 +225,11 @@ class DAS08Card:
         }
 
 
-class DAS08Params(DAS08CardParams):
+class DAS08Params(DAS08CardParams, ISAParams):
     """The das08 driver alone: the card plus its port-I/O backend."""
-
-    portio: PortIOParams = Field(default_factory=PortIOParams)
-    emulator: EmulatorParams | None = Field(None, description="only with backend emulated")
 
     @model_validator(mode="after")
     def _emu(self) -> DAS08Params:
-        if self.emulator is not None and self.portio.backend != "emulated":
-            raise ValueError("emulator: only with portio.backend: emulated")
         check_conversion_fits(self, self.emulator)
         return self
 
@@ -259,19 +256,21 @@ def emulate_das08(
     return board
 
 
-class DAS08Driver(PortIODriver):
+class DAS08Driver(PortIODriver[DAS08Params]):
     """Effort and current only (positions read 0). Use ecp220-isa for the whole axis."""
 
     name = "das08"
     params_model = DAS08Params
-    has_motor_encoder = False
-    has_current_sense = True
 
     card: DAS08Card | None = None
     source: AxisSource | None = None
 
+    @property
+    def has_current_sense(self) -> bool:
+        return self.params.read_current
+
     def _map_emulators(self, io: EmulatedPortIO) -> None:
-        p: DAS08Params = self.params  # type: ignore[assignment]
+        p = self.params
         emu = p.emulator or EmulatorParams()
         self.source = make_source(emu.plant)
         self.emulators["das08"] = emulate_das08(io, p, self.source, emu)
@@ -279,8 +278,11 @@ class DAS08Driver(PortIODriver):
     def _cards(self) -> list[PortIOCard]:
         return [self.card] if self.card is not None else []
 
+    def _forget_cards(self) -> None:
+        self.card = None
+
     def _on_configure(self) -> None:
-        p: DAS08Params = self.params  # type: ignore[assignment]
+        p = self.params
         card = DAS08Card(self._open_io(), p)
         card.open()
         self.card = card
@@ -292,11 +294,10 @@ class DAS08Driver(PortIODriver):
         self.card.zero()
 
     def _zero_output(self) -> None:
-        card = getattr(self, "card", None)
-        if card is not None:
-            card.zero()
-        elif getattr(self, "io", None) is None and hasattr(self, "params"):
-            DAS08Card.emergency_zero(self._emergency_io(), self.params, "das08 safe-stop")  # type: ignore[arg-type]
+        if self.card is not None:
+            self.card.zero()
+        elif self.io is None and (p := self._built_params()) is not None:
+            DAS08Card.emergency_zero(self._emergency_io(), p, "das08 safe-stop")
 
     def _read(self) -> Reading:
         assert self.card is not None

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
-from drivers.base import DriverError, DriverParams, Reading
+from drivers.base import DriverError, Reading
 from drivers.das08 import (
     DAS08_SPAN,
     DAS08Card,
@@ -32,25 +32,22 @@ from drivers.das08 import (
     check_conversion_fits,
     emulate_das08,
 )
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import AxisSource, make_source
+from drivers.isa_driver import ISAParams, PortIOCard, PortIODriver
 from drivers.latch import OutputLatch
 from drivers.pc7166 import PC7166Card, PC7166CardParams
-from drivers.portio import EmulatedPortIO, PortIOCard, PortIODriver, PortIOParams
 
 NAN = float("nan")
 
 
-class ECP220ISAParams(DriverParams):
-    portio: PortIOParams = Field(default_factory=PortIOParams)
+class ECP220ISAParams(ISAParams):
     encoder: PC7166CardParams = Field(default_factory=PC7166CardParams)
     daq: DAS08CardParams = Field(default_factory=DAS08CardParams)
-    emulator: EmulatorParams | None = Field(None, description="only with backend emulated")
 
     @model_validator(mode="after")
     def _check(self) -> ECP220ISAParams:
-        if self.emulator is not None and self.portio.backend != "emulated":
-            raise ValueError("emulator: only with portio.backend: emulated")
         check_conversion_fits(self.daq, self.emulator)
         if self.encoder.motor_channel is None:
             raise ValueError("encoder.motor_channel: the ECP 220 has a motor encoder; set 0..3")
@@ -61,18 +58,24 @@ class ECP220ISAParams(DriverParams):
         return self
 
 
-class ECP220ISADriver(PortIODriver):
+class ECP220ISADriver(PortIODriver[ECP220ISAParams]):
     name = "ecp220-isa"
     params_model = ECP220ISAParams
-    has_motor_encoder = True
-    has_current_sense = True
+
+    @property
+    def has_motor_encoder(self) -> bool:
+        return True  # the params refuse a missing motor channel
+
+    @property
+    def has_current_sense(self) -> bool:
+        return self.params.daq.read_current
 
     encoder: PC7166Card | None = None
     daq: DAS08Card | None = None
     source: AxisSource | None = None
 
     def _map_emulators(self, io: EmulatedPortIO) -> None:
-        p: ECP220ISAParams = self.params  # type: ignore[assignment]
+        p = self.params
         emu = p.emulator or EmulatorParams()
         self.source = src = make_source(emu.plant)
         enc = p.encoder
@@ -84,8 +87,11 @@ class ECP220ISADriver(PortIODriver):
     def _cards(self) -> list[PortIOCard]:
         return [c for c in (self.encoder, self.daq) if c is not None]
 
+    def _forget_cards(self) -> None:
+        self.encoder = self.daq = None
+
     def _on_configure(self) -> None:
-        p: ECP220ISAParams = self.params  # type: ignore[assignment]
+        p = self.params
         io = self._open_io()
         daq = DAS08Card(io, p.daq, owner="ecp220-isa das08")
         daq.open()  # DAC at zero first
@@ -103,7 +109,8 @@ class ECP220ISADriver(PortIODriver):
     def read_output(self) -> float | None:
         """The emulated amplifier's output from its latch (``emulator.output_latch``); None
         on real hardware: the DAS08/JR-AO's DAC registers cannot be read back."""
-        emu = self.params.emulator if isinstance(self.params, ECP220ISAParams) else None
+        p = self._built_params()
+        emu = p.emulator if p is not None else None
         if emu is None or not emu.output_latch:
             return None
         latch = OutputLatch(emu.output_latch)
@@ -113,11 +120,9 @@ class ECP220ISADriver(PortIODriver):
             latch.close()
 
     def _zero_output(self) -> None:
-        daq = getattr(self, "daq", None)
-        if daq is not None:
-            daq.zero()
-        elif getattr(self, "io", None) is None and hasattr(self, "params"):
-            p: ECP220ISAParams = self.params  # type: ignore[assignment]
+        if self.daq is not None:
+            self.daq.zero()
+        elif self.io is None and (p := self._built_params()) is not None:
             DAS08Card.emergency_zero(self._emergency_io(), p.daq, "ecp220-isa safe-stop")
 
     def _read(self) -> Reading:

@@ -53,9 +53,11 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from drivers.base import DriverError, DriverFault, DriverParams, Reading
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import AxisSource, make_source
-from drivers.portio import Claim, EmulatedPortIO, PortIO, PortIOCard, PortIODriver, PortIOParams
+from drivers.isa_driver import ISAParams, PortIOCard, PortIODriver
+from drivers.portio import Claim, PortIO
 
 HALF24 = 1 << 23
 FULL24 = 1 << 24
@@ -300,32 +302,25 @@ class PC7166Card:
         }
 
 
-class PC7166Params(PC7166CardParams):
+class PC7166Params(PC7166CardParams, ISAParams):
     """The pc7166 driver alone: the card plus its port-I/O backend."""
 
-    portio: PortIOParams = Field(default_factory=PortIOParams)
-    emulator: EmulatorParams | None = Field(None, description="only with backend emulated")
 
-    @model_validator(mode="after")
-    def _emu(self) -> PC7166Params:
-        if self.emulator is not None and self.portio.backend != "emulated":
-            raise ValueError("emulator: only with portio.backend: emulated")
-        return self
-
-
-class PC7166Driver(PortIODriver):
+class PC7166Driver(PortIODriver[PC7166Params]):
     """Encoders only (no actuator: ``write_effort`` faults). Use ecp220-isa for the axis."""
 
     name = "pc7166"
     params_model = PC7166Params
-    has_motor_encoder = True
-    has_current_sense = False
 
     card: PC7166Card | None = None
     source: AxisSource | None = None
 
+    @property
+    def has_motor_encoder(self) -> bool:
+        return self.params.motor_channel is not None
+
     def _map_emulators(self, io: EmulatedPortIO) -> None:
-        p: PC7166Params = self.params  # type: ignore[assignment]
+        p = self.params
         emu = p.emulator or EmulatorParams()
         self.source = make_source(emu.plant)
         self.emulators["pc7166"] = attach_pc7166(
@@ -335,8 +330,11 @@ class PC7166Driver(PortIODriver):
     def _cards(self) -> list[PortIOCard]:
         return [self.card] if self.card is not None else []
 
+    def _forget_cards(self) -> None:
+        self.card = None
+
     def _on_configure(self) -> None:
-        card = PC7166Card(self._open_io(), self.params)  # type: ignore[arg-type]
+        card = PC7166Card(self._open_io(), self.params)
         card.open(self.clock.now_ns())
         self.card = card
 
@@ -346,7 +344,7 @@ class PC7166Driver(PortIODriver):
     def _read(self) -> Reading:
         assert self.card is not None
         load, motor = self.card.read(self.clock.now_ns)
-        return Reading(load, motor if motor is not None else 0, math.nan)
+        return Reading(load, motor if motor is not None else load, math.nan)
 
     def _write(self, effort: float) -> None:
         raise DriverError("pc7166 has no actuator (encoders only); use the ecp220-isa driver")

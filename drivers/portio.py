@@ -23,12 +23,10 @@ Backends (``PortIOParams.backend``)
                   The permission is per thread: threads created afterwards inherit it,
                   threads that already exist and forked children do not. Claim (configure)
                   in the thread that does the I/O.
-    ``emulated``  dispatches address ranges to register models (:class:`RegisterDevice`,
-                  see ``drivers/emulators``). An unmapped port reads 0xFF, as a floating ISA
-                  bus does, so an absent card looks absent. Each access advances an emulated
-                  bus clock by ``io_cycle_ns`` (default 1000 ns, one ISA I/O cycle) and never
-                  falls behind the engine's clock: ``t_bus = max(clock.now_ns(), t_bus +
-                  io_cycle_ns)``. Polling loops therefore see time pass even in virtual time.
+    ``emulated``  dispatches address ranges to register models (see ``drivers/emulators``):
+                  :class:`drivers.emulators.bus.EmulatedPortIO`. An unmapped port reads
+                  0xFF, as a floating ISA bus does; each access advances an emulated bus
+                  clock by ``io_cycle_ns``, never behind the engine's clock.
 """
 
 from __future__ import annotations
@@ -37,15 +35,18 @@ import abc
 import ctypes
 import ctypes.util
 import errno
+import importlib
 import os
 import platform
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, cast
 
 from pydantic import Field
 
-from drivers.base import Driver, DriverError, DriverParams, TimeSource
+from drivers.base import DriverError, DriverParams
+
+# Backend selection from config (``open_portio``) and the ISA drivers' base class live in
+# drivers/isa_driver.py; the ``emulated`` backend in drivers/emulators/bus.py.
 
 PORT_MAX = 0xFFFF
 IOPERM_LIMIT = 0x400  # ioperm(2) covers ports below this; iopl(3) is needed above
@@ -245,14 +246,13 @@ class _PortioModule(Protocol):
 
 def _load_portio() -> _PortioModule:
     try:
-        import portio  # type: ignore[import-not-found]
+        mod = cast(_PortioModule, importlib.import_module("portio"))  # untyped C extension
     except ImportError:
         raise PortIOError(
             "port I/O backend ioperm needs the PyPI package 'portio' for the in/out "
             "instructions (x86 Linux, builds from source with a C compiler: "
             "'pip install portio'); or use backend 'dev_port'"
         ) from None
-    mod: _PortioModule = portio
     return mod
 
 
@@ -317,94 +317,6 @@ class IopermPortIO(PortIO):
         self._granted.clear()
 
 
-class RegisterDevice(Protocol):
-    """A register model mapped into the emulated I/O space (offsets 0..size-1)."""
-
-    size: int
-
-    def read(self, offset: int, t_ns: int) -> int: ...
-
-    def write(self, offset: int, value: int, t_ns: int) -> None: ...
-
-
-class _Mapping:
-    __slots__ = ("base", "device", "end", "name")
-
-    def __init__(self, base: int, device: RegisterDevice, name: str) -> None:
-        self.base = base
-        self.end = base + device.size - 1
-        self.device = device
-        self.name = name
-
-
-class _ZeroClock:
-    def now_ns(self) -> int:
-        return 0
-
-
-class EmulatedPortIO(PortIO):
-    """Dispatches ports to register models; unmapped ports read 0xFF and ignore writes."""
-
-    backend = "emulated"
-
-    def __init__(self, clock: TimeSource | None = None, io_cycle_ns: int = 1000) -> None:
-        super().__init__()
-        self.clock: TimeSource = clock if clock is not None else _ZeroClock()
-        self.io_cycle_ns = io_cycle_ns
-        self.t_bus_ns = 0
-        self.accesses = 0
-        self._maps: list[_Mapping] = []
-        #: optional trace hook: (op 'r'|'w', port, value) for tests that check sequences
-        self.trace: Callable[[str, int, int], None] | None = None
-
-    def attach(self, base: int, device: RegisterDevice, name: str) -> None:
-        """Map ``device`` at ``base``; overlapping another device is an error."""
-        check_range(base, device.size, name)
-        for m in self._maps:
-            if base <= m.end and m.base <= base + device.size - 1:
-                raise PortRangeError(
-                    f"emulator {name} at 0x{base:04x} overlaps emulator {m.name} at "
-                    f"0x{m.base:04x}-0x{m.end:04x}"
-                )
-        self._maps.append(_Mapping(base, device, name))
-
-    def devices(self) -> dict[str, RegisterDevice]:
-        return {m.name: m.device for m in self._maps}
-
-    def _tick(self) -> int:
-        now = self.clock.now_ns()
-        t = self.t_bus_ns + self.io_cycle_ns
-        self.t_bus_ns = now if now > t else t
-        self.accesses += 1
-        return self.t_bus_ns
-
-    def _find(self, port: int) -> _Mapping | None:
-        for m in self._maps:
-            if m.base <= port <= m.end:
-                return m
-        return None
-
-    def inb(self, port: int) -> int:
-        t = self._tick()
-        m = self._find(port)
-        value = 0xFF if m is None else m.device.read(port - m.base, t) & 0xFF
-        if self.trace is not None:
-            self.trace("r", port, value)
-        return value
-
-    def outb(self, port: int, value: int) -> None:
-        t = self._tick()
-        if self.trace is not None:
-            self.trace("w", port, value & 0xFF)
-        m = self._find(port)
-        if m is not None:
-            m.device.write(port - m.base, value & 0xFF, t)
-
-    def describe(self) -> str:
-        names = ", ".join(f"{m.name}@0x{m.base:04x}" for m in self._maps) or "nothing mapped"
-        return f"emulated ({names})"
-
-
 class PortIOParams(DriverParams):
     """Which port-I/O backend to use (the ``portio`` section of an ISA driver's params)."""
 
@@ -414,100 +326,3 @@ class PortIOParams(DriverParams):
     dev_port_path: str = Field("/dev/port", min_length=1, description="for backend dev_port")
     check_ioports: bool = Field(True, description="refuse ranges /proc/ioports gives a driver")
     io_cycle_ns: int = Field(1000, ge=1, le=100_000, description="emulated: ns per access")
-
-
-def open_portio(params: PortIOParams, clock: TimeSource | None = None) -> PortIO:
-    """Open the configured backend (an empty EmulatedPortIO for ``emulated``)."""
-    ioports = "/proc/ioports" if params.check_ioports else None
-    if params.backend == "dev_port":
-        return DevPortIO(params.dev_port_path, ioports_path=ioports)
-    if params.backend == "ioperm":
-        return IopermPortIO(ioports_path=ioports)
-    return EmulatedPortIO(clock, io_cycle_ns=params.io_cycle_ns)
-
-
-class PortIOCard(Protocol):
-    """What a card object on a PortIO offers its driver."""
-
-    def close(self) -> None: ...
-
-    def probe(self) -> list[str]: ...
-
-    def status(self) -> dict[str, Any]: ...
-
-
-class PortIODriver(Driver):
-    """Base of the ISA drivers: opens the configured backend (or uses one given by a test),
-    lets the subclass map its emulators when the backend is ``emulated``, and releases the
-    cards and the backend at close. ``params.portio`` must be a :class:`PortIOParams`."""
-
-    def __init__(
-        self,
-        params: DriverParams | Mapping[str, Any],
-        clock: TimeSource,
-        *,
-        portio: PortIO | None = None,
-    ) -> None:
-        super().__init__(params, clock)
-        self._given_io = portio
-        self.io: PortIO | None = None
-        #: the emulated register models by name (empty on real hardware)
-        self.emulators: dict[str, Any] = {}
-
-    def _open_io(self) -> PortIO:
-        pio: PortIOParams = getattr(self.params, "portio")  # noqa: B009
-        io = self._given_io or open_portio(pio, self.clock)
-        self.io = io
-        if self._given_io is None and isinstance(io, EmulatedPortIO):
-            self._map_emulators(io)
-        return io
-
-    def _map_emulators(self, io: EmulatedPortIO) -> None:
-        """Attach this driver's register emulators (backend ``emulated`` from config)."""
-
-    def _emergency_io(self) -> PortIO | None:
-        """A backend opened only to zero the output of a driver that is not open (what
-        ``aicd safe-stop`` and the supervisor need after the engine died). For ``emulated``:
-        None, since its register models lived in the process that died, unless the
-        emulator keeps its amplifier's output in a latch (``emulator.output_latch``): then
-        the card outlives that process as real hardware does, and the zero goes through
-        freshly mapped emulators to it. No /proc/ioports check: zeroing wins."""
-        params = getattr(self, "params", None)
-        pio: PortIOParams | None = getattr(params, "portio", None)
-        if pio is None:
-            return None
-        if pio.backend == "emulated":
-            emu = getattr(params, "emulator", None)
-            if emu is None or not getattr(emu, "output_latch", None):
-                return None
-            io = open_portio(pio, self.clock)
-            if isinstance(io, EmulatedPortIO):
-                self._map_emulators(io)
-            return io
-        return open_portio(pio.model_copy(update={"check_ioports": False}), self.clock)
-
-    def _cards(self) -> list[PortIOCard]:
-        return []
-
-    def _on_close(self) -> None:
-        for card in self._cards():
-            card.close()
-        if self.io is not None and self._given_io is None:
-            self.io.close()
-
-    def probe(self) -> list[str]:
-        lines = [f"port I/O: {self.io.describe() if self.io else 'not open'}"]
-        for card in self._cards():
-            lines += card.probe()
-        return lines
-
-    def status(self) -> dict[str, Any]:
-        st = super().status()
-        for card in self._cards():
-            st[getattr(card, "role", type(card).__name__)] = card.status()
-        if self.emulators:
-            st["emulators"] = {
-                name: dev.status() if hasattr(dev, "status") else repr(dev)
-                for name, dev in self.emulators.items()
-            }
-        return st

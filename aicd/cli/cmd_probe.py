@@ -1,9 +1,10 @@
 """``aicd probe --config PATH``: open the configured hardware read-only and say what answers.
 
 configure() the driver (outputs stay at zero: nothing is activated), print the driver's
-``probe()`` lines (card self-checks, channels, ports; for CANopen the drive's identity
-0x1018, CiA 402 state and supported modes 0x6502) or, for a driver without one, its
-``status()``; take one reading; close. Exit 0 when the hardware answered, 1 otherwise.
+``probe()`` lines (which channels are measured; card self-checks, channels, ports; for
+CANopen the drive's identity 0x1018, CiA 402 state and supported modes 0x6502; the base
+class's default lists ``status()``); take one reading; close. Exit 0 when the hardware
+answered, 1 otherwise.
 
 ``--index-check SECONDS`` (ISA bring-up: the LS7166 index hazard, docs/hardware.md): for that
 long, read the axis every ``--period-ms`` while someone turns the load by hand through at

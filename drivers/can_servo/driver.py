@@ -89,33 +89,44 @@ _TPDO_NO_TORQUE = struct.Struct("<Hi")  # a drive without 0x6077
 _RPDO = struct.Struct("<Hh")  # controlword, target torque
 
 
-class CanServoDriver(Driver):
+class CanServoDriver(Driver[CanServoParams]):
+    """No motor encoder of its own (0x6064 is the one position; motor = load) and no
+    current sense (the default abilities)."""
+
     name = "can-servo"
     params_model = CanServoParams
-    has_motor_encoder = False
-    has_current_sense = False
+
+    # class-level defaults: what _zero_output needs exists even on a half-built object
+    network: Any = None
+    node: Any = None
+    _rpdo_ready = False
+    _rpdo_task: Any = None
+    _hb_state: int | None = None
 
     def __init__(self, params: Any, clock: TimeSource) -> None:
         super().__init__(params, clock)
-        self.p: CanServoParams = self.params  # type: ignore[assignment]
-        self.network: Any = None
-        self.node: Any = None
+        self.p: CanServoParams = self.params
         self.sim: Any = None
+        self._guarding = False
+        self._tpdo_cv = threading.Condition()
+        self._bootup = threading.Event()
+        self._new_link()
+
+    def _new_link(self) -> None:
+        """What one connection to the drive learns, from nothing (configure; a reset's
+        configure starts here again, so an old fault is not seen twice)."""
         self.setup = Setup()
         self.stepper = Stepper(self.p.state_timeout_cycles, self.p.auto_fault_reset)
         self._hb_task: Any = None
-        self._rpdo_task: Any = None
-        self._guarding = False
+        self._rpdo_task = None
         self._rpdo_ready = False
-        self._tpdo_cv = threading.Condition()
         self._tpdo_seq = 0
         self._tpdo_ns = 0
         self._statusword = 0
         self._position = 0
         self._torque = 0
         self._hb_ns = 0
-        self._hb_state: int | None = None
-        self._bootup = threading.Event()
+        self._hb_state = None
         self._nmt_operational = False
         self._problem: str | None = None
         self._emcy: list[str] = []
@@ -183,6 +194,7 @@ class CanServoDriver(Driver):
         import canopen
 
         p = self.p
+        self._new_link()
         net = canopen.Network()
         self.network = net
         nid = p.node_id
@@ -392,30 +404,26 @@ class CanServoDriver(Driver):
         self._last_permille = permille
 
     def _zero_output(self) -> None:
-        node = getattr(self, "node", None)
+        node = self.node
         if node is None:
-            if getattr(self, "network", None) is None and hasattr(self, "p"):
-                self._emergency_stop()
+            if self.network is None and (p := self._built_params()) is not None:
+                emergency_quick_stop(p)
             return
         self._last_permille = 0
-        if getattr(self, "_rpdo_ready", False):
+        if self._rpdo_ready:
             # straight to the bus, not through canopen's send lock: safe_stop may run in a
             # signal handler that interrupted a send holding that lock
             frame = self._rpdo_frame(CW_QUICK_STOP, 0)
-            task = getattr(self, "_rpdo_task", None)
+            task = self._rpdo_task
             if task is not None:
                 task.modify_data(frame)  # the every-SYNC repeat must not resend the torque
             self.network.bus.send(frame, timeout=0.01)
             self.frames_sent += 1
             return
-        if getattr(self, "_hb_state", None) is None:
+        if self._hb_state is None:
             return  # nothing ever answered: no one to tell
         node.sdo[0x6071].raw = 0
         node.sdo[0x6040].raw = CW_QUICK_STOP
-
-    def _emergency_stop(self) -> None:
-        """Quick stop from a driver that never configured (``aicd safe-stop``)."""
-        emergency_quick_stop(self.p)
 
     @staticmethod
     def _stop_task(task: Any) -> None:

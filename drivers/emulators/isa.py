@@ -17,11 +17,11 @@ from typing import Literal
 from pydantic import Field
 
 from drivers.base import DriverParams
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.das08 import DAS08JRAO, Amplifier, Justification, UpdateMode
 from drivers.emulators.ls7166 import LS7166, PC7166Board, QuadratureSignal
 from drivers.emulators.source import AxisSource, SourceParams, make_source
 from drivers.latch import OutputLatch
-from drivers.portio import EmulatedPortIO
 
 
 class EmulatorParams(DriverParams):

@@ -24,7 +24,7 @@ import time
 from typing import Any
 
 from drivers.ecp220_isa import ECP220ISADriver
-from drivers.portio import EmulatedPortIO
+from drivers.emulators.bus import EmulatedPortIO
 
 
 class _Still:

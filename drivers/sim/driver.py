@@ -60,16 +60,18 @@ class SimParams(DriverParams):
     output_latch: str | None = None  # a drivers.latch key; null = no latch
 
 
-class SimDriver(Driver):
+class SimDriver(Driver[SimParams]):
     name: ClassVar[str] = "sim"
     params_model: ClassVar[type[DriverParams]] = SimParams
-    has_motor_encoder: ClassVar[bool] = True
-    has_current_sense: ClassVar[bool] = True
+
+    # class-level defaults: what _zero_output needs exists even on a half-built object
+    _effort: float = 0.0
+    _last_ns: int | None = None
+    _latch: OutputLatch | None = None
 
     def __init__(self, params: DriverParams | Mapping[str, Any], clock: TimeSource) -> None:
         super().__init__(params, clock)
         p = self.params
-        assert isinstance(p, SimParams)
         self.sim_params: SimParams = p
         self.preset = load_preset(p.preset)
         self.plant = Ecp220Plant(self.preset, seed=p.seed, position_counts=p.initial_load_counts)
@@ -112,10 +114,22 @@ class SimDriver(Driver):
             plant_advance(self.plant.state, self.plant.params, (now - last) * 1e-9, self._effort)
             self._last_ns = now
 
+    @property
+    def has_motor_encoder(self) -> bool:
+        return True
+
+    @property
+    def has_current_sense(self) -> bool:
+        return True
+
     # -- hooks -------------------------------------------------------------------------
     def _on_configure(self) -> None:
+        key = self.params.output_latch
+        if key and (self._latch is None or self._latch.closed):  # closed by a reset's release
+            self._latch = OutputLatch(key)
         self._effort = 0.0
-        self._last_ns = None
+        # first configure: the plant's time starts now; after a reset it has run on (at
+        # zero effort since the fault's safe stop) up to now
         self._catch_up()
 
     def _on_activate(self) -> None:
@@ -125,12 +139,11 @@ class SimDriver(Driver):
     def _zero_output(self) -> None:
         # advance with the old effort up to now, then zero (never raises past safe_stop)
         try:
-            if getattr(self, "_last_ns", None) is not None:
+            if self._last_ns is not None:
                 self._catch_up()
         finally:
-            if hasattr(self, "_effort"):
-                self._effort = 0.0
-            latch = getattr(self, "_latch", None)
+            self._effort = 0.0
+            latch = self._latch
             if latch is not None and not latch.closed:
                 latch.set(0.0)
 
@@ -149,7 +162,7 @@ class SimDriver(Driver):
 
     def read_output(self) -> float | None:
         """The effort the latch holds (what a meter on the DAC would show); None: no latch."""
-        latch = getattr(self, "_latch", None)
+        latch = self._latch
         return None if latch is None or latch.closed else latch.get()
 
     def _read(self) -> Reading:

@@ -348,3 +348,30 @@ def test_a_bus_that_refuses_frames_is_a_fault(drv: CanServoDriver) -> None:
     assert drv.state is DriverState.FAULT
     assert drv.last_error is not None  # safe_stop could not reach the bus: recorded, no raise
     assert wait_until(lambda: stopped(sim))  # the drive stops itself (host heartbeat lost)
+
+
+def test_reset_reconnects_and_the_drive_can_be_enabled_again(channel: str) -> None:
+    sim = SimulatedDrive(channel, 1)
+    d = CanServoDriver(params(channel, simulated_drive=None, auto_fault_reset=True), Mono())
+    try:
+        d.configure()
+        d.activate()
+        d.write_effort(0.5)
+        assert wait_until(lambda: sim.status()["applied_permille"] == 500)
+        sim.inject_fault(0x2310)
+        assert "EMCY 0x2310" in str(read_until_fault(d))
+        assert d.state is DriverState.FAULT
+        assert wait_until(lambda: sim.status()["applied_permille"] == 0)
+        with pytest.raises(DriverError, match="cannot activate from state fault"):
+            d.activate()
+        d.reset()  # bus closed and opened again, the EMCY of the old link forgotten
+        assert d.state is DriverState.INACTIVE and d.status()["emcy"] == []
+        assert sim.status()["applied_permille"] == 0
+        d.activate()  # the fault-reset edge, then OPERATION ENABLED
+        assert sim.status()["state"] == "OPERATION ENABLED"
+        d.write_effort(-0.2)
+        assert wait_until(lambda: sim.status()["applied_permille"] == -200)
+        assert d.status()["resets"] == 1 and "0x2310" in d.status()["last_reset_fault"]
+    finally:
+        d.close()
+        sim.close()

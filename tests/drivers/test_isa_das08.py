@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from drivers.base import DriverFault, DriverInactiveError, DriverState
 from drivers.das08 import DAS08Driver, DAS08Params, dac_bytes, emulate_das08
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.das08 import dac_code_from_bytes
 from drivers.emulators.isa import EmulatorParams
 from drivers.emulators.source import ScriptedSource
-from drivers.portio import EmulatedPortIO
 
 
 class CurrentSource(ScriptedSource):
@@ -228,3 +230,17 @@ def test_a_slow_adc_read_fits_the_bus_budget() -> None:
     assert slow["eoc_polls"] == pytest.approx(49, abs=1) and fast["eoc_polls"] < 10
     assert slow["accesses"] == slow["eoc_polls"] + 12 and slow["bus_us"] == slow["accesses"]
     assert slow["bus_us"] < 100  # the 10 kHz period, before syscall and Python costs
+
+
+@pytest.mark.parametrize("read_current", [True, False])
+def test_abilities_follow_read_current(vclock, read_current):
+    drv, _board, _src = rig(vclock, amps=1.5, read_current=read_current)
+    assert drv.has_current_sense is read_current and not drv.has_motor_encoder
+    drv.configure()
+    r = drv.read()
+    assert r.motor_counts == r.load_counts == 0
+    if read_current:
+        assert r.current_a == pytest.approx(1.5, abs=0.05)
+    else:
+        assert math.isnan(r.current_a)
+    drv.close()

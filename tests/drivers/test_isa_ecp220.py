@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
 from aicd.config import load_config
-from drivers.base import DriverError, DriverFault, DriverState
+from drivers.base import DriverError, DriverFault, DriverInactiveError, DriverState
 from drivers.ecp220_isa import ECP220ISADriver, ECP220ISAParams
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.isa import EmulatorParams, attach_das08
 from drivers.emulators.source import SimpleAxis
-from drivers.portio import EmulatedPortIO
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 
@@ -65,6 +66,49 @@ def test_stuck_adc_faults_with_the_dac_at_mid_scale(vclock):
     with pytest.raises(DriverFault, match="stuck ADC"):
         drv.read()
     assert drv.emulators["das08"].dac_codes[0] == 2048
+
+
+def test_reset_leaves_the_fault_once_the_adc_answers_again(vclock):
+    drv = make(vclock)
+    drv.configure()
+    drv.activate()
+    drv.write_effort(0.7)
+    for _ in range(100):
+        vclock.advance_us(100)
+        before = drv.read().load_counts
+    das08 = drv.emulators["das08"]
+    das08.stuck = True
+    with pytest.raises(DriverFault, match="stuck ADC"):
+        drv.read()
+    assert drv.state is DriverState.FAULT and das08.dac_codes[0] == 2048
+    with pytest.raises(DriverError, match=r"reset \(configure\) failed: .*stuck ADC"):
+        drv.reset()  # configure reads the ADC: still stuck, still FAULT
+    assert drv.state is DriverState.FAULT and das08.dac_codes[0] == 2048
+    das08.stuck = False
+    drv.reset()
+    assert drv.state is DriverState.INACTIVE and das08.dac_codes[0] == 2048
+    assert drv.emulators["das08"] is das08  # the same (emulated) cards, as real ones stay
+    # configure re-initialises the LS7166s: an incremental count restarts at 0, so whoever
+    # resets must take the next reading as the new position (as at start-up)
+    assert before > 0 and drv.read().load_counts == 0
+    with pytest.raises(DriverInactiveError):
+        drv.write_effort(0.3)
+    drv.activate()
+    drv.write_effort(0.3)
+    assert das08.dac_codes[0] != 2048
+    drv.close()
+    assert das08.dac_codes[0] == 2048
+
+
+@pytest.mark.parametrize("read_current", [True, False])
+def test_abilities_follow_the_config(vclock, read_current):
+    drv = make(vclock, daq={"read_current": read_current})
+    assert drv.has_motor_encoder and drv.has_current_sense is read_current
+    drv.configure()
+    r = drv.read()
+    assert math.isnan(r.current_a) is not read_current
+    assert drv.probe()[0].endswith("current sense" if read_current else "(current = NaN)")
+    drv.close()
 
 
 def test_overlapping_cards_are_refused_by_config():

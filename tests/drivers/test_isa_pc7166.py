@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from aicd.cli.cmd_probe import index_check
 from drivers.base import DriverError, DriverFault, DriverState
+from drivers.emulators.bus import EmulatedPortIO
 from drivers.emulators.isa import EmulatorParams, attach_pc7166
 from drivers.emulators.source import ScriptedSource
 from drivers.pc7166 import (
@@ -19,7 +20,6 @@ from drivers.pc7166 import (
     sign_extend24,
     wrap_delta24,
 )
-from drivers.portio import EmulatedPortIO
 
 
 def rig(vclock, pos, **params):
@@ -257,3 +257,19 @@ def test_probe_index_check(vclock, icr, pin, speed, verdict):
     assert verdict in text and ok is (verdict == "ok")
     if verdict == "FAILED":
         assert "load count stepped" in text and "icr: 0x68" in text
+
+
+@pytest.mark.parametrize("motor_channel", [1, None])
+def test_abilities_follow_the_motor_channel(vclock, motor_channel):
+    pos = {"load": 0.0, "motor": 0.0}
+    drv, _io, _board = rig(vclock, pos, motor_channel=motor_channel)
+    assert drv.has_motor_encoder is (motor_channel is not None) and not drv.has_current_sense
+    drv.configure()
+    pos.update(load=200.5, motor=-300.5)
+    vclock.advance_us(100)
+    r = drv.read()
+    assert math.isnan(r.current_a)
+    # without a motor encoder the motor count repeats the load count (a rigid axis)
+    assert (r.load_counts, r.motor_counts) == ((200, -300) if motor_channel else (200, 200))
+    assert drv.status()["abilities"]["motor_encoder"] is (motor_channel is not None)
+    drv.close()

@@ -6,16 +6,16 @@ import os
 
 import pytest
 
+from drivers.emulators.bus import EmulatedPortIO
+from drivers.isa_driver import open_portio
 from drivers.portio import (
     DevPortIO,
-    EmulatedPortIO,
     IopermPortIO,
     PortIOError,
     PortIOParams,
     PortPermissionError,
     PortRangeError,
     ioports_conflicts,
-    open_portio,
     parse_ioports,
 )
 

@@ -29,8 +29,41 @@ def make(**params: object) -> tuple[SimDriver, ManualClock]:
     return drv, clock
 
 
-def test_capabilities() -> None:
-    assert SimDriver.has_motor_encoder and SimDriver.has_current_sense
+def test_abilities_in_status_and_probe() -> None:
+    drv, _clock = make()
+    assert drv.has_motor_encoder is True and drv.has_current_sense is True
+    assert drv.status()["abilities"] == {"motor_encoder": True, "current_sense": True}
+    assert drv.probe()[0] == "axis: load encoder, motor encoder, current sense"
+    drv.configure()
+    assert not math.isnan(drv.read().current_a)
+
+
+def test_reset_after_a_fault_resumes_the_plant_where_it_is() -> None:
+    drv, clock = make(output_latch=None)
+    clock.t_ns = 1_000_000
+    drv.configure()
+    drv.activate()
+    drv.write_effort(1.0)
+    clock.t_ns += 20_000_000
+    moving = drv.read().load_counts
+    assert moving > 0
+    clock.t_ns -= 1  # a clock that went backwards: a fault, the effort zeroed
+    with pytest.raises(DriverError, match="backwards"):
+        drv.read()
+    assert drv.state is DriverState.FAULT and drv.effort == 0.0
+    with pytest.raises(DriverError, match="cannot activate from state fault"):
+        drv.activate()
+    clock.t_ns += 50_000_000
+    drv.reset()
+    assert drv.state is DriverState.INACTIVE and drv.effort == 0.0
+    with pytest.raises(DriverInactiveError):
+        drv.write_effort(0.5)
+    assert drv.read().load_counts >= moving  # the same plant, coasted on: not rebuilt
+    drv.activate()
+    drv.write_effort(-0.5)
+    assert drv.effort == -0.5
+    assert drv.status()["resets"] == 1 and "backwards" in drv.status()["last_reset_fault"]
+    drv.close()
 
 
 def test_bad_params_rejected() -> None:
