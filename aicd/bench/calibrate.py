@@ -64,7 +64,7 @@ from aicd.bench import small_steps as small
 from aicd.bench.common import preset_arg
 from aicd.control.fixed_law import fixed_b_from_output_str
 from aicd.control.pid import PID, pid_step
-from drivers.sim.plant import (
+from drivers.sim.layout import (
     P_ADC_HALF,
     P_ADC_LSB,
     P_KT,
@@ -76,10 +76,8 @@ from drivers.sim.plant import (
     S_THW,
     S_WM,
     S_WW,
-    Ecp220Plant,
-    plant_advance,
-    plant_read,
 )
+from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
 from drivers.sim.presets import Preset, load_preset
 
 Array = npt.NDArray[np.float64]

@@ -31,8 +31,8 @@ from numba import njit
 from scipy.integrate import solve_ivp
 
 from aicd.bench.common import preset_arg
-from drivers.sim import plant as pl
-from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
+from drivers.sim import layout as pl
+from drivers.sim.plant import Ecp220Plant, effort_to_motor_volts, plant_advance, plant_read
 
 Array = npt.NDArray[np.float64]
 SAMPLE_S = 1e-4
@@ -124,7 +124,7 @@ def reference(plant: Ecp220Plant, segs: Array) -> tuple[float, Array]:
     t = 0.0
     t0 = time.perf_counter()
     for dur, eff in pieces:
-        v = pl.effort_to_motor_volts(plant.params, eff)
+        v = effort_to_motor_volts(plant.params, eff)
         sol = solve_ivp(
             _rhs_factory(plant.params, v),
             (t, t + dur),

@@ -163,7 +163,8 @@ class SourceParams(DriverParams):
 def make_source(params: SourceParams) -> AxisSource:
     if params.plant == "simple":
         return SimpleAxis(start_counts=params.start_counts)
-    from drivers.sim.plant import S_I, Ecp220Plant  # numba: imported only when asked for
+    from drivers.sim.layout import S_I
+    from drivers.sim.plant import Ecp220Plant  # numba: imported only when asked for
 
     plant = Ecp220Plant(params.preset, seed=params.seed, position_counts=params.start_counts)
     return PlantSource(plant, S_I)

@@ -38,15 +38,8 @@ from drivers.base import (
     TimeSource,
 )
 from drivers.latch import OutputLatch
-from drivers.sim.plant import (
-    P_ADC_HALF,
-    P_ADC_LSB,
-    P_COUNTER_MOD,
-    P_RSENSE,
-    Ecp220Plant,
-    plant_advance,
-    plant_read,
-)
+from drivers.sim.layout import P_ADC_HALF, P_ADC_LSB, P_COUNTER_MOD, P_RSENSE
+from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
 from drivers.sim.presets import load_preset
 
 

@@ -49,74 +49,70 @@ import numpy as np
 from numba import njit
 
 from aicd.jit import kernel
+from drivers.sim.layout import (
+    LCG_A,
+    LCG_M,
+    N_STATE,
+    P_ADC_HALF,
+    P_ADC_LSB,
+    P_AMP_K0,
+    P_AV,
+    P_CB,
+    P_COUNTER_MOD,
+    P_DAC_FS,
+    P_DAC_HALF,
+    P_DAC_LSB,
+    P_HMAX,
+    P_JM,
+    P_JW,
+    P_KB,
+    P_KE,
+    P_KT,
+    P_L,
+    P_LOAD_CPR,
+    P_M_NEG,
+    P_M_S0,
+    P_M_S1,
+    P_M_S2,
+    P_M_TC,
+    P_M_TS,
+    P_M_WS,
+    P_MOTOR_CPR,
+    P_NOISE_DT,
+    P_NOISE_RHO,
+    P_NOISE_STD,
+    P_R,
+    P_RM,
+    P_RSENSE,
+    P_RW,
+    P_TAB0,
+    P_VSAT,
+    P_W_NEG,
+    P_W_S0,
+    P_W_S1,
+    P_W_S2,
+    P_W_TC,
+    P_W_TS,
+    P_W_WS,
+    S_I,
+    S_NOISE,
+    S_NOISE_T,
+    S_RNG,
+    S_T,
+    S_THM,
+    S_THW,
+    S_V,
+    S_WM,
+    S_WW,
+    S_ZM,
+    S_ZW,
+    TAB_N,
+    TAB_OFFSET,
+    TWO_PI,
+)
 from drivers.sim.lugre import lugre_update, stribeck
+from drivers.sim.plant_params import _lcg_seed, build_params
 from drivers.sim.presets import Preset, load_preset
-
-# -- state layout (float64) -------------------------------------------------------------
-S_THM = 0  # motor angle, rad
-S_WM = 1  # motor speed, rad/s
-S_THW = 2  # load angle, rad
-S_WW = 3  # load speed, rad/s
-S_I = 4  # motor current, A
-S_ZM = 5  # motor bristle deflection, rad
-S_ZW = 6  # load bristle deflection, rad
-S_T = 7  # plant time, s
-S_NOISE = 8  # friction noise n(t), relative
-S_NOISE_T = 9  # next noise update time, s
-S_RNG = 10  # Park-Miller LCG state (exact integer in float64)
-S_V = 11  # motor terminal voltage last applied, V
-N_STATE = 12
-
-# -- parameter layout (float64) ---------------------------------------------------------
-P_KT = 0
-P_KE = 1
-P_R = 2
-P_L = 3
-P_JM = 4
-P_JW = 5
-P_RM = 6
-P_RW = 7
-P_KB = 8
-P_CB = 9
-P_AV = 10
-P_VSAT = 11
-P_DAC_LSB = 12
-P_DAC_FS = 13  # DAC codes for effort 1
-P_DAC_HALF = 14  # 2^(bits-1)
-P_ADC_LSB = 15
-P_ADC_HALF = 16
-P_RSENSE = 17
-P_LOAD_CPR = 18
-P_MOTOR_CPR = 19
-P_COUNTER_MOD = 20
-P_M_TC = 21
-P_M_TS = 22
-P_M_WS = 23
-P_M_S0 = 24
-P_M_S1 = 25
-P_M_S2 = 26
-P_M_NEG = 27
-P_W_TC = 28
-P_W_TS = 29
-P_W_WS = 30
-P_W_S0 = 31
-P_W_S1 = 32
-P_W_S2 = 33
-P_W_NEG = 34
-P_NOISE_STD = 35
-P_NOISE_DT = 36
-P_NOISE_RHO = 37
-P_HMAX = 38
-P_TAB_N = 39
-P_AMP_K0 = 40  # V/A, the amplifier's current feedback at DAC code 0 (0 = holds 0 V)
-P_TAB0 = 41  # first of TAB_N + 1 table entries (the last repeats the first)
-TAB_N = 1024  # a power of two (see _position_factor)
-TAB_OFFSET = float(2**20)
-N_PARAMS = P_TAB0 + TAB_N + 1
-
-TWO_PI = 2.0 * math.pi
-LCG_A = 16807.0
-LCG_M = 2147483647.0
 
 
 @njit(cache=True, inline="always")
@@ -301,92 +297,6 @@ def motor_counts_exact(state: np.ndarray, params: np.ndarray) -> float:
 
 
 # -- Python face ---------------------------------------------------------------------------
-
-
-def _texture(rng: np.random.Generator, bins: int, std: float) -> np.ndarray:
-    """Smooth periodic random relative texture on TAB_N points, zero mean, std ``std``."""
-    if std <= 0.0:
-        return np.zeros(TAB_N)
-    n_harm = max(1, bins // 2)
-    k = np.arange(3, 3 + n_harm)
-    amp = rng.standard_normal(n_harm) / k
-    ph = rng.uniform(0.0, TWO_PI, n_harm)
-    th = np.arange(TAB_N) * (TWO_PI / TAB_N)
-    tex = (amp[:, None] * np.cos(k[:, None] * th[None, :] + ph[:, None])).sum(axis=0)
-    s = float(tex.std())
-    return np.asarray(tex * (std / s) if s > 0 else tex)
-
-
-def build_params(preset: Preset, seed: int) -> np.ndarray:
-    """The kernel parameter array for ``preset`` with the run-to-run draws of ``seed``."""
-    rng = np.random.default_rng(seed)
-    p = np.zeros(N_PARAMS)
-    mo, amp, cv, en, belt = (
-        preset.motor,
-        preset.amplifier,
-        preset.converters,
-        preset.encoders,
-        preset.belt,
-    )
-    p[P_KT] = mo.kt_nm_per_a
-    p[P_KE] = mo.ke_v_s_per_rad
-    p[P_R] = mo.r_ohm
-    p[P_L] = mo.l_h
-    p[P_JM] = mo.jm_kgm2
-    p[P_JW] = preset.jw_kgm2
-    p[P_RM] = belt.rm_m
-    p[P_RW] = belt.rw_m
-    p[P_KB] = belt.kb_n_per_m
-    p[P_CB] = belt.cb_n_s_per_m
-    p[P_AV] = amp.gain_v_per_v
-    p[P_VSAT] = amp.vsat_v
-    p[P_AMP_K0] = amp.zero_command_current_gain_v_per_a
-    dac_lsb = 2.0 * cv.dac_range_v / 2**cv.dac_bits
-    p[P_DAC_LSB] = dac_lsb
-    p[P_DAC_FS] = math.ceil(amp.vsat_v / (abs(amp.gain_v_per_v) * dac_lsb) - 1e-9)
-    p[P_DAC_HALF] = 2 ** (cv.dac_bits - 1)
-    p[P_ADC_LSB] = 2.0 * cv.adc_range_v / 2**cv.adc_bits
-    p[P_ADC_HALF] = 2 ** (cv.adc_bits - 1)
-    p[P_RSENSE] = cv.r_sense_ohm
-    p[P_LOAD_CPR] = en.load_counts_per_rev
-    p[P_MOTOR_CPR] = en.motor_counts_per_rev
-    p[P_COUNTER_MOD] = 2**en.counter_bits
-    # belt pre-tension loads the motor bearings: motor friction scales with it (seeded)
-    tension_rel = belt.pretension_std * float(rng.standard_normal())
-    mscale = max(0.2, 1.0 + belt.pretension_friction_gain * tension_rel)
-    mf = preset.motor_friction
-    p[P_M_TC] = mf.tc_nm * mscale
-    p[P_M_TS] = mf.ts_nm * mscale
-    p[P_M_WS] = mf.ws_rad_per_s
-    p[P_M_S0] = mf.sigma0_nm_per_rad
-    p[P_M_S1] = mf.sigma1_nm_s_per_rad
-    p[P_M_S2] = mf.sigma2_nm_s_per_rad
-    p[P_M_NEG] = mf.negative_scale
-    lf = preset.load_friction
-    p[P_W_TC] = lf.tc_nm
-    p[P_W_TS] = lf.ts_nm
-    p[P_W_WS] = lf.ws_rad_per_s
-    p[P_W_S0] = lf.sigma0_nm_per_rad
-    p[P_W_S1] = lf.sigma1_nm_s_per_rad
-    p[P_W_S2] = lf.sigma2_nm_s_per_rad
-    p[P_W_NEG] = lf.negative_scale
-    p[P_NOISE_STD] = lf.noise_std
-    noise_dt = min(1e-3, lf.noise_tau_s / 4.0)
-    p[P_NOISE_DT] = noise_dt
-    p[P_NOISE_RHO] = math.exp(-noise_dt / lf.noise_tau_s)
-    p[P_HMAX] = preset.integrator.max_step_s
-    p[P_TAB_N] = TAB_N
-    th = np.arange(TAB_N) * (TWO_PI / TAB_N)
-    prof = 1.0 + lf.a1 * np.cos(th - lf.phi1_rad) + lf.a2 * np.cos(2.0 * th - lf.phi2_rad)
-    tab = prof * (1.0 + _texture(rng, lf.texture_bins, lf.texture_std))
-    p[P_TAB0 : P_TAB0 + TAB_N] = tab
-    p[P_TAB0 + TAB_N] = tab[0]
-    return p
-
-
-def _lcg_seed(seed: int) -> float:
-    rng = np.random.default_rng([seed, 0x5EED])
-    return float(rng.integers(1, int(LCG_M) - 1))
 
 
 class Ecp220Plant:

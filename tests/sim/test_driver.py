@@ -9,7 +9,7 @@ import pytest
 from drivers.base import DriverError, DriverInactiveError, DriverState
 from drivers.registry import load
 from drivers.sim.driver import SimDriver
-from drivers.sim.plant import S_I, S_V
+from drivers.sim.layout import S_I, S_V
 
 
 class ManualClock:
