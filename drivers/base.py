@@ -45,8 +45,8 @@ to does nothing. Nothing writes to a driver that is not ACTIVE: ``write_effort``
 
 Optional abilities are methods of the base class with a documented default, never
 attributes looked up by name: :meth:`Driver.compiled_plant`, :meth:`Driver.probe`,
-:meth:`Driver.read_output`, :meth:`Driver.zero_before_build`, :attr:`Driver.has_motor_encoder`
-and :attr:`Driver.has_current_sense`.
+:meth:`Driver.read_output`, :meth:`Driver.zero_before_build`, :meth:`Driver.device_keys`,
+:attr:`Driver.has_motor_encoder` and :attr:`Driver.has_current_sense`.
 
 Typed parameters: ``class MyDriver(Driver[MyParams])`` with ``params_model = MyParams``;
 ``self.params`` is then a ``MyParams`` for mypy. A bare ``Driver`` means
@@ -311,6 +311,14 @@ class Driver(abc.ABC, Generic[P]):
         safe stop; True if it did. The default cannot (False): the safe stop then zeroes
         through the built driver only. Never raises past the caller's except."""
         return False
+
+    @classmethod
+    def device_keys(cls, params: DriverParams) -> list[str]:
+        """The hardware this configuration drives, named from ``params`` alone (nothing is
+        opened): the daemon's one-daemon-per-device lock keys, ``isa-port-0xBASE-0xEND``
+        per ISA card, ``can-INTERFACE-CHANNEL-nodeN`` per CANopen node. The default: []
+        (nothing outside this process)."""
+        return []
 
     def compiled_plant(self) -> CompiledPlant | None:
         """The plant's compiled functions and live arrays, for the engine's compiled

@@ -269,6 +269,10 @@ class DAS08Driver(PortIODriver[DAS08Params]):
     def has_current_sense(self) -> bool:
         return self.params.read_current
 
+    @classmethod
+    def _port_ranges(cls, params: ISAParams) -> list[tuple[int, int]]:
+        return [(params.base, DAS08_SPAN)] if isinstance(params, DAS08Params) else []
+
     def _map_emulators(self, io: EmulatedPortIO) -> None:
         p = self.params
         emu = p.emulator or EmulatorParams()

@@ -74,6 +74,12 @@ class ECP220ISADriver(PortIODriver[ECP220ISAParams]):
     daq: DAS08Card | None = None
     source: AxisSource | None = None
 
+    @classmethod
+    def _port_ranges(cls, params: ISAParams) -> list[tuple[int, int]]:
+        if not isinstance(params, ECP220ISAParams):
+            return []
+        return [(params.encoder.base, params.encoder.span), (params.daq.base, DAS08_SPAN)]
+
     def _map_emulators(self, io: EmulatedPortIO) -> None:
         p = self.params
         emu = p.emulator or EmulatorParams()

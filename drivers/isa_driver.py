@@ -38,6 +38,11 @@ def open_portio(params: PortIOParams, clock: TimeSource | None = None) -> PortIO
     return EmulatedPortIO(clock, io_cycle_ns=params.io_cycle_ns)
 
 
+def port_key(base: int, span: int) -> str:
+    """The device key of ports ``base .. base + span - 1`` (``Driver.device_keys``)."""
+    return f"isa-port-0x{base:03x}-0x{base + span - 1:03x}"
+
+
 class ISAParams(DriverParams):
     """What every ISA driver's params have: the backend and, when emulated, the emulators."""
 
@@ -88,6 +93,18 @@ class PortIODriver(Driver[Q]):
         self.io = None
         #: the emulated register models by name (empty on real hardware)
         self.emulators: dict[str, Any] = {}
+
+    @classmethod
+    def device_keys(cls, params: DriverParams) -> list[str]:
+        """One key per card range (:func:`port_key`); none with the ``emulated`` backend."""
+        if not isinstance(params, ISAParams) or params.portio.backend == "emulated":
+            return []
+        return sorted({port_key(base, span) for base, span in cls._port_ranges(params)})
+
+    @classmethod
+    def _port_ranges(cls, params: ISAParams) -> list[tuple[int, int]]:
+        """(base, number of ports) of each card this configuration decodes."""
+        return []
 
     def _open_io(self) -> PortIO:
         io = self._given_io or self._emulated or open_portio(self.params.portio, self.clock)

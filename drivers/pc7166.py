@@ -319,6 +319,10 @@ class PC7166Driver(PortIODriver[PC7166Params]):
     def has_motor_encoder(self) -> bool:
         return self.params.motor_channel is not None
 
+    @classmethod
+    def _port_ranges(cls, params: ISAParams) -> list[tuple[int, int]]:
+        return [(params.base, params.span)] if isinstance(params, PC7166Params) else []
+
     def _map_emulators(self, io: EmulatedPortIO) -> None:
         p = self.params
         emu = p.emulator or EmulatorParams()

@@ -24,12 +24,8 @@ write      permille = round(effort * effort_full_scale_permille) (per-mille of 0
            RPDO1 = (0x000F, permille), sent when the value changes (a pulse = 2 frames);
            with ``rpdo_every_sync`` it is also repeated every SYNC period (type 1).
 read       the last TPDO: counts = round(position * counts_per_position_unit) (negated with
-           ``position_invert``); a DriverFault when: an EMCY error arrived (error register
-           bit 0 set; an EMCY with register 0 is a warning, kept in status, and code 0 is an
-           error reset), a frame was malformed, the drive's heartbeat or guard reply is older
-           than ``drive_heartbeat_timeout_ms`` or it reports a state other than OPERATIONAL,
-           no TPDO for ``tpdo_timeout_ms``, the statusword shows FAULT, or (ACTIVE) the drive
-           left OPERATION ENABLED or remote by itself, or the bus refused a frame.
+           ``position_invert``); a DriverFault on any fault the drive's frames show, or
+           their absence (:mod:`drivers.can_servo.inputs`), or when the bus refused a frame.
 safe_stop  RPDO1 = (quick stop 0x0002, torque 0), written to the bus directly (not through
            canopen's send lock, so a signal handler cannot deadlock on it), and the every-SYNC
            repeat switched to that frame; or SDO 0x6071 = 0 and 0x6040 = 0x0002 if the RPDO
@@ -61,6 +57,7 @@ from drivers.base import (
     Driver,
     DriverError,
     DriverFault,
+    DriverParams,
     DriverState,
     Reading,
     TimeSource,
@@ -68,28 +65,24 @@ from drivers.base import (
 from drivers.can_servo.cia402 import (
     CW_ENABLE_OPERATION,
     CW_QUICK_STOP,
-    SW_FAULT,
     State,
     Stepper,
     StepperError,
     decode,
 )
+from drivers.can_servo.inputs import NMT_OPERATIONAL, DriveInputs
 from drivers.can_servo.od_setup import OdSetup, Setup, has
-from drivers.can_servo.params import CanServoParams, SimulatedDriveParams, open_bus
+from drivers.can_servo.params import CanServoParams, SimulatedDriveParams, device_keys, open_bus
 from drivers.can_servo.pdo_setup import check_capacity, map_pdos
 from drivers.can_servo.report import SW_REMOTE, emergency_quick_stop, probe_lines
 from drivers.emulators.source import make_source
 
 __all__ = ["CanServoDriver", "CanServoParams", "SimulatedDriveParams"]
 
-NMT_OPERATIONAL = 5
-ERR_REG_GENERIC = 0x01
-_TPDO = struct.Struct("<Hih")  # statusword, position, torque actual
-_TPDO_NO_TORQUE = struct.Struct("<Hi")  # a drive without 0x6077
 _RPDO = struct.Struct("<Hh")  # controlword, target torque
 
 
-class CanServoDriver(Driver[CanServoParams]):
+class CanServoDriver(DriveInputs, Driver[CanServoParams]):
     """No motor encoder of its own (0x6064 is the one position; motor = load) and no
     current sense (the default abilities)."""
 
@@ -136,58 +129,13 @@ class CanServoDriver(Driver[CanServoParams]):
         self.frames_sent = 0
         self.last_write_ns = 0
 
+    @classmethod
+    def device_keys(cls, params: DriverParams) -> list[str]:
+        return device_keys(params) if isinstance(params, CanServoParams) else []
+
     @property
     def op_mode(self) -> int:
         return self.setup.op_mode
-
-    # -- bus callbacks (notifier thread): record, never raise ---------------------------
-    def _flag(self, problem: str) -> None:
-        if self._problem is None:
-            self._problem = problem
-
-    def _on_tpdo(self, pdo: Any) -> None:
-        data = bytes(pdo.data)
-        size = _TPDO.size if self.setup.tpdo_has_torque else _TPDO_NO_TORQUE.size
-        if len(data) != size:
-            self._flag(f"malformed TPDO 0x{pdo.cob_id:X}: {len(data)} bytes (expected {size})")
-            return
-        if self.setup.tpdo_has_torque:
-            sw, pos, torque = _TPDO.unpack(data)
-        else:
-            (sw, pos), torque = _TPDO_NO_TORQUE.unpack(data), 0
-        with self._tpdo_cv:
-            self._statusword, self._position, self._torque = sw, pos, torque
-            self._tpdo_ns = time.monotonic_ns()
-            self._tpdo_seq += 1
-            self._tpdo_cv.notify_all()
-
-    def _check_heartbeat_frame(self, can_id: int, data: bytearray, ts: float) -> None:
-        """A heartbeat, a boot-up, or a node-guarding reply (bit 7 toggles): one byte."""
-        if len(data) != 1:
-            self._flag(f"malformed heartbeat 0x{can_id:X}: {len(data)} bytes (expected 1)")
-            return
-        self._hb_ns = time.monotonic_ns()
-        self._hb_state = data[0] & 0x7F
-        if self._hb_state == 0:
-            self._bootup.set()
-
-    def _check_emcy_frame(self, can_id: int, data: bytearray, ts: float) -> None:
-        if len(data) != 8:
-            self._flag(f"malformed EMCY 0x{can_id:X}: {len(data)} bytes (expected 8)")
-
-    def _on_emcy(self, entry: Any) -> None:
-        """Error register bit 0 (generic error) set: an error, a fault here. Register 0 with
-        a code: a warning (kept, not a fault; a real fault also shows in the statusword).
-        Code 0: error reset."""
-        if entry.code == 0:
-            return
-        desc = entry.get_desc() or "vendor"
-        text = f"0x{entry.code:04X} ({desc}, register 0x{entry.register:02X})"
-        if entry.register & ERR_REG_GENERIC:
-            self._emcy.append(text)
-        else:
-            self.emcy_warnings.append(text)
-            del self.emcy_warnings[:-16]
 
     # -- configure -----------------------------------------------------------------------
     def _on_configure(self) -> None:
@@ -282,10 +230,6 @@ class CanServoDriver(Driver[CanServoParams]):
                 )
 
     # -- cycles --------------------------------------------------------------------------
-    def _wait_tpdo(self, seq: int, timeout_s: float) -> bool:
-        with self._tpdo_cv:
-            return self._tpdo_cv.wait_for(lambda: self._tpdo_seq > seq, timeout_s)
-
     def _send(self, cw: int, permille: int) -> None:
         rpdo = self.node.rpdo[1]
         rpdo.data = bytearray(_RPDO.pack(cw, permille))
@@ -350,42 +294,6 @@ class CanServoDriver(Driver[CanServoParams]):
         self._walk(State.SWITCH_ON_DISABLED)
 
     # -- I/O -----------------------------------------------------------------------------
-    def _check_faults(self, active: bool) -> None:
-        p, now = self.p, time.monotonic_ns()
-        if self._problem is not None:
-            raise DriverFault(f"can-servo: {self._problem}")
-        if self._emcy:
-            raise DriverFault(f"can-servo: drive EMCY {', '.join(self._emcy)}")
-        if self.network is not None:
-            try:
-                self.network.check()
-            except Exception as exc:
-                raise DriverFault(f"can-servo: CAN receive thread died: {exc}") from exc
-        if self._hb_ns and now - self._hb_ns > p.drive_heartbeat_timeout_ms * 1_000_000:
-            raise DriverFault(
-                f"can-servo: drive heartbeat lost ({(now - self._hb_ns) / 1e6:.0f} ms > "
-                f"{p.drive_heartbeat_timeout_ms} ms): the drive dropped off the bus"
-            )
-        if self._nmt_operational and self._hb_state != NMT_OPERATIONAL:
-            raise DriverFault(
-                f"can-servo: drive NMT state {self._hb_state} (expected 5, OPERATIONAL): "
-                "it rebooted or was stopped"
-            )
-        if self._tpdo_ns and now - self._tpdo_ns > p.tpdo_timeout_ms * 1_000_000:
-            raise DriverFault(f"can-servo: no TPDO for {(now - self._tpdo_ns) / 1e6:.0f} ms")
-        if self._statusword & SW_FAULT and decode(self._statusword) is State.FAULT and active:
-            raise DriverFault(f"can-servo: drive FAULT (statusword 0x{self._statusword:04X})")
-        if active and not self._statusword & SW_REMOTE:
-            raise DriverFault(
-                f"can-servo: drive left remote control (statusword 0x{self._statusword:04X}, "
-                "bit 9 clear): it no longer obeys the controlword"
-            )
-        if active:
-            st = decode(self._statusword)
-            if st is not State.OPERATION_ENABLED:
-                shown = st.value if st else f"0x{self._statusword:04X}"
-                raise DriverFault(f"can-servo: drive left OPERATION ENABLED ({shown})")
-
     def _read(self) -> Reading:
         self._check_faults(active=self.state is DriverState.ACTIVE)
         pos = self._position * self.p.counts_per_position_unit

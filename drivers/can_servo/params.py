@@ -10,6 +10,7 @@ ros2_canopen 5 s; counted in SYNC periods by the stepper).
 from __future__ import annotations
 
 import math
+import re
 from typing import Any, Literal
 
 import can
@@ -113,3 +114,12 @@ def open_bus(p: CanServoParams) -> can.BusABC:
             f"can-servo: cannot open python-can interface {p.interface!r} channel "
             f"{p.channel!r}: {exc}{hint}"
         ) from exc
+
+
+def device_keys(p: CanServoParams) -> list[str]:
+    """``can-INTERFACE-CHANNEL-nodeN`` (characters outside ``[A-Za-z0-9._-]`` become ``_``);
+    none on python-can's ``virtual`` bus, which lives inside one process."""
+    if p.interface == "virtual":
+        return []
+    iface, channel = (re.sub(r"[^A-Za-z0-9._-]", "_", str(v)) for v in (p.interface, p.channel))
+    return [f"can-{iface}-{channel}-node{p.node_id}"]

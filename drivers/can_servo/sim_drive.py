@@ -56,22 +56,19 @@ from typing import Any
 
 import canopen
 
-from drivers.can_servo.cia402 import STATUSWORD, State
+from drivers.can_servo.cia402 import State
+from drivers.can_servo.sim_od import DriveObjectDictionary
 from drivers.can_servo.sim_torque import TorqueRamp
 from drivers.can_servo.sim_watch import CableBus, GuardListener, HostWatch
 from drivers.emulators.source import AxisSource, SimpleAxis
 
 EDS_PATH = str(Path(__file__).with_name("sim_drive.eds"))
 
-MODE_PT = 4
-MODE_CST = 10
 EMCY_HEARTBEAT = 0x8130
 EMCY_PDO_LENGTH = 0x8210
-SW_VOLTAGE = 0x0010
-SW_REMOTE = 0x0200
 
 
-class SimulatedDrive:
+class SimulatedDrive(DriveObjectDictionary):
     """A CiA 402 drive on the virtual bus ``channel`` (node ``node_id``)."""
 
     def __init__(
@@ -187,72 +184,6 @@ class SimulatedDrive:
             if n not in self._pdo_callbacks_added:
                 pdo.add_callback(self._on_rpdo)
                 self._pdo_callbacks_added.add(n)
-
-    # -- OD access -----------------------------------------------------------------------
-    def _live(self, index: int) -> int | None:
-        if index == 0x6041:
-            sw = STATUSWORD[self.state] | (SW_REMOTE if self.remote else 0)
-            if self.state in (
-                State.READY_TO_SWITCH_ON,
-                State.SWITCHED_ON,
-                State.OPERATION_ENABLED,
-                State.QUICK_STOP_ACTIVE,
-            ):
-                sw |= SW_VOLTAGE
-            return sw
-        if index == 0x6061:
-            return self.mode
-        if index in (0x6064, 0x606C):
-            s = self.source.sample(time.monotonic_ns())
-            if index == 0x6064:
-                return round(s.load_counts)
-            return 0
-        if index == 0x6077:
-            return round(self.ramp.at(time.monotonic_ns()))
-        if index == 0x603F:
-            return self.fault_code
-        if index == 0x1001:
-            return 0x01 if self.state in (State.FAULT, State.FAULT_REACTION_ACTIVE) else 0
-        return None
-
-    def _on_read(self, index: int, subindex: int, od: Any) -> int | None:
-        with self._lock:
-            live = self._live(index)
-            if live is not None:
-                return live
-            if 0x1A00 <= index <= 0x1A03 and subindex == 0 and self.tpdo_map_slots is not None:
-                kept = self.node.data_store.get(index, {}).get(0, od.encode_raw(od.default or 0))
-                return min(int(od.decode_raw(kept)), self.tpdo_map_slots)  # firmware truncates
-            stored = subindex in self.node.data_store.get(index, {})
-            if not stored and od.default is None and od.value is None and od.data_type < 9:
-                return 0  # a number the EDS gives no value (a serial, a measurement)
-            return None
-
-    def _on_write(self, index: int, subindex: int, od: Any, data: bytes) -> None:
-        with self._lock:
-            value = od.decode_raw(data)
-            t = time.monotonic_ns()
-            if index == 0x6040:
-                self._on_controlword(int(value), t)
-            elif index == 0x6071:
-                self.target_permille = int(value)
-                self.received.append((t, self.target_permille))
-                if self.state is State.OPERATION_ENABLED:
-                    if self.mode == MODE_PT:
-                        self._apply(self.target_permille, t, t, ramped=True)
-                    elif self.mode == MODE_CST:
-                        self._pending = (t, self.target_permille)
-            elif index == 0x6060:
-                self.mode = int(value)
-            elif index == 0x1016 and subindex == 1:
-                producer = self.watch.consume(int(value))
-                if producer is not None:
-                    self.network.subscribe(0x700 + producer, self._on_heartbeat)
-
-    def _od_int(self, index: int, absent: int = 0) -> int:
-        if index not in self.node.object_dictionary:
-            return absent
-        return int(self.node.sdo[index].raw)
 
     # -- CiA 402 ---------------------------------------------------------------------------
     def _on_controlword(self, cw: int, t: int) -> None:
