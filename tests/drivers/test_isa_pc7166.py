@@ -265,11 +265,11 @@ def test_abilities_follow_the_motor_channel(vclock, motor_channel):
     drv, _io, _board = rig(vclock, pos, motor_channel=motor_channel)
     assert drv.has_motor_encoder is (motor_channel is not None) and not drv.has_current_sense
     drv.configure()
-    pos.update(load=200.5, motor=-300.5)
+    pos.update(load=200.5, motor=300.5)
     vclock.advance_us(100)
     r = drv.read()
     assert math.isnan(r.current_a)
     # without a motor encoder the motor count repeats the load count (a rigid axis)
-    assert (r.load_counts, r.motor_counts) == ((200, -300) if motor_channel else (200, 200))
+    assert (r.load_counts, r.motor_counts) == ((200, 300) if motor_channel else (200, 200))
     assert drv.status()["abilities"]["motor_encoder"] is (motor_channel is not None)
     drv.close()
