@@ -19,9 +19,19 @@ condition their sums, and::
 
     late_fraction = sum Δlate_samples / sum Δsamples   (samples more than one period late)
 
-A "web" window adds the page's frames per second, bins per second and JS time per frame
-(its own counters), the view's fan-out counters and the CPU seconds of ``aicd web``; each
-window the 1-minute load average (this is a shared machine). ``aicd run`` always asks
+A "web" window adds the page's own counters (static/scope.js) over the window::
+
+    page_fps           = Δframes / wall_s    frames drawn (the page draws at most 30/s, on
+                                              requestAnimationFrame, whatever the data rate)
+    page_raf_per_s     = Δrafs / wall_s      animation frames the browser gave the page
+    page_frame_ms      = script ms per frame, fold + uPlot drawing (moving average)
+    frames_per_message = Δframes / Δmessages (> 1: frames are drawn between messages)
+
+the CPU seconds of ``aicd web`` and of the whole browser (chromedriver and every chromium
+process under it) and the browser's CPU ms per frame drawn, the view's fan-out counters;
+each window the 1-minute load average (this is a shared machine). With both vCPUs shared
+(the engine's SCHED_FIFO thread holds one), the frame rate is at most the CPU the browser
+gets divided by its CPU per frame: the printed summary gives both. ``aicd run`` always asks
 for real time (SCHED_FIFO, pinning, mlockall as configured): ``--realtime`` is implied.
 """
 
@@ -54,6 +64,25 @@ def _cpu_s(pid: int) -> float | None:
     except OSError:
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _tree_cpu_s(root_pid: int) -> float:
+    """CPU seconds (user + system) of root_pid and every process under it, now."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(ppid, []).append(int(entry.name))
+    total, todo = 0.0, [root_pid]
+    while todo:
+        pid = todo.pop()
+        total += _cpu_s(pid) or 0.0
+        todo.extend(children.get(pid, ()))
+    return total
 
 
 def _config(args: argparse.Namespace, root: Path) -> Path:
@@ -101,6 +130,8 @@ def _window(daemon: DaemonProcess, root: Path, seconds: float, with_web: bool) -
         e0 = daemon.call("status")["engine"]
         cpu0 = _cpu_s(web.proc.pid) if web is not None else None
         page0 = browser.stats(driver) if driver is not None else None
+        browser_pid = int(driver.service.process.pid) if driver is not None else 0
+        browser_cpu0 = _tree_cpu_s(browser_pid) if driver is not None else 0.0
         t0 = time.monotonic()
         moves = _moves(daemon.socket, seconds)
         wall_s = time.monotonic() - t0
@@ -111,9 +142,17 @@ def _window(daemon: DaemonProcess, root: Path, seconds: float, with_web: bool) -
         if web is not None and driver is not None and page0 is not None:
             page1 = browser.stats(driver)
             cpu1 = _cpu_s(web.proc.pid)
-            res["page_fps"] = round((page1["frames"] - page0["frames"]) / wall_s, 1)
+            browser_cpu_s = _tree_cpu_s(browser_pid) - browser_cpu0
+            frames = page1["frames"] - page0["frames"]
+            res["page_fps"] = round(frames / wall_s, 1)
+            res["page_raf_per_s"] = round((page1["rafs"] - page0["rafs"]) / wall_s, 1)
+            res["page_frame_ms"] = round(float(page1["frameMs"]), 1)
+            res["frames_per_message"] = round(
+                frames / max(1, page1["messages"] - page0["messages"]), 2
+            )
             res["page_bins_per_s"] = round((page1["bins"] - page0["bins"]) / wall_s, 1)
-            res["page_ms_per_frame"] = round(float(page1.get("renderMs") or 0.0), 1)
+            res["browser_cpu_s"] = round(browser_cpu_s, 2)
+            res["browser_cpu_ms_per_frame"] = round(1000 * browser_cpu_s / max(1, frames), 1)
             res["console_errors"] = len(browser.console_errors(driver))
             res["web_cpu_s"] = None if cpu0 is None or cpu1 is None else round(cpu1 - cpu0, 2)
             res["viewers"] = web.get_json("/api/status")[1].get("web", {}).get("viewers")
@@ -162,13 +201,27 @@ def run(args: argparse.Namespace) -> int:
     }
     print(json.dumps(out) if args.json else json.dumps(out, indent=2))
     if not args.json:
-        a, b = out["none"], out["web"]
-        fps = [w["page_fps"] for w in windows["web"]]
-        cpu = [w["web_cpu_s"] for w in windows["web"]]
-        print(
-            f"late fraction without a browser {a['late_fraction']:.5f}, with one "
-            f"{b['late_fraction']:.5f} ({ROUNDS} interleaved windows of {args.seconds} s each; "
-            f"missed {a['missed']} / {b['missed']}, late pulses {a['late_pulses']}/{a['pulses']}"
-            f" / {b['late_pulses']}/{b['pulses']}); page fps {fps}; aicd web CPU s {cpu}"
-        )
+        print(_summary(out, args.seconds))
     return 0
+
+
+def _summary(out: dict[str, Any], seconds: float) -> str:
+    a, b = out["none"], out["web"]
+    lines = [
+        f"late fraction without a browser {a['late_fraction']:.5f}, with one "
+        f"{b['late_fraction']:.5f} ({ROUNDS} interleaved windows of {seconds} s each; "
+        f"missed {a['missed']} / {b['missed']}, late pulses {a['late_pulses']}/{a['pulses']}"
+        f" / {b['late_pulses']}/{b['pulses']}; load average per window "
+        f"{[w['loadavg'] for w in out['windows']['none']]} / "
+        f"{[w['loadavg'] for w in out['windows']['web']]})"
+    ]
+    for i, w in enumerate(out["windows"]["web"], 1):
+        lines.append(
+            f"web window {i}: page {w['page_fps']} frames/s (target >= 20, cap 30) of "
+            f"{w['page_raf_per_s']} animation frames/s the browser gave; "
+            f"{w['frames_per_message']} frames per data message; "
+            f"{w['page_frame_ms']} ms script per frame; browser {w['browser_cpu_s']} CPU s "
+            f"= {w['browser_cpu_ms_per_frame']} ms CPU per frame; aicd web {w['web_cpu_s']} "
+            f"CPU s; {w['page_bins_per_s']} bins/s; load average {w['loadavg']}"
+        )
+    return "\n".join(lines)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -143,7 +144,10 @@ def test_a_move_from_the_page_completes_and_shows_in_the_pulse_table(rig: Rig) -
     frames = rig.stats()["frames"]
     assert rig.js(f"return zoomToMove({cmd_id})") is True
     rig.wait(lambda: rig.stats()["frames"] > frames, "the zoomed frame")
-    peak = rig.js("return Math.max(...plots.scope.eff.data[2].filter((v) => v !== null))")
+    peak = rig.js(
+        "const n = plots.scope.eff.data[0].length;"
+        "return Math.max(...Array.from(cols.emax.subarray(0, n)).filter(isFinite))"
+    )
     assert peak > 0.05, "the zoomed scope shows no pulse"
     shot = os.environ.get("AICD_WEB_SCREENSHOT")
     d.save_screenshot(shot or str(rig.root / "web-move.png"))
@@ -170,6 +174,43 @@ def test_a_read_only_page_cannot_move(rig: Rig) -> None:
     after = rig.daemon.call("status")
     assert after["last_done"] == before["last_done"] and after["pulses"] == before["pulses"]
     browser.console_errors(d)  # the 403 above is logged by the browser; clear it
+
+
+def test_frames_are_drawn_between_data_messages(rig: Rig) -> None:
+    """The scope draws on requestAnimationFrame, not per message: with the view's process
+    stopped (SIGSTOP: no message can reach the page) the page goes on drawing frames."""
+    rig.open(rig.control, token=True)
+    rig.wait(lambda: rig.stats()["chunks"] >= 3, "sample chunks")
+    os.kill(rig.control.proc.pid, signal.SIGSTOP)
+    try:
+        rig.wait(lambda: rig.stats()["framesSinceMessage"] >= 5, "frames with no message")
+    finally:
+        os.kill(rig.control.proc.pid, signal.SIGCONT)
+    chunks = rig.stats()["chunks"]
+    rig.wait(lambda: rig.stats()["chunks"] > chunks, "the stream again")
+    assert browser.console_errors(rig.driver) == []
+
+
+def test_the_frame_counter_counts_drawn_frames(rig: Rig) -> None:
+    """Paused, the scope draws nothing: the counter stands still while messages and
+    animation frames go on; it moves again once the scope is live."""
+    rig.open(rig.control, token=True)
+    rig.wait(lambda: rig.stats()["frames"] >= 3, "frames")
+    rig.driver.find_element("id", "pause").click()
+    paused = rig.stats()
+    rig.wait(
+        lambda: (
+            rig.stats()["messages"] >= paused["messages"] + 10
+            and rig.stats()["rafs"] >= paused["rafs"] + 10
+            and rig.stats()["fps"] == 0
+        ),
+        "messages, animation frames and a 0 fps second while paused",
+    )
+    still = rig.stats()
+    assert still["frames"] == paused["frames"], (paused, still)
+    assert rig.driver.find_element("id", "scope-info").text.startswith("0 fps")
+    rig.driver.find_element("id", "live").click()
+    rig.wait(lambda: rig.stats()["frames"] > still["frames"], "frames once live again")
 
 
 def test_the_page_recovers_after_a_daemon_restart(rig: Rig) -> None:

@@ -20,7 +20,13 @@ def test_every_static_file_is_package_data() -> None:
         "package-data"
     ]["aicd"]
     files = [p for p in STATIC_DIR.rglob("*") if p.is_file()]
-    assert {p.name for p in files} >= {"index.html", "app.js", "style.css", "uPlot.LICENSE"}
+    assert {p.name for p in files} >= {
+        "index.html",
+        "app.js",
+        "scope.js",
+        "style.css",
+        "uPlot.LICENSE",
+    }
     for p in files:
         rel = p.relative_to(PKG).as_posix()
         assert any(fnmatch.fnmatch(rel, g) for g in globs), f"{rel} is not in package-data"
@@ -32,7 +38,7 @@ def test_the_page_loads_nothing_from_elsewhere() -> None:
     assert refs, "no script or style references found"
     for ref in refs:
         assert ref.startswith(("/static/", "data:")), f"index.html loads {ref}"
-    for name in ("app.js", "style.css"):
+    for name in ("app.js", "scope.js", "style.css"):
         text = (STATIC_DIR / name).read_text()
         assert not re.search(r"https?://|url\(", text), f"{name} refers to another host"
     licence = (STATIC_DIR / "vendor" / "uPlot.LICENSE").read_text()

@@ -1,196 +1,13 @@
 // aicd web: the page. One websocket (/api/stream) brings everything; control is POST /api/*.
-// Scope: the daemon sends min/max bins (aicd.daemon.samplestream); each frame folds the bins
-// of the visible window into one min/max pair per pixel column, so no extreme (a 2 ms pulse)
-// is lost at any zoom. Rendering is capped at 30 frames/s.
+// The scope (its ring of bins, its frames and counters) is static/scope.js, loaded first.
 "use strict";
 
-const CAPACITY = 1 << 17;          // bins kept (30 s at up to ~4000 bins/s)
-const MAX_FPS = 30;
 const TRAIL = 5;                   // earlier maps drawn faded
 const TABLE_ROWS = 200;
 
-const stats = { messages: 0, chunks: 0, bins: 0, frames: 0, fps: 0, hellos: 0,
-  wsOpen: false, daemonConnected: false, lastPulseCmd: null, pulsesShown: 0, errors: [] };
-window.aicdWeb = { stats };
+const S = { mode: null, token: null, status: null, map: null, maps: [], dones: [] };
 
-const S = {
-  mode: null, token: null, status: null, map: null, maps: [], paused: false, zoom: null,
-  windowS: 5, refSteps: [], pulses: [], dones: [], settleS: 0.02, lastT: null,
-  offset: null, offsetAt: 0, dirty: false,
-};
-const LAG_S = 0.06;               // the live edge trails the estimated engine time by a flush
-
-// --- the bin ring -------------------------------------------------------------------------
-const COLS = ["t", "lmin", "lmax", "emin", "emax", "cmin", "cmax"];
-const ring = { n: 0, start: 0 };
-for (const c of COLS) ring[c] = new Float64Array(CAPACITY);
-
-function ringAt(c, i) { return ring[c][(ring.start + i) % CAPACITY]; }
-function ringPush(t, lmin, lmax, emin, emax, cmin, cmax) {
-  let idx;
-  if (ring.n < CAPACITY) { idx = (ring.start + ring.n) % CAPACITY; ring.n++; }
-  else { idx = ring.start; ring.start = (ring.start + 1) % CAPACITY; }
-  ring.t[idx] = t; ring.lmin[idx] = lmin; ring.lmax[idx] = lmax; ring.emin[idx] = emin;
-  ring.emax[idx] = emax; ring.cmin[idx] = cmin; ring.cmax[idx] = cmax;
-}
-function firstAtOrAfter(t) {   // binary search over the ring's times
-  let lo = 0, hi = ring.n;
-  while (lo < hi) { const mid = (lo + hi) >> 1; if (ringAt("t", mid) < t) lo = mid + 1; else hi = mid; }
-  return lo;
-}
-
-function onSamples(m) {
-  const n = m.t_s.length;
-  const nz = (v) => (v === null ? NaN : v);
-  for (let i = 0; i < n; i++) {
-    const t = m.t_s[i];
-    if (S.lastT !== null && t < S.lastT - 1.0) { ring.n = 0; ring.start = 0; S.refSteps = []; S.offset = null; } // a new engine
-    ringPush(t, m.min.load_counts[i], m.max.load_counts[i], m.min.effort[i], m.max.effort[i],
-      nz(m.min.current_a[i]), nz(m.max.current_a[i]));
-    S.lastT = t;
-  }
-  // engine time = performance time + offset; the largest offset seen lately is the least
-  // delayed chunk (the live window scrolls smoothly between chunks with it)
-  const now = performance.now() / 1000, off = S.lastT - now;
-  if (S.offset === null || off > S.offset || now - S.offsetAt > 2) { S.offset = off; S.offsetAt = now; }
-  stats.chunks++; stats.bins += n;
-}
-
-// --- reference steps (from pulses and the engine's status) --------------------------------
-function addRef(t, r, tol) {
-  if (r === null || r === undefined || !isFinite(t)) return;
-  const last = S.refSteps[S.refSteps.length - 1];
-  if (last && last.r === r && last.tol === tol) return;
-  if (last && t < last.t) return;
-  S.refSteps.push({ t, r, tol });
-  if (S.refSteps.length > 5000) S.refSteps.splice(0, 1000);
-}
-function refAt(t) {
-  let lo = 0, hi = S.refSteps.length;
-  while (lo < hi) { const mid = (lo + hi) >> 1; if (S.refSteps[mid].t <= t) lo = mid + 1; else hi = mid; }
-  return lo ? S.refSteps[lo - 1] : null;
-}
-function pulseStart(p) { return p.t_s - p.t_f_s - S.settleS; }
-
-// --- scope plots ----------------------------------------------------------------------------
-const plainNumbers = (u, vals) => vals.map((v) => (v === null ? "" : String(+v.toPrecision(6))));
 const logNumbers = (u, vals) => vals.map((v) => (v === null ? "" : v >= 1e-2 && v < 1e6 ? String(+v.toPrecision(3)) : v.toExponential(0)));
-function plotWidth(el) { return Math.max(300, el.clientWidth - 4); }
-function makeScope() {
-  const common = (title, height) => ({
-    title, width: plotWidth(document.getElementById("scope-pos")), height,
-    scales: { x: { time: false } }, legend: { live: false },
-    cursor: { drag: { x: true, y: false, setScale: false }, sync: { key: "scope" } },
-    hooks: { setSelect: [onSelect], draw: [drawMarkers] },
-  });
-  const pos = new uPlot({
-    ...common("position [counts]", 240),
-    series: [{ label: "t [s]" },   // the reference under the load, so that both show at rest
-      { label: "reference", stroke: "#e0a030", width: 3 },
-      { label: "band −", stroke: "#d08000a0", dash: [4, 4], width: 1 },
-      { label: "band +", stroke: "#d08000a0", dash: [4, 4], width: 1 },
-      { label: "load min", stroke: "#1f5fbf", width: 1 },
-      { label: "load max", stroke: "#1f5fbf", width: 1 }],
-    bands: [{ series: [5, 4], fill: "#1f5fbf30" }],
-    axes: [{ values: plainNumbers }, { values: plainNumbers, size: 60 }],
-  }, [[], [], [], [], [], []], document.getElementById("scope-pos"));
-  const eff = new uPlot({
-    ...common("effort [-1..1] and motor current [A]", 200),
-    series: [{ label: "t [s]" },
-      { label: "effort min", stroke: "#c0392b", width: 1, scale: "e" },
-      { label: "effort max", stroke: "#c0392b", width: 1, scale: "e" },
-      { label: "current min", stroke: "#27ae60", width: 1, scale: "a" },
-      { label: "current max", stroke: "#27ae60", width: 1, scale: "a" }],
-    bands: [{ series: [2, 1], fill: "#c0392b30" }],
-    scales: { x: { time: false }, e: { range: [-1.05, 1.05] },
-      a: { range: (u, lo, hi) => { const m = Math.max(0.1, Math.abs(lo || 0), Math.abs(hi || 0)) * 1.05; return [-m, m]; } } },
-    axes: [{ values: plainNumbers }, { scale: "e", values: plainNumbers, size: 60 },
-      { scale: "a", side: 1, grid: { show: false }, values: plainNumbers }],
-  }, [[], [], [], [], []], document.getElementById("scope-eff"));
-  return { pos, eff };
-}
-
-function onSelect(u) {
-  if (u.select.width < 3) return;
-  const a = u.posToVal(u.select.left, "x"), b = u.posToVal(u.select.left + u.select.width, "x");
-  u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
-  S.zoom = [a, b]; setPaused(true); S.dirty = true;
-}
-
-function drawMarkers(u) {
-  const [a, b] = [u.scales.x.min, u.scales.x.max];
-  if (a === null || b === null || a === undefined) return;
-  const ctx = u.ctx; ctx.save();
-  ctx.strokeStyle = "#8e44ad"; ctx.lineWidth = 1; ctx.setLineDash([2, 3]);
-  const top = u.bbox.top, h = u.bbox.height;
-  for (const p of S.pulses) {
-    const t = pulseStart(p);
-    if (t < a || t > b) continue;
-    const x = Math.round(u.valToPos(t, "x", true)) + 0.5;
-    ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + h); ctx.stroke();
-  }
-  ctx.restore();
-}
-
-function render(scope) {
-  if (ring.n === 0) return;
-  const t0 = performance.now();
-  let a, b;
-  if (S.zoom) [a, b] = S.zoom;
-  else if (S.paused && S.frozen) [a, b] = S.frozen;
-  else {
-    b = ringAt("t", ring.n - 1);
-    if (S.offset !== null) b = Math.min(b, performance.now() / 1000 + S.offset - LAG_S);
-    a = b - S.windowS; S.frozen = [a, b];
-  }
-  // one bucket per pixel column, but never more buckets than bins (no empty columns)
-  const px = Math.floor(scope.pos.bbox.width / (window.devicePixelRatio || 1));
-  const nb = Math.max(2, Math.min(px, firstAtOrAfter(b) - firstAtOrAfter(a)));
-  const x = new Array(nb), cols = {};
-  for (const c of ["lmin", "lmax", "emin", "emax", "cmin", "cmax"]) cols[c] = new Array(nb).fill(null);
-  const i0 = firstAtOrAfter(a), span = b - a;
-  for (let k = 0; k < nb; k++) x[k] = a + ((k + 0.5) * span) / nb;
-  for (let i = i0; i < ring.n; i++) {
-    const t = ringAt("t", i);
-    if (t > b) break;
-    const k = Math.min(nb - 1, Math.floor(((t - a) / span) * nb));
-    for (const [lo, hi] of [["lmin", "lmax"], ["emin", "emax"], ["cmin", "cmax"]]) {
-      const vlo = ringAt(lo, i), vhi = ringAt(hi, i);
-      if (!isFinite(vlo)) continue;
-      if (cols[lo][k] === null || vlo < cols[lo][k]) cols[lo][k] = vlo;
-      if (cols[hi][k] === null || vhi > cols[hi][k]) cols[hi][k] = vhi;
-    }
-  }
-  const ref = new Array(nb), blo = new Array(nb), bhi = new Array(nb);
-  for (let k = 0; k < nb; k++) {
-    const s = refAt(x[k]);
-    ref[k] = s ? s.r : null;
-    blo[k] = s ? s.r - s.tol : null; bhi[k] = s ? s.r + s.tol : null;
-  }
-  scope.pos.setData([x, ref, blo, bhi, cols.lmin, cols.lmax]);
-  scope.eff.setData([x, cols.emin, cols.emax, cols.cmin, cols.cmax]);
-  stats.frames++;
-  stats.renderMs = 0.9 * (stats.renderMs || 0) + 0.1 * (performance.now() - t0);
-}
-
-function zoomToMove(cmdId) {   // the scope onto one motion's pulses (paused)
-  const mine = S.pulses.filter((p) => p.cmd_id === cmdId);
-  if (!mine.length) return false;
-  S.zoom = [pulseStart(mine[0]) - 0.3, mine[mine.length - 1].t_s + 0.3];
-  setPaused(true); S.dirty = true;
-  return true;
-}
-function setPaused(p) {
-  S.paused = p;
-  document.getElementById("pause").textContent = p ? "Resume" : "Pause";
-  showScopeInfo();
-  if (!p) S.zoom = null;
-}
-
-function showScopeInfo() {
-  document.getElementById("scope-info").textContent =
-    `${stats.fps} fps · ${(stats.renderMs || 0).toFixed(1)} ms/frame · ${ring.n} bins · ${S.paused ? "paused" : "live"}`;
-}
 
 // --- map plots ------------------------------------------------------------------------------
 function mapSides(m) {   // [[p>0 side], [|d|, |p| of d<0]] as sorted [xs, ys] for both plots
@@ -273,7 +90,7 @@ function showStatus() {
   badge.textContent = st.fault ? `FAULT ${st.fault.reason}` : `${st.state} · ${st.engine_state}`;
   badge.className = "badge " + (st.fault ? "bad" : st.state === "ready" ? "ok" : "warn");
   const eng = st.engine || {};
-  if (eng.kernel && eng.kernel.settle_n && eng.kernel.period) S.settleS = ((eng.kernel.settle_n - 1) * eng.kernel.period) / 1e9;
+  if (eng.kernel && eng.kernel.settle_n && eng.kernel.period) V.settleS = ((eng.kernel.settle_n - 1) * eng.kernel.period) / 1e9;
   if (eng.reference_counts !== null && eng.reference_counts !== undefined && st.motion && isFinite(eng.t_s))
     addRef(eng.t_s, eng.reference_counts, (eng.kernel_f && eng.kernel_f.tolerance) || 0);
   showProgress();
@@ -282,7 +99,7 @@ function showProgress() {
   const st = S.status, el = document.getElementById("progress");
   const m = st && st.motion;
   if (!m) { el.textContent = ""; return; }
-  const mine = S.pulses.filter((p) => p.cmd_id === m.cmd_id);
+  const mine = V.pulses.filter((p) => p.cmd_id === m.cmd_id);
   const last = mine[mine.length - 1];
   const what = m.kind === "run" ? `trajectory #${m.cmd_id}: ${m.done}/${m.count} references` : `${m.kind} #${m.cmd_id}`;
   el.textContent = `${what}, ${mine.length} pulses` + (last && last.e_f !== null ? `, e_f ${fmt(last.e_f, 0)} (r ${last.r})` : "");
@@ -307,7 +124,7 @@ function addTableRow(tr) {
 }
 
 function onPulse(p, live) {
-  S.pulses.push(p); if (S.pulses.length > 2000) S.pulses.splice(0, 500);
+  V.pulses.push(p); if (V.pulses.length > 2000) V.pulses.splice(0, 500);
   if (!p.open_loop && isFinite(p.t_s)) addRef(pulseStart(p), p.r, S.lastTol !== undefined ? S.lastTol : 0);
   addTableRow(pulseRow(p)); stats.pulsesShown++; stats.lastPulseCmd = p.cmd_id;
   if (live) showProgress();
@@ -345,14 +162,14 @@ function onHello(h) {
   document.getElementById("token-row").hidden = !(h.mode === "control" && !S.token);
   onDaemon(h.daemon);
   document.querySelector("#pulses tbody").replaceChildren();
-  S.pulses = []; S.dones = [];
+  V.pulses = []; S.dones = [];
   const rows = [...h.pulses.map((p) => ["p", p]), ...h.dones.map((d) => ["d", d])].sort((u, v) => u[1].t - v[1].t);
   for (const [k, x] of rows) (k === "p" ? onPulse(x, false) : onDone(x));
   if (h.status) { S.status = h.status; showStatus(); }
   if (h.map) onMap(h.map);
 }
 function onMessage(m) {
-  stats.messages++;
+  stats.messages++; stats.framesSinceMessage = 0;
   switch (m.type) {
     case "samples": onSamples(m); break;
     case "hello": onHello(m); break;
@@ -449,28 +266,15 @@ const plots = { scope: null, maps: {} };
 function main() {
   setupControls();
   plots.scope = makeScope();
-  document.getElementById("window").onchange = (e) => { S.windowS = Number(e.target.value); setPaused(false); S.dirty = true; };
-  document.getElementById("pause").onclick = () => setPaused(!S.paused);
+  document.getElementById("window").onchange = (e) => { V.windowS = Number(e.target.value); setPaused(false); V.dirty = true; };
+  document.getElementById("pause").onclick = () => setPaused(!V.paused);
   document.getElementById("live").onclick = () => setPaused(false);
   for (const id of ["scope-pos", "scope-eff"]) document.getElementById(id).ondblclick = () => setPaused(false);
   window.addEventListener("resize", () => {
     for (const p of [plots.scope.pos, plots.scope.eff]) p.setSize({ width: plotWidth(document.getElementById("scope-pos")), height: p.height });
-    S.dirty = true;
+    V.dirty = true;
   });
-  let last = 0, second = performance.now(), framesAt = 0;
-  const tick = (now) => {
-    if (now - last >= 1000 / MAX_FPS - 2) {
-      last = now;
-      if (!S.paused || S.dirty) { S.dirty = false; render(plots.scope); }
-    }
-    if (now - second >= 1000) {
-      stats.fps = Math.round(((stats.frames - framesAt) * 1000) / (now - second));
-      framesAt = stats.frames; second = now;
-      showScopeInfo();
-    }
-    requestAnimationFrame(tick);
-  };
-  requestAnimationFrame(tick);
+  startScope(plots.scope);
   connect();
 }
 main();
