@@ -61,6 +61,14 @@ class DaemonProcess:
             stdout=open(self.log, "ab"),  # noqa: SIM115
             stderr=subprocess.STDOUT,
         )  # fmt: skip
+        try:
+            self._wait_ready(timeout_s)
+        except BaseException:
+            _stop(self.proc)  # a daemon that did not come up is not left running
+            raise
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        assert self.proc is not None
         deadline = time.monotonic() + timeout_s
         while True:
             if self.proc.poll() is not None:

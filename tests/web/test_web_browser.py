@@ -35,9 +35,19 @@ class Rig:
         self.root = root
         self.daemon = DaemonProcess(root)
         self.daemon.start()
-        self.control = WebProcess(self.daemon.socket, root, "--token-file", str(write_token(root)))
-        self.readonly = WebProcess(self.daemon.socket, root)
-        self.driver = browser.headless_chromium()
+        started: list[WebProcess] = []
+        try:  # a rig that fails half-way leaves no process behind
+            token = str(write_token(root))
+            self.control = WebProcess(self.daemon.socket, root, "--token-file", token)
+            started.append(self.control)
+            self.readonly = WebProcess(self.daemon.socket, root)
+            started.append(self.readonly)
+            self.driver = browser.headless_chromium()
+        except BaseException:
+            for w in started:
+                w.stop()
+            self.daemon.stop()
+            raise
 
     def open(self, web: WebProcess, token: bool) -> None:
         self.driver.get(web.url + (f"#token={TOKEN}" if token else ""))
