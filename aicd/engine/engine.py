@@ -58,6 +58,7 @@ from aicd.engine.channels import ByteRing, Channels
 from aicd.engine.clock import MonotonicClock, VirtualClock
 from aicd.engine.edge_phase import EdgePhaseMap
 from aicd.engine.rt import gc_quiet
+from aicd.engine.vloop import make_virtual_runner
 from drivers.base import CompiledPlant, Driver, DriverError
 
 METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
@@ -229,7 +230,7 @@ class Engine:
             cp = self._compiled
             self._plant = (cp.advance, cp.read, cp.state, cp.params)
             self._amps = cp.current_scale
-            self._vrun = K.make_virtual_runner(cp.advance, cp.read, self._amps)
+            self._vrun = make_virtual_runner(cp.advance, cp.read, self._amps)
             self.fast = True
         self.started = False
         #: the supervisor's pid: the real-time loop ends (output zero) when it changes
@@ -282,7 +283,7 @@ class Engine:
             si[K.I_PLANT_T] = now
             sf[K.F_PLANT_EFFORT] = 0.0
         si[K.I_T_NEXT] = now if self.virtual else now + 2 * self.period_ns
-        K._enter_idle(si, now, False)
+        K.enter_idle(si, now, False)
         self.started = True
         self._use_law(self.method)
         self._emit({"ev": "state", "state": "idle"})
@@ -918,7 +919,7 @@ class Engine:
         si[K.I_EDGE_T] = K.NEVER
         mode = int(si[K.I_MODE])
         if mode in (K.M_ARMED, K.M_PULSE, K.M_SETTLE, K.M_PID):
-            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+            K.enter_idle(si, int(si[K.I_T_SAMPLE]), False)
         if sf[K.F_OUT_W] != 0.0:
             if self.fast:
                 sf[K.F_PLANT_EFFORT] = 0.0
@@ -1023,7 +1024,7 @@ class Engine:
             self.driver.activate()
             self._disabled = False
             si[K.I_HB_T] = si[K.I_T_SAMPLE]
-            K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+            K.enter_idle(si, int(si[K.I_T_SAMPLE]), False)
         self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "enable", "enabled": True})
         self._emit({"ev": "state", "state": self.mode_name()})
         self._publish_info()
@@ -1191,7 +1192,7 @@ class Engine:
                 si[K.I_MODE] = K.M_DISABLED
             else:
                 self.driver.activate()
-                K._enter_idle(si, int(si[K.I_T_SAMPLE]), False)
+                K.enter_idle(si, int(si[K.I_T_SAMPLE]), False)
             self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "reset", "was_fault": True})
             self._emit({"ev": "state", "state": self.mode_name()})
             self._publish_info()

@@ -1,3 +1,4 @@
+# ruff: noqa: F405  (the register names come from the generated aicd.engine.layout)
 """The per-sample engine logic as numba kernels on state arrays ("tick" kernels).
 
 One implementation serves both time bases: the real-time loop (Python, one iteration
@@ -67,238 +68,31 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
 import numpy as np
 import numpy.typing as npt
 from numba import njit
 
 from aicd.control.pid import pid_step
-from aicd.jit import NO_RUNTIME, kernel
+from aicd.engine.layout import *  # noqa: F403  (re-exported: K.I_*, K.F_*, K.M_*, K.EV_*)
+from aicd.engine.registers import Fault, Mode
+from aicd.jit import kernel
+
+# register layout: 764d7bd1d0f1
 
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
 
 NEVER = 1 << 62
 
-# engine modes (also the "state" column of the sample stream)
-M_STARTING = 0
-M_IDLE = 1
-M_ARMED = 2
-M_PULSE = 3
-M_SETTLE = 4
-M_PID = 5
-M_FAULT = 6
-M_STOPPED = 7
-M_DISABLED = 8  # the operator disabled the actuator: driver INACTIVE, output zero, no motion
-MODE_NAMES = (
-    "starting", "idle", "armed", "pulse", "settle", "pid", "fault", "stopped", "disabled",
-)  # fmt: skip
-
-# events returned by tick / run_virtual
-EV_NONE = 0
-EV_SETTLED = 1
-EV_SETTLE_TIMEOUT = 2
-EV_PID_DONE = 3
-EV_FAULT = 4
-EV_TIME = 5  # run_virtual reached its time limit
-EV_SAMPLES = 6  # run_virtual ran its sample budget
-
-# fault codes
-F_NONE = 0
-F_JUMP = 1
-F_WATCHDOG = 2
-F_SOFT_LIMIT = 3
-F_RUNAWAY = 4
-F_MAX_PULSE = 5
-F_DRIVER = 6
-F_EXCEPTION = 7
-F_SIGNAL = 8
-FAULT_NAMES = (
-    "none",
-    "encoder_jump",
-    "watchdog",
-    "soft_limit",
-    "runaway",
-    "max_pulse",
-    "driver",
-    "exception",
-    "signal",
-)
-
-# ---- si layout (int64) -------------------------------------------------------------
-I_MODE = 0
-I_PERIOD = 1
-I_T_NEXT = 2
-I_T_SAMPLE = 3
-I_T_READ = 4
-I_Y = 5
-I_YM = 6
-I_Y_PREV = 7
-I_SAMPLES = 8
-I_MISSED = 9
-I_LATE_SAMPLES = 10
-I_MAX_LATE = 11
-I_SUM_LATE = 12
-I_WRITES = 13
-I_FIRST = 14
-I_EDGE_T = 15
-I_EDGE_NOM = 16
-I_EDGE_ACT = 17
-I_PULSE_NS = 18
-I_PULSE_LEVEL = 19
-I_PULSE_START = 20
-I_PULSE_LATE = 21
-I_PULSE_ERR = 22
-I_PULSES = 23
-I_LATE_PULSES = 24
-I_EDGE_MAX_ERR = 25
-I_EDGE_COUNT = 26
-I_SETTLE_COUNT = 27
-I_SETTLE_Y = 28
-I_SETTLE_DEADLINE = 29
-I_REF = 30
-I_T_REF = 31
-I_T_IN = 32
-I_MOVE_ACTIVE = 33
-I_PID_DEADLINE = 34
-I_PID_LAST_T = 35
-I_FAULT = 36
-I_FAULT_VALUE = 37
-I_HOLD_Y = 38
-I_HOLD_ARMED = 39
-I_HOLD_DEADLINE = 40
-I_HOLD_COUNT = 41
-I_HB_SUP = 42
-I_HB_SEEN = 43
-I_HB_T = 44
-I_ENGINE_HB = 45
-I_EVENT = 46
-I_WATCHDOG_NS = 47
-I_RUNAWAY = 48
-I_SOFT_MIN = 49
-I_SOFT_MAX = 50
-I_MAX_JUMP = 51
-I_SETTLE_N = 52
-I_SETTLE_TIMEOUT_NS = 53
-I_MAX_PULSE_NS = 54
-I_LATE_BOUND_NS = 55
-I_PID_MAX_NS = 56
-I_GUARD_NS = 57
-I_PLANT_T = 58
-I_RAW_L = 59
-I_RAW_M = 60
-I_RING_HEAD = 61
-I_RING_TAIL = 62
-I_RING_DROPS = 63
-I_RING_CAP = 64
-I_T_READ_PREV = 65
-I_ARM_T = 66
-I_OVERRUNS = 67
-I_OVERRUN_FLAG = 68
-I_OVERRUN_LATE_SAMPLES = 69
-I_HB_CREDIT = 70  # ns of the engine's own stalls credited to the heartbeat since the last one
-I_POS_OFFSET = 71  # counts added to the driver's load count (aicctl position set); 0 = none
-I_TRAVEL_CUT = 72  # a pulse ends early once the load moved this far [counts]; 0 = off
-I_CUT_Y0 = 73  # load position when the current pulse started [counts]
-I_PULSE_CUT = 74  # 1: the current pulse was ended early by TRAVEL_CUT
-SI_SCALARS = 75
-SI_NAMES = (
-    "MODE",
-    "PERIOD",
-    "T_NEXT",
-    "T_SAMPLE",
-    "T_READ",
-    "Y",
-    "YM",
-    "Y_PREV",
-    "SAMPLES",
-    "MISSED",
-    "LATE_SAMPLES",
-    "MAX_LATE",
-    "SUM_LATE",
-    "WRITES",
-    "FIRST",
-    "EDGE_T",
-    "EDGE_NOM",
-    "EDGE_ACT",
-    "PULSE_NS",
-    "PULSE_LEVEL",
-    "PULSE_START",
-    "PULSE_LATE",
-    "PULSE_ERR",
-    "PULSES",
-    "LATE_PULSES",
-    "EDGE_MAX_ERR",
-    "EDGE_COUNT",
-    "SETTLE_COUNT",
-    "SETTLE_Y",
-    "SETTLE_DEADLINE",
-    "REF",
-    "T_REF",
-    "T_IN",
-    "MOVE_ACTIVE",
-    "PID_DEADLINE",
-    "PID_LAST_T",
-    "FAULT",
-    "FAULT_VALUE",
-    "HOLD_Y",
-    "HOLD_ARMED",
-    "HOLD_DEADLINE",
-    "HOLD_COUNT",
-    "HB_SUP",
-    "HB_SEEN",
-    "HB_T",
-    "ENGINE_HB",
-    "EVENT",
-    "WATCHDOG_NS",
-    "RUNAWAY",
-    "SOFT_MIN",
-    "SOFT_MAX",
-    "MAX_JUMP",
-    "SETTLE_N",
-    "SETTLE_TIMEOUT_NS",
-    "MAX_PULSE_NS",
-    "LATE_BOUND_NS",
-    "PID_MAX_NS",
-    "GUARD_NS",
-    "PLANT_T",
-    "RAW_L",
-    "RAW_M",
-    "RING_HEAD",
-    "RING_TAIL",
-    "RING_DROPS",
-    "RING_CAP",
-    "T_READ_PREV",
-    "ARM_T",
-    "OVERRUNS",
-    "OVERRUN_FLAG",
-    "OVERRUN_LATE_SAMPLES",
-    "HB_CREDIT",
-    "POS_OFFSET",
-    "TRAVEL_CUT",
-    "CUT_Y0",
-    "PULSE_CUT",
-)
+MODE_NAMES = tuple(m.name.lower() for m in Mode)
+FAULT_NAMES = tuple(f.name.lower() for f in Fault)
 
 HIST_BIN_NS = 100
 LAT_BINS = 50_001  # 0 .. 5 ms in 100 ns bins, last bin = overflow
 EDGE_BINS = 10_001  # 0 .. 1 ms in 100 ns bins, last bin = overflow
-I_LAT_HIST = 128
 I_EDGE_HIST = I_LAT_HIST + LAT_BINS
 SI_SIZE = I_EDGE_HIST + EDGE_BINS
 assert SI_SCALARS <= I_LAT_HIST
-
-# ---- sf layout (float64) -----------------------------------------------------------
-F_OUT = 0  # effort the engine commands now (-1..1)
-F_OUT_W = 1  # effort last written to the driver
-F_CUR = 2  # last current reading [A] (NaN without current sense)
-F_PLANT_EFFORT = 3  # effort the compiled plant integrates with (virtual loop only)
-F_TOL = 4  # tolerance of the active move [counts]
-F_ERR = 5  # last error r - y [counts]
-F_PID_EFFORT = 6
-SF_SIZE = 16
 
 SAMPLE_WIDTH = 6
 
@@ -334,7 +128,9 @@ def _hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def _enter_idle(si: IArray, t_s: int, still: bool) -> None:
+def enter_idle(si: IArray, t_s: int, still: bool) -> None:
+    """Enter IDLE holding the position now; ``still``: the runaway check arms at once
+    (else after ``settle_samples`` still samples or ``settle_timeout`` from ``t_s``)."""
     si[I_MODE] = M_IDLE
     si[I_HOLD_Y] = si[I_Y]
     si[I_HOLD_COUNT] = 1
@@ -522,10 +318,10 @@ def tick(
                 si[I_SETTLE_COUNT] = 1
             if si[I_SETTLE_COUNT] >= si[I_SETTLE_N]:
                 ev = EV_SETTLED
-                _enter_idle(si, t_s, True)
+                enter_idle(si, t_s, True)
             elif t_s >= si[I_SETTLE_DEADLINE]:
                 ev = EV_SETTLE_TIMEOUT
-                _enter_idle(si, t_s, False)
+                enter_idle(si, t_s, False)
         elif mode == M_PID:
             last = si[I_PID_LAST_T]
             dt_ns = t_r - last if last > 0 else period
@@ -539,7 +335,7 @@ def tick(
             if t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
                 ev = EV_PID_DONE
                 sf[F_OUT] = 0.0
-                _enter_idle(si, t_s, False)
+                enter_idle(si, t_s, False)
 
         if si[I_MOVE_ACTIVE] != 0:
             err_now = si[I_REF] - y
@@ -613,94 +409,6 @@ def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
     if d >= 0x800000:
         d -= 0x1000000
     return prev_unwrapped + d
-
-
-_RUNNERS: dict[tuple[int, int, float, float], Callable[..., int]] = {}
-
-
-def make_virtual_runner(
-    plant_advance: Callable[..., Any],
-    plant_read: Callable[..., Any],
-    current_scale: tuple[float, float] | None = None,
-) -> Callable[..., int]:
-    """The compiled virtual-time loop for one plant: ``loop(si, sf, ring, pid_s, pid_p,
-    pstate, pparams, rbuf, t_stop, max_samples) -> event``.
-
-    ``plant_advance(state, params, duration_s, effort)`` integrates the plant;
-    ``plant_read(state, params, out)`` fills ``out`` with the raw 24-bit load counter,
-    the raw 24-bit motor counter and the current code; the current in amperes is
-    ``(code - offset) * scale`` with ``current_scale = (offset, scale)`` (None: NaN).
-    The plant functions are compile-time constants of the loop (a closure), so the
-    loop is compiled once per process and plant (about a second), not cached on disk.
-    """
-    cur_off, cur_scale = current_scale if current_scale is not None else (0.0, float("nan"))
-    key = (id(plant_advance), id(plant_read), cur_off, cur_scale)
-    if key in _RUNNERS:
-        return _RUNNERS[key]
-    advance = plant_advance
-    read = plant_read
-
-    def _plant_to(si: IArray, sf: FArray, pstate: FArray, pparams: FArray, t: int) -> None:
-        d = t - si[I_PLANT_T]
-        if d > 0:
-            advance(pstate, pparams, d * 1e-9, sf[F_PLANT_EFFORT])
-            si[I_PLANT_T] = t
-
-    plant_to: Any = njit(inline="always")(_plant_to)
-
-    def _loop(
-        si: IArray,
-        sf: FArray,
-        ring: FArray,
-        pid_s: FArray,
-        pid_p: FArray,
-        pstate: FArray,
-        pparams: FArray,
-        rbuf: FArray,
-        t_stop: int,
-        max_samples: int,
-    ) -> int:
-        period = si[I_PERIOD]
-        n = 0
-        while True:
-            t_s = si[I_T_NEXT]
-            if t_s >= t_stop:
-                return EV_TIME
-            if n >= max_samples:
-                return EV_SAMPLES
-            n += 1
-            te = si[I_EDGE_T]
-            if te <= t_s:
-                plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
-                mark_edge(si, sf, te)
-            plant_to(si, sf, pstate, pparams, t_s)
-            read(pstate, pparams, rbuf)
-            raw_l = np.int64(rbuf[0])
-            raw_m = np.int64(rbuf[1])
-            # tick adds the position offset; the unwrap continues the driver's own count
-            y = unwrap24(si[I_RAW_L], raw_l, si[I_Y] - si[I_POS_OFFSET])  # type: ignore[arg-type]
-            ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
-            si[I_RAW_L] = raw_l
-            si[I_RAW_M] = raw_m
-            cur = (float(rbuf[2]) - cur_off) * cur_scale
-            ev = tick(si, sf, ring, pid_s, pid_p, t_s, y, ym, cur)
-            if sf[F_OUT] != sf[F_OUT_W]:
-                sf[F_PLANT_EFFORT] = sf[F_OUT]
-                mark_write(si, sf, t_s)
-            te = si[I_EDGE_T]
-            if te < t_s + period:
-                plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
-                mark_edge(si, sf, te)
-            schedule_next(si, t_s, t_s)
-            if ev != EV_NONE:
-                return ev
-
-    # without numba's runtime, like every kernel it calls (why: aicd.jit)
-    loop: Any = njit(**NO_RUNTIME)(_loop)  # returns the event code as a Python int
-    _RUNNERS[key] = loop
-    return _RUNNERS[key]
 
 
 def percentile_from_hist(hist: IArray, q: float) -> float:
