@@ -51,17 +51,17 @@ from typing import Any, Protocol
 import numpy as np
 
 from aicd.config import AicdConfig
-from aicd.control.protocols import LawContext
+from aicd.control.protocols import LawContext, StatefulLaw
 from aicd.control.training_plan import TrainingPlan
 from aicd.engine import kernels as K
 from aicd.engine.channels import ByteRing, Channels
 from aicd.engine.clock import MonotonicClock, VirtualClock
 from aicd.engine.edge_phase import EdgePhaseMap
+from aicd.engine.lawbook import AIC, Law, LawBook
 from aicd.engine.rt import gc_quiet
 from aicd.engine.vloop import make_virtual_runner
 from drivers.base import CompiledPlant, Driver, DriverError
 
-METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
 COUNT_LIMIT = 2**53
 
 
@@ -153,16 +153,6 @@ class _Job:
     ctx: LawContext | None = None  # what the current pulse was decided on
 
 
-def default_factory(cfg: AicdConfig) -> Callable[[str], Any]:
-    def make(method: str) -> Any:
-        from aicd.control import factory
-
-        ccfg = cfg.controller.model_copy(update={"method": method})
-        return factory.controller_from_config(ccfg)
-
-    return make
-
-
 class Engine:
     """One driver, one schedule, one law at a time. See the module docstring."""
 
@@ -191,12 +181,12 @@ class Engine:
         self.ring = channels.ring
         self._cmds = commands
         self._events = events
-        self._factory = factory or default_factory(config)
-        self._laws: dict[str, Any] = dict(laws or {})
+        #: the laws by method name (built through the law registry when first used)
+        self.laws = LawBook(config.controller, laws, factory)
         self.method: str = config.controller.method
         self.n_max = int(config.controller.n_max)
         self.period_ns = 1_000_000_000 // self.ecfg.sample_rate_hz
-        self.virtual = bool(getattr(clock, "virtual", False))
+        self.virtual = isinstance(clock, VirtualClock)
         self.watchdog = watchdog
         self.rt_report = dict(rt_report or {})
         self._guard_ns = 0 if self.virtual else int(self.ecfg.realtime.edge_guard_us * 1000)
@@ -213,6 +203,8 @@ class Engine:
         self.exit_reason = ""
         self._map_published_ns = -(1 << 62)
         self._map_dirty = False
+        #: per StatefulLaw: the wall time its law_state was last published [ns]
+        self._state_published_ns: dict[str, int] = {}
         self._dummy = np.zeros(16, dtype=np.float64)
         self._pid_s = self._dummy
         self._pid_p = self._dummy
@@ -317,29 +309,14 @@ class Engine:
             pass
 
     # ---- public helpers ----------------------------------------------------------------
-    def law(self, method: str | None = None) -> Any:
-        m = method or self.method
-        if m not in self._laws:
-            if m == "fixed" and self.config.controller.fixed.b is None:
-                self._laws[m] = self._fixed_from_map()
-            else:
-                self._laws[m] = self._factory(m)
-        return self._laws[m]
-
-    def _fixed_from_map(self) -> Any:
-        """The fixed law with ``b`` from the AIC map in force (fixed_law.fixed_b_from_map)."""
-        from aicd.control.fixed_law import FixedLaw, fixed_b_from_map
-
-        aic = self._laws.get("aic")
-        law = FixedLaw(fixed_b_from_map(getattr(aic, "map", None)))
-        law.b_source = "aic map"
-        return law
+    def law(self, method: str | None = None) -> Law:
+        """The law for ``method`` (default: the engine's method), built when first used."""
+        return self.laws.get(method or self.method)
 
     def set_law(self, method: str, law: Any) -> None:
-        """Use ``law`` (an already built controller) for ``method`` (e.g. PID with ZN gains)."""
-        if method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
-        self._laws[method] = law
+        """Use ``law`` (an already built controller) for ``method`` (e.g. PID with ZN
+        gains, or an AIC variant under its own name); TypeError if it is not a law."""
+        self.laws.put(method, law)
         if method == self.method and self.started:
             self._use_law(method)
 
@@ -607,7 +584,7 @@ class Engine:
             self._next_training()
             return
         if not late and not timeout:
-            law = self.law(job.method)
+            law = self.laws.impulse(job.method or self.method)
             try:
                 assert job.ctx is not None
                 law.observe(job.ctx, job.p_us, float(job.r - y_f))
@@ -690,8 +667,8 @@ class Engine:
         si[K.I_T_IN] = -1
         si[K.I_MOVE_ACTIVE] = 1
         method = job.method or self.method
-        law = self.law(method)
-        if hasattr(law, "kernel_state"):
+        if self.laws.kind(method) == "sample":
+            law = self.laws.sample(method)
             law.reset()
             self._pid_s = law.kernel_state()
             self._pid_p = law.kernel_params()
@@ -712,7 +689,7 @@ class Engine:
         if job.pulses >= self.n_max:
             self._finish(False, "n_max")
             return
-        law = self.law(job.method)
+        law = self.laws.impulse(job.method or self.method)
         since_s = (
             (int(si[K.I_T_SAMPLE]) - self._last_pulse_arm_ns) / 1e9
             if self._last_pulse_arm_ns >= 0
@@ -832,12 +809,11 @@ class Engine:
         self._start_next_job()
 
     def _start_training(self, job: _Job) -> None:
-        law = self.law(job.method)
-        if not hasattr(law, "training_pulses") or not hasattr(law, "train"):
+        law = self.laws.trainable(job.method or self.method)
+        if law is None:
             self._job = None
-            self._emit(
-                {"ev": "error", "cmd_id": job.cmd_id, "message": f"{law.name} has no training"}
-            )
+            name = self.laws.impulse(job.method or self.method).name
+            self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"{name} has no training"})
             self._start_next_job()
             return
         job.refs = []
@@ -872,7 +848,8 @@ class Engine:
         if job.kind == "pulses":
             self._finish(True, "applied")
             return
-        law = self.law(job.method)
+        law = self.laws.trainable(job.method or self.method)
+        assert law is not None  # checked when the training started
         stopped = None if job.plan is None else job.plan.stopped
         try:
             law.train(job.train_p, job.train_d)
@@ -1122,12 +1099,18 @@ class Engine:
             if self._job is None:
                 self._start_next_job()
             return
-        if name in ("move", "run", "map.train", "jog"):
+        if name == "law.set_state":
+            self._set_law_state(cmd)
+            return
+        if name in ("move", "run", "map.train", "law.train", "jog"):
             if self._refuse_motion(cmd, in_fault):
                 return
             method = cmd.get("method")
-            if method is not None and method not in METHODS:
-                self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+            if name == "law.train" and method is None:
+                self._error(cmd, "law.train needs a method (the law to train)")
+                return
+            if method is not None and not (isinstance(method, str) and self.laws.known(method)):
+                self._error(cmd, self.laws.unknown_message(method))
                 return
             if why := self._check_law(method or ("aic" if name == "map.train" else None)):
                 self._error(cmd, why)
@@ -1136,7 +1119,7 @@ class Engine:
             if isinstance(cap, bool) or not isinstance(cap, int | float) or not cap >= 0:
                 self._error(cmd, f"max_pulse_us must be a number of µs >= 0, got {cap!r}")
                 return
-            if name == "map.train":
+            if name in ("map.train", "law.train"):
                 if (why := self._outside_limits()) is not None:
                     self._error(cmd, why)
                     return
@@ -1198,8 +1181,8 @@ class Engine:
             self._publish_info()
         elif name == "method.set":
             method = cmd.get("method")
-            if method not in METHODS:
-                self._error(cmd, f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+            if not (isinstance(method, str) and self.laws.known(method)):
+                self._error(cmd, self.laws.unknown_message(method))
                 return
             if self._job is not None or self._queue:
                 self._error(cmd, "busy: method.set is refused while a move runs")
@@ -1214,39 +1197,63 @@ class Engine:
             if self._job is not None:
                 self._error(cmd, "busy: map.set is refused while a move runs")
                 return
-            from aicd.control.aicmap import AICMap
-
-            law = self.law("aic")
+            self.law(AIC)
             data = cmd.get("map")
-            if data is None:
-                law.map = None
-            else:
-                if not isinstance(data, dict):
-                    self._error(cmd, "map must be an AICMap dict or null")
-                    return
-                law.map = AICMap.from_dict(data)
-            from aicd.control.fixed_law import FixedLaw
-
-            fixed = self._laws.get("fixed")
-            if (
-                isinstance(fixed, FixedLaw)
-                and fixed.b_source == "aic map"
-                and self.method != "fixed"
-            ):
-                del self._laws["fixed"]  # derived from the old map: derive again when used
+            if data is not None and not isinstance(data, dict):
+                self._error(cmd, "map must be an AICMap dict or null")
+                return
+            self.laws.set_aic_map(data, self.method)
             self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "map.set"})
             self._publish_map(force=True)
         else:
             self._error(
                 cmd,
                 f"unknown command {name!r}; expected move, run, jog, pulses, stop, "
-                "method.set, map.set, map.train, reset, enable, disable, position.set or "
-                "shutdown",
+                "method.set, map.set, map.train, law.set_state, law.train, reset, enable, "
+                "disable, position.set or shutdown",
             )
 
+    def _set_law_state(self, cmd: dict[str, Any]) -> None:
+        """``law.set_state``: give a StatefulLaw a state it published (or None: cold)."""
+        if self._job is not None:
+            self._error(cmd, "busy: law.set_state is refused while a move runs")
+            return
+        method = cmd.get("method")
+        if not (isinstance(method, str) and self.laws.known(method)):
+            self._error(cmd, self.laws.unknown_message(method))
+            return
+        if why := self._check_law(method):
+            self._error(cmd, why)
+            return
+        law = self.laws.get(method)
+        if not isinstance(law, StatefulLaw):
+            self._error(cmd, f"method {method} ({type(law).__name__}) keeps no state")
+            return
+        state, given = cmd.get("state"), cmd.get("fingerprint")
+        if state is not None and not isinstance(state, dict):
+            self._error(
+                cmd, f"state must be an object (the law's state_dict) or null, got {state!r}"
+            )
+            return
+        ours = law.state_fingerprint()
+        if given != ours:
+            self._error(
+                cmd,
+                f"state fingerprint {given!r} does not match method {method}'s {ours!r}: "
+                "the state belongs to another law or shape",
+            )
+            return
+        try:
+            law.load_state(state)
+        except ValueError as exc:
+            self._error(cmd, f"state refused by {method}: {exc}")
+            return
+        self._emit({"ev": "ack", "cmd_id": cmd.get("id"), "cmd": "law.set_state"})
+        self._publish_law_state(method)
+
     def _use_law(self, method: str) -> None:
-        law = self.law(method)
-        if hasattr(law, "kernel_state"):
+        if self.laws.kind(method) == "sample":
+            law = self.laws.sample(method)
             self._pid_s = law.kernel_state()
             self._pid_p = law.kernel_params()
 
@@ -1265,8 +1272,7 @@ class Engine:
             self._events.push(self._deferred.popleft())
 
     def current_map(self) -> dict[str, Any] | None:
-        law = self._laws.get("aic")
-        m = getattr(law, "map", None)
+        m = self.laws.aic_map()
         return None if m is None else dict(m.to_dict())
 
     def _publish_map(self, force: bool = False) -> None:
@@ -1282,6 +1288,21 @@ class Engine:
         with contextlib.suppress(ValueError):
             self.ch.map.write(m)
         self._emit({"ev": "map", "map": m})
+        for method in self.laws.stateful_names():
+            self._publish_law_state(method)
+
+    def _publish_law_state(self, method: str) -> None:
+        law = self.laws.stateful(method)
+        if law is None:
+            return
+        self._emit(
+            {
+                "ev": "law_state",
+                "method": method,
+                "fingerprint": law.state_fingerprint(),
+                "state": law.state_dict(),
+            }
+        )
 
     def flush_map(self) -> None:
         if self._map_dirty:
@@ -1290,7 +1311,7 @@ class Engine:
     def _publish_info(self) -> None:
         info = {
             "method": self.method,
-            "driver": getattr(self.driver, "name", "?"),
+            "driver": self.driver.name,
             "virtual": self.virtual,
             "fast": self.fast,
             "rt": self.rt_report,

@@ -1,0 +1,178 @@
+"""The engine's laws by method name: built through the law registry, told apart by the
+protocols of :mod:`aicd.control.protocols` (``isinstance``, never ``hasattr``).
+
+A method name is a registry name (:func:`aicd.control.registry.law_names`) or any
+non-empty name a law was given under (``Engine(laws=...)``, ``Engine.set_law``: the study
+runs AIC variants under their own names). A law is built the first time its method is
+used, from the ``controller`` config section. What the engine does with a law follows
+from what it is:
+
+* :class:`SampleLaw` -- runs in the kernel at the sample rate (PID);
+* :class:`HybridLaw` -- its sample phase first, then its impulse phase, switched by its
+  :class:`HandOver` rule in the kernel;
+* :class:`ImpulseLaw` -- one pulse per decision (figure 17); a :class:`TrainableLaw` can
+  also be trained open loop;
+* :class:`StatefulLaw` (any of the above as well) -- its learned state is published
+  (``law_state`` events) and can be set (``law.set_state``).
+
+"The map" is AIC's learned state under its older names (``map``, ``map.set``,
+``map.train``): :class:`AICMapLaw` is what those aliases need of the law named ``aic``.
+``fixed`` with no ``controller.fixed.b`` takes ``b`` from that map when first built.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from aicd.control import registry
+from aicd.control.protocols import (
+    HybridLaw,
+    ImpulseLaw,
+    SampleLaw,
+    StatefulLaw,
+    TrainableLaw,
+)
+
+if TYPE_CHECKING:
+    from aicd.control.aicmap import AICMap
+    from aicd.control.config import ControllerConfig
+
+Law = ImpulseLaw | SampleLaw | HybridLaw
+AIC = "aic"
+FIXED = "fixed"
+
+
+@runtime_checkable
+class AICMapLaw(Protocol):
+    """A law whose learned state is an AIC map (AIC, and wrappers that forward to it)."""
+
+    map: AICMap | None
+
+
+def law_kind(law: object) -> str:
+    """``hybrid``, ``sample`` or ``impulse`` (the engine's three ways to run a law)."""
+    if isinstance(law, HybridLaw):
+        return "hybrid"
+    if isinstance(law, SampleLaw):
+        return "sample"
+    if isinstance(law, ImpulseLaw):
+        return "impulse"
+    raise TypeError(
+        f"{type(law).__name__} is not a control law: expected an ImpulseLaw, SampleLaw or "
+        "HybridLaw (aicd.control.protocols)"
+    )
+
+
+class LawBook:
+    """Laws by method name; see the module docstring."""
+
+    def __init__(
+        self,
+        controller: ControllerConfig,
+        laws: dict[str, Any] | None = None,
+        factory: Callable[[str], Any] | None = None,
+    ) -> None:
+        self._controller = controller
+        self._build = factory or (lambda name: registry.build_law(name, controller))
+        self._laws: dict[str, Law] = {}
+        self._kinds: dict[str, str] = {}
+        for name, law in (laws or {}).items():
+            self.put(name, law)
+
+    def names(self) -> tuple[str, ...]:
+        """Every method name this engine can run: the registry's, then those given."""
+        known = registry.law_names()
+        return known + tuple(n for n in self._laws if n not in known)
+
+    def known(self, name: str) -> bool:
+        return name in self._laws or name in registry.law_names()
+
+    def unknown_message(self, name: object) -> str:
+        return f"unknown method {name!r}; expected one of {', '.join(self.names())}"
+
+    def put(self, name: str, law: Any) -> None:
+        """Use ``law`` (already built) for ``name``; TypeError if it is not a law."""
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a law's method name must be a non-empty string, got {name!r}")
+        kind = law_kind(law)
+        self._laws[name] = law
+        self._kinds[name] = kind
+
+    def get(self, name: str) -> Law:
+        """The law for ``name``, built now if it was not yet (raises what the build
+        raises: UnknownLawError, ValueError naming the parameter)."""
+        if name not in self._laws:
+            if name == FIXED and self._controller.fixed.b is None:
+                self.put(name, self._fixed_from_map())
+            else:
+                self.put(name, self._build(name))
+        return self._laws[name]
+
+    def kind(self, name: str) -> str:
+        self.get(name)
+        return self._kinds[name]
+
+    def built(self, name: str) -> Law | None:
+        """The law for ``name`` if it was built, else None (builds nothing)."""
+        return self._laws.get(name)
+
+    def impulse(self, name: str) -> ImpulseLaw:
+        """The impulse law of ``name`` (a hybrid's impulse phase)."""
+        law = self.get(name)
+        if isinstance(law, HybridLaw):
+            return law.impulse_phase()
+        if isinstance(law, ImpulseLaw):
+            return law
+        raise TypeError(f"method {name} ({type(law).__name__}) decides no pulses")
+
+    def sample(self, name: str) -> SampleLaw:
+        """The sample-rate law of ``name`` (a hybrid's sample phase)."""
+        law = self.get(name)
+        if isinstance(law, HybridLaw):
+            return law.sample_phase()
+        if isinstance(law, SampleLaw):
+            return law
+        raise TypeError(f"method {name} ({type(law).__name__}) has no sample-rate phase")
+
+    def trainable(self, name: str) -> TrainableLaw | None:
+        law = self.impulse(name)
+        return law if isinstance(law, TrainableLaw) else None
+
+    def stateful(self, name: str) -> StatefulLaw | None:
+        """The law of ``name`` if it is built and a StatefulLaw, else None."""
+        law = self._laws.get(name)
+        return law if isinstance(law, StatefulLaw) else None
+
+    def stateful_names(self) -> list[str]:
+        return [n for n, law in self._laws.items() if isinstance(law, StatefulLaw)]
+
+    # ---- AIC's map (the older names of AIC's state) ---------------------------------
+    def aic_map(self) -> AICMap | None:
+        law = self._laws.get(AIC)
+        return law.map if isinstance(law, AICMapLaw) else None
+
+    def set_aic_map(self, data: dict[str, Any] | None, current_method: str) -> None:
+        """Import (``data``, an AICMap dict) or reset (None) AIC's map; a fixed law whose
+        ``b`` came from the old map is derived again when next used."""
+        from aicd.control.aicmap import AICMap
+        from aicd.control.fixed_law import FixedLaw
+
+        law = self.get(AIC)
+        if not isinstance(law, AICMapLaw):
+            raise TypeError(f"method aic ({type(law).__name__}) has no AIC map")
+        if data is not None and not isinstance(data, dict):
+            raise ValueError("map must be an AICMap dict or null")
+        law.map = None if data is None else AICMap.from_dict(data)
+        fixed = self._laws.get(FIXED)
+        if isinstance(fixed, FixedLaw) and fixed.b_source == "aic map" and current_method != FIXED:
+            del self._laws[FIXED]
+            del self._kinds[FIXED]
+
+    def _fixed_from_map(self) -> Law:
+        """The fixed law with ``b`` from the AIC map in force (fixed_law.fixed_b_from_map)."""
+        from aicd.control.fixed_law import FixedLaw, fixed_b_from_map
+
+        law = FixedLaw(fixed_b_from_map(self.aic_map()))
+        law.b_source = "aic map"
+        return law
