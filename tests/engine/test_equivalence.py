@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from aicd.config import AicdConfig
+from aicd.engine.engine import Pacing
 from aicd.engine.link import LocalEngineLink
 
 
@@ -29,7 +30,7 @@ def _session(fast: bool, rt_order: bool = False) -> tuple[list[dict[str, Any]], 
     link.start()
     # the real-time ordering: events pushed in spare sample time, the next pulse decided
     # one sample after the settle (the Python loop only)
-    link.engine._defer_events = rt_order
+    link.engine.pacing = Pacing.SPARE_TIME if rt_order else Pacing.AT_ONCE
     link.post({"cmd": "map.train", "id": "train"})
     link.post({"cmd": "run", "id": "r", "references": [2000, 0, 137, -450], "tolerance": 1})
     if not rt_order:  # (a job that follows a settle starts one sample later in real time)

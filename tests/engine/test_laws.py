@@ -62,10 +62,11 @@ def test_an_unknown_method_is_refused_naming_the_known_laws() -> None:
     link.post({"cmd": "method.set", "id": "s", "method": 7})
     link.run()
     evs = link.poll_events(100_000)
-    for cid, shown in (("m", "'magic'"), ("s", "7")):
-        (err,) = _answers(evs, cid)
-        assert err["ev"] == "error" and f"unknown method {shown}" in err["message"]
-        assert all(name in err["message"] for name in (*law_names(), "my-variant"))
+    (err,) = _answers(evs, "m")
+    assert err["ev"] == "error" and "unknown method 'magic'" in err["message"]
+    assert all(name in err["message"] for name in (*law_names(), "my-variant"))
+    (err,) = _answers(evs, "s")
+    assert err["message"] == "method must be a law's name (a non-empty string), got 7"
     assert link.engine.method == "aic" and link.engine.idle()
 
 
@@ -119,7 +120,7 @@ def test_law_train_names_its_law_and_refuses_an_untrainable_one() -> None:
     link.run()
     evs = link.poll_events(100_000)
     (none,) = _answers(evs, "none")
-    assert none["ev"] == "error" and "needs a method" in none["message"]
+    assert none["ev"] == "error" and none["message"].startswith("method must be a law's name")
     assert any(
         e["ev"] == "error" and "has no training" in e["message"] for e in _answers(evs, "st")
     )
