@@ -65,6 +65,8 @@ A motion command is refused (``error``) before it is queued when its law cannot 
 actuator is disabled, in a fault, or (training, pulses) outside the soft limits.
 * ``map``: map (AICMap dict) -- after an update (throttled by the engine); AIC's alias
   of ``law_state``
+* ``handover``: cmd_id, method, r, y -- a HybridLaw's sample phase ended at this sample
+  (its HandOver rule, in the kernel): output zero, a settle, then pulses
 * ``law_state``: method, fingerprint, state -- a StatefulLaw's state after an update
   (throttled with ``map``)
 * ``state``: state -- engine state changes (idle, moving, training, pulsing, fault,

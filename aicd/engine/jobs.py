@@ -11,7 +11,9 @@ a pulse settled) and answers with one of:
 
 :class:`MoveJob` (move, run, jog): for each reference ``r``, figure 17:
 ``|r - y| <= tol`` → Finish(met); ``pulses >= n_max`` → Finish(n_max); else Decide.
-A jog's one reference is an offset, made absolute at the job's start.
+A jog's one reference is an offset, made absolute at the job's start. A reference of a
+SampleLaw runs in the kernel (Phase.SAMPLE); one of a HybridLaw starts so and, at the
+hand-over, settles (Phase.HANDOVER_SETTLE) and goes on with pulses (Phase.IMPULSE).
 :class:`TrainingJob` (map.train, law.train): the :class:`TrainingPlan`'s pulses, then
 TrainLaw. :class:`PulseListJob` (pulses): the given pulses, then Finish(applied).
 Each pulse the job applied is recorded in :class:`PulseRecord` (what it was decided on).
@@ -20,6 +22,7 @@ Each pulse the job applied is recorded in :class:`PulseRecord` (what it was deci
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any, NamedTuple
 
 from aicd.control.protocols import LawContext
@@ -46,6 +49,16 @@ class Finish(NamedTuple):
 
 
 Action = Arm | Decide | TrainLaw | Finish
+
+
+class Phase(Enum):
+    """Where a move's reference is: pulses; a sample-rate law in the kernel (PID, or a
+    hybrid's sample phase); or the settle after a hybrid's hand-over, which the first
+    pulse follows."""
+
+    IMPULSE = "impulse"
+    SAMPLE = "sample"
+    HANDOVER_SETTLE = "handover_settle"
 
 
 @dataclass
@@ -75,6 +88,7 @@ class MoveJob:
     pulses: int = 0  # pulses on this reference
     ticked: bool = False  # the kernel ran a sample of this reference
     pulse: PulseRecord = field(default_factory=PulseRecord)
+    phase: Phase = Phase.IMPULSE
     kind = "move"
     place_edges = True
 

@@ -60,6 +60,11 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
   ``settle_timeout`` after the edge → SETTLE_TIMEOUT event. → IDLE.
 * PID: ``e = r - y``, ``dt = (t_r - t_r,prev)`` s, ``u = pid_step(e, dt)``; after
   ``pid_max`` ns from the reference → PID_DONE, output 0, → IDLE.
+  A hybrid's sample phase (``HO_ACTIVE = 1``) has no PID_DONE; before the step, the
+  hand-over rule: ``HO_STILL`` = identical load readings in a row (0 after a change);
+  hand over when ``t_s - t_ref >= HO_MAX_NS``, or ``HO_BAND > 0`` and
+  ``|r - y| <= HO_BAND`` and (``HO_STALL_N = 0`` or ``HO_STILL >= HO_STALL_N``): output
+  0 at this sample, → SETTLE (from ``t_s``), HANDOVER event; no step this sample.
 * while a move is active: ``t_in`` = first sample of the last unbroken run with
   ``|r - y| <= tol`` (settling time = ``t_in - t_ref``); -1 while outside.
 * the sample ``(t_r s, y, y_m, i, output, mode)`` is pushed to the sample ring (dropped
@@ -140,6 +145,23 @@ def enter_idle(si: IArray, t_s: int, still: bool) -> None:
     else:
         si[I_HOLD_ARMED] = 0
         si[I_HOLD_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+
+
+@njit(cache=True, inline="always")
+def _hand_over_now(si: IArray, sf: FArray, t_s: int, y: int, y_prev: int) -> bool:
+    """The hand-over rule (protocols.HandOver) at this sample: the load is within
+    ``HO_BAND`` of the reference and has not moved for ``HO_STALL_N`` samples, or the
+    phase has run ``HO_MAX_NS``. Counts the still samples (``HO_STILL``)."""
+    if y == y_prev:
+        si[I_HO_STILL] += 1
+    else:
+        si[I_HO_STILL] = 0
+    if t_s - si[I_T_REF] >= si[I_HO_MAX_NS]:
+        return True
+    band = sf[F_HO_BAND]
+    if band <= 0.0 or abs(si[I_REF] - y) > band:
+        return False
+    return bool(si[I_HO_STALL_N] == 0 or si[I_HO_STILL] >= si[I_HO_STALL_N])
 
 
 @kernel()
@@ -322,6 +344,16 @@ def tick(
             elif t_s >= si[I_SETTLE_DEADLINE]:
                 ev = EV_SETTLE_TIMEOUT
                 enter_idle(si, t_s, False)
+        elif mode == M_PID and si[I_HO_ACTIVE] != 0 and _hand_over_now(si, sf, t_s, y, y_prev):
+            # a hybrid's sample phase ends here: zero now, the impulse phase starts with a
+            # settle, like any pulse
+            ev = EV_HANDOVER
+            sf[F_OUT] = 0.0
+            si[I_HO_ACTIVE] = 0
+            si[I_MODE] = M_SETTLE
+            si[I_SETTLE_COUNT] = 1
+            si[I_SETTLE_Y] = y
+            si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
         elif mode == M_PID:
             last = si[I_PID_LAST_T]
             dt_ns = t_r - last if last > 0 else period
@@ -332,7 +364,7 @@ def tick(
             u = pid_step(pid_s, pid_p, e, dt_ns * 1e-9)
             sf[F_PID_EFFORT] = u
             sf[F_OUT] = u
-            if t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
+            if si[I_HO_ACTIVE] == 0 and t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
                 ev = EV_PID_DONE
                 sf[F_OUT] = 0.0
                 enter_idle(si, t_s, False)

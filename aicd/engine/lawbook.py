@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from aicd.control import registry
 from aicd.control.protocols import (
+    HandOver,
     HybridLaw,
     ImpulseLaw,
     SampleLaw,
@@ -134,6 +135,12 @@ class LawBook:
         if isinstance(law, SampleLaw):
             return law
         raise TypeError(f"method {name} ({type(law).__name__}) has no sample-rate phase")
+
+    def hand_over(self, name: str) -> HandOver:
+        law = self.get(name)
+        if not isinstance(law, HybridLaw):
+            raise TypeError(f"method {name} ({type(law).__name__}) has no hand-over")
+        return law.hand_over()
 
     def trainable(self, name: str) -> TrainableLaw | None:
         law = self.impulse(name)

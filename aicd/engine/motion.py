@@ -36,7 +36,7 @@ from aicd.control.protocols import LawContext
 from aicd.control.training_plan import TrainingPlan
 from aicd.engine import api
 from aicd.engine import kernels as K
-from aicd.engine.jobs import Arm, Finish, Job, MoveJob, PulseListJob, TrainingJob
+from aicd.engine.jobs import Arm, Finish, Job, MoveJob, Phase, PulseListJob, TrainingJob
 from aicd.engine.limits import SoftLimits
 from aicd.engine.state import Pacing
 
@@ -61,6 +61,8 @@ class Motion(SoftLimits):
             self._on_fault()
         elif ev == K.EV_SETTLED or ev == K.EV_SETTLE_TIMEOUT:
             self._on_settled(timeout=ev == K.EV_SETTLE_TIMEOUT)
+        elif ev == K.EV_HANDOVER and isinstance(job, MoveJob):
+            self._on_handover(job)
         elif ev == K.EV_PID_DONE and isinstance(job, MoveJob):
             y = int(self.si[K.I_Y])
             self._finish(abs(job.r - y) <= job.tol, "pid_cap")
@@ -78,10 +80,23 @@ class Motion(SoftLimits):
         self._emit({"ev": "state", "state": "fault"})
         self._publish_info()
 
+    def _on_handover(self, job: MoveJob) -> None:
+        """A hybrid's sample phase handed the reference to pulses at this sample (the
+        kernel zeroed the output and settles); the first pulse follows the settle."""
+        job.phase = Phase.HANDOVER_SETTLE
+        y = int(self.si[K.I_Y])
+        self._emit(
+            {"ev": "handover", "cmd_id": job.cmd_id, "method": job.method, "r": job.r, "y": y}
+        )
+
     def _on_settled(self, timeout: bool) -> None:
         job = self._job
         si = self.si
         if job is None:
+            return
+        if isinstance(job, MoveJob) and job.phase is Phase.HANDOVER_SETTLE:
+            job.phase = Phase.IMPULSE  # no pulse was applied: nothing to report or learn
+            self._decide_after_settle()
             return
         y_f = int(si[K.I_Y])
         late = bool(si[K.I_PULSE_LATE])
@@ -136,6 +151,9 @@ class Motion(SoftLimits):
                 self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"observe: {exc}"})
             self._map_dirty = True
             self._publish_map()
+        self._decide_after_settle()
+
+    def _decide_after_settle(self) -> None:
         settled_at = int(self.si[K.I_T_SAMPLE])
         if self.pacing is Pacing.SPARE_TIME:
             self._pending_decision_ns = settled_at
@@ -212,15 +230,25 @@ class Motion(SoftLimits):
         si[K.I_T_REF] = base + self.period_ns if base is not None else si[K.I_T_NEXT]
         si[K.I_T_IN] = -1
         si[K.I_MOVE_ACTIVE] = 1
-        if self.laws.kind(job.method) == "sample":
-            law = self.laws.sample(job.method)
-            law.reset()
-            self._pid_s = law.kernel_state()
-            self._pid_p = law.kernel_params()
-            si[K.I_PID_LAST_T] = 0
-            si[K.I_MODE] = K.M_PID
-        else:
+        kind = self.laws.kind(job.method)
+        if kind == "impulse":
+            job.phase = Phase.IMPULSE
             self._decide()
+            return
+        law = self.laws.sample(job.method)
+        law.reset()
+        self._pid_s = law.kernel_state()
+        self._pid_p = law.kernel_params()
+        si[K.I_PID_LAST_T] = 0
+        if kind == "hybrid":
+            rule = self.laws.hand_over(job.method)
+            si[K.I_HO_STALL_N] = rule.stall_samples
+            si[K.I_HO_MAX_NS] = round(rule.max_s * 1e9) if rule.max_s > 0 else si[K.I_PID_MAX_NS]
+            sf[K.F_HO_BAND] = rule.band_counts
+            si[K.I_HO_STILL] = 0
+            si[K.I_HO_ACTIVE] = 1
+        job.phase = Phase.SAMPLE
+        si[K.I_MODE] = K.M_PID
 
     def _context(self, job: MoveJob) -> LawContext:
         si = self.si
@@ -318,6 +346,7 @@ class Motion(SoftLimits):
             last = not job.has_next_reference() or ends
             self._emit_done(job, met, reason, settling, last=last, tolerance=job.tol)
             si[K.I_MOVE_ACTIVE] = 0
+            si[K.I_HO_ACTIVE] = 0
             if si[K.I_MODE] == K.M_PID:
                 self._zero_now()
             self._restore_limits()
@@ -407,6 +436,7 @@ class Motion(SoftLimits):
             self._finish_abort(self._queue.popleft(), reason)
         self._job = None
         self.si[K.I_MOVE_ACTIVE] = 0
+        self.si[K.I_HO_ACTIVE] = 0
         self._restore_limits()
 
     def _finish_abort(self, job: Job, reason: str) -> None:
