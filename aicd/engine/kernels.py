@@ -78,6 +78,22 @@ import numpy.typing as npt
 from numba import njit
 
 from aicd.control.pid import pid_step
+from aicd.engine.edges import (  # re-exported: the kernels' whole surface is K.*
+    EDGE_BINS as EDGE_BINS,
+)
+from aicd.engine.edges import HIST_BIN_NS as HIST_BIN_NS
+from aicd.engine.edges import I_EDGE_HIST as I_EDGE_HIST
+from aicd.engine.edges import LAT_BINS as LAT_BINS
+from aicd.engine.edges import NEVER as NEVER
+from aicd.engine.edges import SI_SIZE as SI_SIZE
+from aicd.engine.edges import edge_hist as edge_hist
+from aicd.engine.edges import hist_add as hist_add
+from aicd.engine.edges import lateness_hist as lateness_hist
+from aicd.engine.edges import mark_edge as mark_edge
+from aicd.engine.edges import mark_write as mark_write
+from aicd.engine.edges import percentile_from_hist as percentile_from_hist
+from aicd.engine.edges import schedule_next as schedule_next
+from aicd.engine.edges import unwrap24 as unwrap24
 from aicd.engine.layout import *  # noqa: F403  (re-exported: K.I_*, K.F_*, K.M_*, K.EV_*)
 from aicd.engine.registers import Fault, Mode
 from aicd.jit import kernel
@@ -87,17 +103,8 @@ from aicd.jit import kernel
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
 
-NEVER = 1 << 62
-
 MODE_NAMES = tuple(m.name.lower() for m in Mode)
 FAULT_NAMES = tuple(f.name.lower() for f in Fault)
-
-HIST_BIN_NS = 100
-LAT_BINS = 50_001  # 0 .. 5 ms in 100 ns bins, last bin = overflow
-EDGE_BINS = 10_001  # 0 .. 1 ms in 100 ns bins, last bin = overflow
-I_EDGE_HIST = I_LAT_HIST + LAT_BINS
-SI_SIZE = I_EDGE_HIST + EDGE_BINS
-assert SI_SCALARS <= I_LAT_HIST
 
 SAMPLE_WIDTH = 6
 
@@ -120,16 +127,6 @@ def init_state(si: IArray, sf: FArray, period_ns: int) -> None:
     si[I_HOLD_ARMED] = 0
     si[I_HOLD_DEADLINE] = NEVER
     sf[F_CUR] = np.nan
-
-
-@njit(cache=True, inline="always")
-def _hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
-    b = value_ns // HIST_BIN_NS
-    if b < 0:
-        b = 0
-    if b >= nbins:
-        b = nbins - 1
-    si[base + b] += 1
 
 
 @njit(cache=True, inline="always")
@@ -162,6 +159,15 @@ def _hand_over_now(si: IArray, sf: FArray, t_s: int, y: int, y_prev: int) -> boo
     if band <= 0.0 or abs(si[I_REF] - y) > band:
         return False
     return bool(si[I_HO_STALL_N] == 0 or si[I_HO_STILL] >= si[I_HO_STALL_N])
+
+
+@njit(cache=True, inline="always")
+def enter_settle(si: IArray, y: int, deadline_ns: int) -> None:
+    """Count identical load readings from ``y`` until ``deadline_ns`` (settle_timeout)."""
+    si[I_MODE] = M_SETTLE
+    si[I_SETTLE_COUNT] = 1
+    si[I_SETTLE_Y] = y
+    si[I_SETTLE_DEADLINE] = deadline_ns
 
 
 @kernel()
@@ -201,7 +207,7 @@ def tick(
     if late == 0:
         si[I_LAT_HIST] += 1  # virtual time: always on time (skips a division)
     else:
-        _hist_add(si, I_LAT_HIST, LAT_BINS, late)
+        hist_add(si, I_LAT_HIST, LAT_BINS, late)
     if si[I_OVERRUN_FLAG] != 0:
         # the deadline had passed before the loop began to wait: the engine's own work
         # (an event's Python, a slow read) overran it; counted as well as lateness
@@ -299,10 +305,7 @@ def tick(
                 si[I_PULSE_START] = t_s
                 si[I_PULSE_ERR] = 0
                 si[I_PULSE_LATE] = 0
-                si[I_MODE] = M_SETTLE
-                si[I_SETTLE_COUNT] = 1
-                si[I_SETTLE_Y] = y
-                si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+                enter_settle(si, y, t_s + si[I_SETTLE_TIMEOUT_NS])
             else:
                 sf[F_OUT] = float(si[I_PULSE_LEVEL])
                 si[I_PULSE_START] = -1  # set by mark_write
@@ -328,10 +331,7 @@ def tick(
                 si[I_PULSE_ERR] = err
                 si[I_PULSE_LATE] = 1 if err > si[I_LATE_BOUND_NS] else 0
                 si[I_LATE_PULSES] += si[I_PULSE_LATE]
-                si[I_MODE] = M_SETTLE
-                si[I_SETTLE_COUNT] = 1
-                si[I_SETTLE_Y] = y
-                si[I_SETTLE_DEADLINE] = si[I_EDGE_ACT] + si[I_SETTLE_TIMEOUT_NS]
+                enter_settle(si, y, si[I_EDGE_ACT] + si[I_SETTLE_TIMEOUT_NS])
         elif mode == M_SETTLE:
             if y == si[I_SETTLE_Y]:
                 si[I_SETTLE_COUNT] += 1
@@ -350,10 +350,7 @@ def tick(
             ev = EV_HANDOVER
             sf[F_OUT] = 0.0
             si[I_HO_ACTIVE] = 0
-            si[I_MODE] = M_SETTLE
-            si[I_SETTLE_COUNT] = 1
-            si[I_SETTLE_Y] = y
-            si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+            enter_settle(si, y, t_s + si[I_SETTLE_TIMEOUT_NS])
         elif mode == M_PID:
             last = si[I_PID_LAST_T]
             dt_ns = t_r - last if last > 0 else period
@@ -394,69 +391,3 @@ def tick(
             si[I_RING_HEAD] = head + 1
     si[I_EVENT] = ev
     return ev
-
-
-@kernel()
-def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
-    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
-    sf[F_OUT_W] = sf[F_OUT]
-    si[I_WRITES] += 1
-    if si[I_MODE] == M_PULSE and si[I_PULSE_START] < 0:
-        si[I_PULSE_START] = t_w
-        si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
-        si[I_EDGE_T] = si[I_EDGE_NOM]
-
-
-@kernel()
-def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
-    """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
-    err = t_w - si[I_EDGE_NOM]
-    si[I_EDGE_ACT] = t_w
-    si[I_EDGE_T] = NEVER
-    sf[F_OUT] = 0.0
-    sf[F_OUT_W] = 0.0
-    si[I_WRITES] += 1
-    si[I_EDGE_COUNT] += 1
-    if err > si[I_EDGE_MAX_ERR]:
-        si[I_EDGE_MAX_ERR] = err
-    _hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
-
-
-@kernel()
-def schedule_next(si: IArray, t_s: int, now: int) -> None:
-    """Next deadline after the sample at ``t_s``; skip (and count) deadlines already past."""
-    period = si[I_PERIOD]
-    nxt = t_s + period
-    if now >= nxt + period:
-        n = (now - nxt) // period
-        nxt += n * period
-        si[I_MISSED] += n
-    si[I_T_NEXT] = nxt
-
-
-@njit(cache=True, inline="always")
-def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
-    """Unwrap a 24-bit counter: the change is taken in [-2^23, 2^23)."""
-    d = (raw - prev_raw) & 0xFFFFFF
-    if d >= 0x800000:
-        d -= 0x1000000
-    return prev_unwrapped + d
-
-
-def percentile_from_hist(hist: IArray, q: float) -> float:
-    """The ``q`` quantile (0..1) of a 100 ns histogram, in µs (upper bin edge)."""
-    total = int(hist.sum())
-    if total == 0:
-        return float("nan")
-    c = np.cumsum(hist)
-    idx = int(np.searchsorted(c, q * total, side="left"))
-    idx = min(idx, len(hist) - 1)
-    return (idx + 1) * HIST_BIN_NS / 1000.0
-
-
-def lateness_hist(si: IArray) -> IArray:
-    return si[I_LAT_HIST : I_LAT_HIST + LAT_BINS]
-
-
-def edge_hist(si: IArray) -> IArray:
-    return si[I_EDGE_HIST : I_EDGE_HIST + EDGE_BINS]

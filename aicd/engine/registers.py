@@ -182,7 +182,7 @@ SF_SIZE = 16
 
 _STAMP_PREFIX = "# register layout: "
 #: modules with compiled code that read the layout (they carry the stamp)
-STAMPED = ("kernels.py", "vloop.py")
+STAMPED = ("kernels.py", "edges.py", "vloop.py")
 _HERE = Path(__file__).resolve().parent
 
 

@@ -1,0 +1,110 @@
+# ruff: noqa: F405  (the register names come from the generated aicd.engine.layout)
+"""The write side of a sample, as numba kernels: a write or a pulse end was made at
+``t_w`` (:func:`mark_write`, :func:`mark_edge`), the next deadline
+(:func:`schedule_next`), the 24-bit counter unwrap, and the 100 ns histograms in ``si``
+(wake-up lateness, pulse-end edge error). See :mod:`aicd.engine.kernels` for a
+sample's order.
+
+``tick`` (kernels.py) inlines :func:`hist_add`: numba's disk cache of a kernel is keyed on
+its own file only, so a change here must touch kernels.py too (as a change of the
+register table rewrites both stamps).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from aicd.engine.layout import *  # noqa: F403
+from aicd.jit import kernel
+
+# register layout: 764d7bd1d0f1
+
+IArray = npt.NDArray[np.int64]
+FArray = npt.NDArray[np.float64]
+
+NEVER = 1 << 62
+
+HIST_BIN_NS = 100
+LAT_BINS = 50_001  # 0 .. 5 ms in 100 ns bins, last bin = overflow
+EDGE_BINS = 10_001  # 0 .. 1 ms in 100 ns bins, last bin = overflow
+I_EDGE_HIST = I_LAT_HIST + LAT_BINS
+SI_SIZE = I_EDGE_HIST + EDGE_BINS
+assert SI_SCALARS <= I_LAT_HIST
+
+
+@njit(cache=True, inline="always")
+def hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
+    b = value_ns // HIST_BIN_NS
+    if b < 0:
+        b = 0
+    if b >= nbins:
+        b = nbins - 1
+    si[base + b] += 1
+
+
+@kernel()
+def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
+    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
+    sf[F_OUT_W] = sf[F_OUT]
+    si[I_WRITES] += 1
+    if si[I_MODE] == M_PULSE and si[I_PULSE_START] < 0:
+        si[I_PULSE_START] = t_w
+        si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
+        si[I_EDGE_T] = si[I_EDGE_NOM]
+
+
+@kernel()
+def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
+    """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
+    err = t_w - si[I_EDGE_NOM]
+    si[I_EDGE_ACT] = t_w
+    si[I_EDGE_T] = NEVER
+    sf[F_OUT] = 0.0
+    sf[F_OUT_W] = 0.0
+    si[I_WRITES] += 1
+    si[I_EDGE_COUNT] += 1
+    if err > si[I_EDGE_MAX_ERR]:
+        si[I_EDGE_MAX_ERR] = err
+    hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
+
+
+@kernel()
+def schedule_next(si: IArray, t_s: int, now: int) -> None:
+    """Next deadline after the sample at ``t_s``; skip (and count) deadlines already past."""
+    period = si[I_PERIOD]
+    nxt = t_s + period
+    if now >= nxt + period:
+        n = (now - nxt) // period
+        nxt += n * period
+        si[I_MISSED] += n
+    si[I_T_NEXT] = nxt
+
+
+@njit(cache=True, inline="always")
+def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
+    """Unwrap a 24-bit counter: the change is taken in [-2^23, 2^23)."""
+    d = (raw - prev_raw) & 0xFFFFFF
+    if d >= 0x800000:
+        d -= 0x1000000
+    return prev_unwrapped + d
+
+
+def percentile_from_hist(hist: IArray, q: float) -> float:
+    """The ``q`` quantile (0..1) of a 100 ns histogram, in µs (upper bin edge)."""
+    total = int(hist.sum())
+    if total == 0:
+        return float("nan")
+    c = np.cumsum(hist)
+    idx = int(np.searchsorted(c, q * total, side="left"))
+    idx = min(idx, len(hist) - 1)
+    return (idx + 1) * HIST_BIN_NS / 1000.0
+
+
+def lateness_hist(si: IArray) -> IArray:
+    return si[I_LAT_HIST : I_LAT_HIST + LAT_BINS]
+
+
+def edge_hist(si: IArray) -> IArray:
+    return si[I_EDGE_HIST : I_EDGE_HIST + EDGE_BINS]
