@@ -136,9 +136,10 @@ def test_engine_process_sigterm_zeroes_and_reports() -> None:
         pid = link.pid
         assert pid is not None
         os.kill(pid, signal.SIGTERM)
-        assert link._proc is not None
-        link._proc.wait(30)
-        assert link.exitcode == 0
+        deadline = time.monotonic() + 30
+        while link.exit_status() is None and time.monotonic() < deadline:
+            time.sleep(0.01)  # waiting for the positive signal: the process has ended
+        assert link.exit_status() == 0 and link.exitcode == 0
         assert link.channels.sf[K.F_OUT_W] == 0.0
         assert int(link.channels.si[K.I_MODE]) == K.M_STOPPED
         evs = link.poll_events(100_000)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from enginekit import FixedLaw, toy_link
 
-from aicd.engine import kernels as K
 from aicd.engine.clock import VirtualClock
 
 PERIOD_NS = 100_000
@@ -142,7 +141,7 @@ def test_late_pulse_is_marked_and_not_learned() -> None:
 def test_bad_commands_are_refused_and_change_nothing(cmd: dict[str, Any]) -> None:
     law = FixedLaw([])
     link, drv = toy_link(fast=True, laws={"aic": law})
-    before = link.engine.si.copy()
+    before = link.status()
     writes = list(drv.writes)
     link.post(cmd)
     link.run()
@@ -151,9 +150,9 @@ def test_bad_commands_are_refused_and_change_nothing(cmd: dict[str, Any]) -> Non
     assert len(errors) == 1 and errors[0]["cmd_id"] == 1, evs
     assert errors[0]["message"]
     assert not [e for e in evs if e["ev"] in ("pulse", "done")]
-    after = link.engine.si
-    assert after[K.I_PULSES] == before[K.I_PULSES]
-    assert after[K.I_MODE] == before[K.I_MODE] == K.M_IDLE
+    after = link.status()
+    assert after["pulses"] == before["pulses"]
+    assert after["state"] == before["state"] == "idle"
     assert drv.writes == writes
     assert link.engine.method == "aic"
 
@@ -174,11 +173,11 @@ def test_stop_zeroes_at_once_and_aborts(fast: bool) -> None:
     link, drv = toy_link(fast=fast, laws={"aic": law}, soft_limit_max_counts=8_000_000)
     link.post({"cmd": "move", "id": "m", "reference": 1_000_000, "tolerance": 0})
     link.run(seconds=0.01, until_idle=False)
-    assert link.engine.sf[K.F_OUT_W] == 1.0
+    assert link.status()["effort"] == 1.0
     link.post({"cmd": "stop", "id": "s"})
     link.run(seconds=0.0001, until_idle=False)
     evs = _events(link)
     done = next(e for e in evs if e["ev"] == "done")
     assert done["reason"] == "stopped" and done["met"] is False
     assert drv.plant_log()[-1][1] == 0.0
-    assert link.engine.sf[K.F_OUT_W] == 0.0 and drv.effort == 0.0
+    assert link.status()["effort"] == 0.0 and drv.effort == 0.0

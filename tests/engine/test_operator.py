@@ -9,7 +9,6 @@ from typing import Any
 import pytest
 
 from aicd.config import AicdConfig
-from aicd.engine import kernels as K
 from aicd.engine.link import LocalEngineLink
 from drivers.base import DriverState
 
@@ -81,7 +80,7 @@ def _outside_after_a_soft_limit_fault() -> LocalEngineLink:
     link.post({"cmd": "reset", "id": "r"})
     link.run(seconds=0.01, until_idle=False)
     assert answer(events(link), "r", "ack")["was_fault"] is True
-    assert int(link.engine.si[K.I_Y]) > 3000
+    assert link.status()["position_counts"] > 3000
     return link
 
 
@@ -98,7 +97,7 @@ def test_after_a_soft_limit_fault_only_a_recovery_move_is_allowed() -> None:
     assert done["met"], done
     assert not [e for e in events(link) if e["ev"] == "fault"]
     # the limits are back in force after the recovery move
-    assert int(link.engine.si[K.I_SOFT_MAX]) == 3000
+    assert link.status()["kernel"]["soft_max"] == 3000
 
 
 def _aic_trained_elsewhere() -> Any:
@@ -111,14 +110,14 @@ def _aic_trained_elsewhere() -> Any:
 def test_jog_moves_relative_with_capped_pulses() -> None:
     link = sim_link()
     train(link)
-    y0 = int(link.engine.si[K.I_Y])
+    y0 = link.status()["position_counts"]
     link.post({"cmd": "jog", "id": "j", "counts": 300, "tolerance": 2, "max_pulse_us": 20_000})
     link.run()
     evs = events(link)
     done = answer(evs, "j", "done")
     assert done["met"] and done["reference"] == y0 + 300
     assert all(abs(e["p_us"]) <= 20_000 for e in evs if e["ev"] == "pulse")
-    assert abs(int(link.engine.si[K.I_Y]) - (y0 + 300)) <= 2
+    assert abs(link.status()["position_counts"] - (y0 + 300)) <= 2
 
 
 @pytest.mark.parametrize(
@@ -135,13 +134,13 @@ def test_jog_moves_relative_with_capped_pulses() -> None:
 def test_bad_jog_is_refused_and_changes_nothing(cmd: dict[str, Any], match: str) -> None:
     link = sim_link()
     train(link)
-    y0 = int(link.engine.si[K.I_Y])
+    y0 = link.status()["position_counts"]
     link.post({"cmd": "jog", "id": "j", **cmd})
     link.run()
     evs = events(link)
     assert match in answer(evs, "j", "error")["message"]
     assert not [e for e in evs if e["ev"] == "pulse"]
-    assert int(link.engine.si[K.I_Y]) == y0 and link.engine.idle()
+    assert link.status()["position_counts"] == y0 and link.engine.idle()
 
 
 def test_disable_zeroes_refuses_motion_and_enable_restores() -> None:
@@ -149,13 +148,13 @@ def test_disable_zeroes_refuses_motion_and_enable_restores() -> None:
     train(link)
     link.post({"cmd": "pulses", "id": "long", "pulses_us": [500_000.0]})
     link.run(seconds=0.05, until_idle=False)
-    assert link.engine.sf[K.F_OUT_W] != 0.0
+    assert link.status()["effort"] != 0.0
     link.post({"cmd": "disable", "id": "d"})
     link.run(seconds=0.001, until_idle=False)
     evs = events(link)
     assert answer(evs, "d", "ack")["enabled"] is False
     assert answer(evs, "long", "done")["reason"] == "disabled"
-    assert link.engine.sf[K.F_OUT_W] == 0.0
+    assert link.status()["effort"] == 0.0
     assert link.driver.state is DriverState.INACTIVE
     assert link.status()["state"] == "disabled" and link.status()["enabled"] is False
     link.run(seconds=1.0, until_idle=False)  # coasting while disabled is no fault
@@ -171,26 +170,26 @@ def test_disable_zeroes_refuses_motion_and_enable_restores() -> None:
     link.run(seconds=0.001, until_idle=False)
     assert answer(events(link), "e", "ack")["enabled"] is True
     assert link.driver.state is DriverState.ACTIVE
-    assert link.move(int(link.engine.si[K.I_Y]) + 500, tolerance=2)["met"]
+    assert link.move(link.status()["position_counts"] + 500, tolerance=2)["met"]
 
 
 def test_position_set_shifts_every_reading_and_keeps_the_checks_quiet() -> None:
     link = sim_link(max_jump_counts=100, runaway_counts=20)
     train(link)
-    y0 = int(link.engine.si[K.I_Y])
+    y0 = link.status()["position_counts"]
     link.post({"cmd": "position.set", "id": "z", "position": 0})
     link.run(seconds=0.05, until_idle=False)
     evs = events(link)
     ack = answer(evs, "z", "ack")
     assert ack["position_counts"] == 0 and ack["offset_counts"] == -y0
     assert not [e for e in evs if e["ev"] == "fault"]  # a 1e4-count "jump" is not a fault
-    assert int(link.engine.si[K.I_Y]) == 0
+    assert link.status()["position_counts"] == 0
     assert link.move(1000, tolerance=1)["met"]
-    assert abs(int(link.engine.si[K.I_Y]) - 1000) <= 1
+    assert abs(link.status()["position_counts"] - 1000) <= 1
     # restoring an offset (as the daemon does at start-up)
     link.post({"cmd": "position.set", "id": "o", "offset": 0})
     link.run(seconds=0.01, until_idle=False)
-    assert answer(events(link), "o", "ack")["position_counts"] == int(link.engine.si[K.I_Y])
+    assert answer(events(link), "o", "ack")["position_counts"] == link.status()["position_counts"]
 
 
 @pytest.mark.parametrize(
@@ -208,7 +207,7 @@ def test_bad_position_set_is_refused(cmd: dict[str, Any], match: str) -> None:
     link.post({"cmd": "position.set", "id": "z", **cmd})
     link.run(seconds=0.001, until_idle=False)
     assert match in answer(events(link), "z", "error")["message"]
-    assert int(link.engine.si[K.I_POS_OFFSET]) == 0
+    assert link.status()["position_offset_counts"] == 0
 
 
 def test_a_law_that_cannot_be_built_is_refused_before_it_is_queued() -> None:

@@ -23,8 +23,9 @@ def _fault(link: Any) -> dict[str, Any]:
 def _assert_zeroed(link: Any, drv: Any) -> None:
     assert drv.plant_log()[-1][1] == 0.0 if drv.plant_log() else True
     assert drv.effort == 0.0
-    assert link.engine.sf[K.F_OUT_W] == 0.0 and link.engine.sf[K.F_OUT] == 0.0
-    assert int(link.engine.si[K.I_MODE]) == K.M_FAULT
+    st = link.status()
+    assert st["effort"] == 0.0 and st["kernel_f"]["out"] == 0.0
+    assert st["state"] == "fault"
     assert drv.state is DriverState.INACTIVE
 
 
@@ -201,7 +202,7 @@ def test_exception_in_the_loop_zeroes(fast: bool) -> None:
     link, drv = toy_link(fast=fast, max_jump_counts=0)
     _long_pulse(link)
     link.run(seconds=0.01, until_idle=False)
-    assert link.engine.sf[K.F_OUT_W] == 1.0
+    assert link.status()["effort"] == 1.0
 
     def boom() -> None:
         raise RuntimeError("bug in the engine")
