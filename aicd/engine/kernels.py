@@ -1,3 +1,4 @@
+# ruff: noqa: F405  (the register names come from the generated aicd.engine.layout)
 """The per-sample engine logic as numba kernels on state arrays ("tick" kernels).
 
 One implementation serves both time bases: the real-time loop (Python, one iteration
@@ -59,6 +60,11 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
   ``settle_timeout`` after the edge → SETTLE_TIMEOUT event. → IDLE.
 * PID: ``e = r - y``, ``dt = (t_r - t_r,prev)`` s, ``u = pid_step(e, dt)``; after
   ``pid_max`` ns from the reference → PID_DONE, output 0, → IDLE.
+  A hybrid's sample phase (``HO_ACTIVE = 1``) has no PID_DONE; before the step, the
+  hand-over rule: ``HO_STILL`` = identical load readings in a row (0 after a change);
+  hand over when ``t_s - t_ref >= HO_MAX_NS``, or ``HO_BAND > 0`` and
+  ``|r - y| <= HO_BAND`` and (``HO_STALL_N = 0`` or ``HO_STILL >= HO_STALL_N``): output
+  0 at this sample, → SETTLE (from ``t_s``), HANDOVER event; no step this sample.
 * while a move is active: ``t_in`` = first sample of the last unbroken run with
   ``|r - y| <= tol`` (settling time = ``t_in - t_ref``); -1 while outside.
 * the sample ``(t_r s, y, y_m, i, output, mode)`` is pushed to the sample ring (dropped
@@ -67,238 +73,38 @@ tick(t_r, y, y_m, i), with the mode in ``si[I_MODE]``:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
 import numpy as np
 import numpy.typing as npt
 from numba import njit
 
 from aicd.control.pid import pid_step
-from aicd.jit import NO_RUNTIME, kernel
+from aicd.engine.edges import (  # re-exported: the kernels' whole surface is K.*
+    EDGE_BINS as EDGE_BINS,
+)
+from aicd.engine.edges import HIST_BIN_NS as HIST_BIN_NS
+from aicd.engine.edges import I_EDGE_HIST as I_EDGE_HIST
+from aicd.engine.edges import LAT_BINS as LAT_BINS
+from aicd.engine.edges import NEVER as NEVER
+from aicd.engine.edges import SI_SIZE as SI_SIZE
+from aicd.engine.edges import edge_hist as edge_hist
+from aicd.engine.edges import hist_add as hist_add
+from aicd.engine.edges import lateness_hist as lateness_hist
+from aicd.engine.edges import mark_edge as mark_edge
+from aicd.engine.edges import mark_write as mark_write
+from aicd.engine.edges import percentile_from_hist as percentile_from_hist
+from aicd.engine.edges import schedule_next as schedule_next
+from aicd.engine.edges import unwrap24 as unwrap24
+from aicd.engine.layout import *  # noqa: F403  (re-exported: K.I_*, K.F_*, K.M_*, K.EV_*)
+from aicd.engine.registers import Fault, Mode
+from aicd.jit import kernel
+
+# register layout: 764d7bd1d0f1
 
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
 
-NEVER = 1 << 62
-
-# engine modes (also the "state" column of the sample stream)
-M_STARTING = 0
-M_IDLE = 1
-M_ARMED = 2
-M_PULSE = 3
-M_SETTLE = 4
-M_PID = 5
-M_FAULT = 6
-M_STOPPED = 7
-M_DISABLED = 8  # the operator disabled the actuator: driver INACTIVE, output zero, no motion
-MODE_NAMES = (
-    "starting", "idle", "armed", "pulse", "settle", "pid", "fault", "stopped", "disabled",
-)  # fmt: skip
-
-# events returned by tick / run_virtual
-EV_NONE = 0
-EV_SETTLED = 1
-EV_SETTLE_TIMEOUT = 2
-EV_PID_DONE = 3
-EV_FAULT = 4
-EV_TIME = 5  # run_virtual reached its time limit
-EV_SAMPLES = 6  # run_virtual ran its sample budget
-
-# fault codes
-F_NONE = 0
-F_JUMP = 1
-F_WATCHDOG = 2
-F_SOFT_LIMIT = 3
-F_RUNAWAY = 4
-F_MAX_PULSE = 5
-F_DRIVER = 6
-F_EXCEPTION = 7
-F_SIGNAL = 8
-FAULT_NAMES = (
-    "none",
-    "encoder_jump",
-    "watchdog",
-    "soft_limit",
-    "runaway",
-    "max_pulse",
-    "driver",
-    "exception",
-    "signal",
-)
-
-# ---- si layout (int64) -------------------------------------------------------------
-I_MODE = 0
-I_PERIOD = 1
-I_T_NEXT = 2
-I_T_SAMPLE = 3
-I_T_READ = 4
-I_Y = 5
-I_YM = 6
-I_Y_PREV = 7
-I_SAMPLES = 8
-I_MISSED = 9
-I_LATE_SAMPLES = 10
-I_MAX_LATE = 11
-I_SUM_LATE = 12
-I_WRITES = 13
-I_FIRST = 14
-I_EDGE_T = 15
-I_EDGE_NOM = 16
-I_EDGE_ACT = 17
-I_PULSE_NS = 18
-I_PULSE_LEVEL = 19
-I_PULSE_START = 20
-I_PULSE_LATE = 21
-I_PULSE_ERR = 22
-I_PULSES = 23
-I_LATE_PULSES = 24
-I_EDGE_MAX_ERR = 25
-I_EDGE_COUNT = 26
-I_SETTLE_COUNT = 27
-I_SETTLE_Y = 28
-I_SETTLE_DEADLINE = 29
-I_REF = 30
-I_T_REF = 31
-I_T_IN = 32
-I_MOVE_ACTIVE = 33
-I_PID_DEADLINE = 34
-I_PID_LAST_T = 35
-I_FAULT = 36
-I_FAULT_VALUE = 37
-I_HOLD_Y = 38
-I_HOLD_ARMED = 39
-I_HOLD_DEADLINE = 40
-I_HOLD_COUNT = 41
-I_HB_SUP = 42
-I_HB_SEEN = 43
-I_HB_T = 44
-I_ENGINE_HB = 45
-I_EVENT = 46
-I_WATCHDOG_NS = 47
-I_RUNAWAY = 48
-I_SOFT_MIN = 49
-I_SOFT_MAX = 50
-I_MAX_JUMP = 51
-I_SETTLE_N = 52
-I_SETTLE_TIMEOUT_NS = 53
-I_MAX_PULSE_NS = 54
-I_LATE_BOUND_NS = 55
-I_PID_MAX_NS = 56
-I_GUARD_NS = 57
-I_PLANT_T = 58
-I_RAW_L = 59
-I_RAW_M = 60
-I_RING_HEAD = 61
-I_RING_TAIL = 62
-I_RING_DROPS = 63
-I_RING_CAP = 64
-I_T_READ_PREV = 65
-I_ARM_T = 66
-I_OVERRUNS = 67
-I_OVERRUN_FLAG = 68
-I_OVERRUN_LATE_SAMPLES = 69
-I_HB_CREDIT = 70  # ns of the engine's own stalls credited to the heartbeat since the last one
-I_POS_OFFSET = 71  # counts added to the driver's load count (aicctl position set); 0 = none
-I_TRAVEL_CUT = 72  # a pulse ends early once the load moved this far [counts]; 0 = off
-I_CUT_Y0 = 73  # load position when the current pulse started [counts]
-I_PULSE_CUT = 74  # 1: the current pulse was ended early by TRAVEL_CUT
-SI_SCALARS = 75
-SI_NAMES = (
-    "MODE",
-    "PERIOD",
-    "T_NEXT",
-    "T_SAMPLE",
-    "T_READ",
-    "Y",
-    "YM",
-    "Y_PREV",
-    "SAMPLES",
-    "MISSED",
-    "LATE_SAMPLES",
-    "MAX_LATE",
-    "SUM_LATE",
-    "WRITES",
-    "FIRST",
-    "EDGE_T",
-    "EDGE_NOM",
-    "EDGE_ACT",
-    "PULSE_NS",
-    "PULSE_LEVEL",
-    "PULSE_START",
-    "PULSE_LATE",
-    "PULSE_ERR",
-    "PULSES",
-    "LATE_PULSES",
-    "EDGE_MAX_ERR",
-    "EDGE_COUNT",
-    "SETTLE_COUNT",
-    "SETTLE_Y",
-    "SETTLE_DEADLINE",
-    "REF",
-    "T_REF",
-    "T_IN",
-    "MOVE_ACTIVE",
-    "PID_DEADLINE",
-    "PID_LAST_T",
-    "FAULT",
-    "FAULT_VALUE",
-    "HOLD_Y",
-    "HOLD_ARMED",
-    "HOLD_DEADLINE",
-    "HOLD_COUNT",
-    "HB_SUP",
-    "HB_SEEN",
-    "HB_T",
-    "ENGINE_HB",
-    "EVENT",
-    "WATCHDOG_NS",
-    "RUNAWAY",
-    "SOFT_MIN",
-    "SOFT_MAX",
-    "MAX_JUMP",
-    "SETTLE_N",
-    "SETTLE_TIMEOUT_NS",
-    "MAX_PULSE_NS",
-    "LATE_BOUND_NS",
-    "PID_MAX_NS",
-    "GUARD_NS",
-    "PLANT_T",
-    "RAW_L",
-    "RAW_M",
-    "RING_HEAD",
-    "RING_TAIL",
-    "RING_DROPS",
-    "RING_CAP",
-    "T_READ_PREV",
-    "ARM_T",
-    "OVERRUNS",
-    "OVERRUN_FLAG",
-    "OVERRUN_LATE_SAMPLES",
-    "HB_CREDIT",
-    "POS_OFFSET",
-    "TRAVEL_CUT",
-    "CUT_Y0",
-    "PULSE_CUT",
-)
-
-HIST_BIN_NS = 100
-LAT_BINS = 50_001  # 0 .. 5 ms in 100 ns bins, last bin = overflow
-EDGE_BINS = 10_001  # 0 .. 1 ms in 100 ns bins, last bin = overflow
-I_LAT_HIST = 128
-I_EDGE_HIST = I_LAT_HIST + LAT_BINS
-SI_SIZE = I_EDGE_HIST + EDGE_BINS
-assert SI_SCALARS <= I_LAT_HIST
-
-# ---- sf layout (float64) -----------------------------------------------------------
-F_OUT = 0  # effort the engine commands now (-1..1)
-F_OUT_W = 1  # effort last written to the driver
-F_CUR = 2  # last current reading [A] (NaN without current sense)
-F_PLANT_EFFORT = 3  # effort the compiled plant integrates with (virtual loop only)
-F_TOL = 4  # tolerance of the active move [counts]
-F_ERR = 5  # last error r - y [counts]
-F_PID_EFFORT = 6
-SF_SIZE = 16
+MODE_NAMES = tuple(m.name.lower() for m in Mode)
+FAULT_NAMES = tuple(f.name.lower() for f in Fault)
 
 SAMPLE_WIDTH = 6
 
@@ -324,17 +130,9 @@ def init_state(si: IArray, sf: FArray, period_ns: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def _hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
-    b = value_ns // HIST_BIN_NS
-    if b < 0:
-        b = 0
-    if b >= nbins:
-        b = nbins - 1
-    si[base + b] += 1
-
-
-@njit(cache=True, inline="always")
-def _enter_idle(si: IArray, t_s: int, still: bool) -> None:
+def enter_idle(si: IArray, t_s: int, still: bool) -> None:
+    """Enter IDLE holding the position now; ``still``: the runaway check arms at once
+    (else after ``settle_samples`` still samples or ``settle_timeout`` from ``t_s``)."""
     si[I_MODE] = M_IDLE
     si[I_HOLD_Y] = si[I_Y]
     si[I_HOLD_COUNT] = 1
@@ -344,6 +142,32 @@ def _enter_idle(si: IArray, t_s: int, still: bool) -> None:
     else:
         si[I_HOLD_ARMED] = 0
         si[I_HOLD_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+
+
+@njit(cache=True, inline="always")
+def _hand_over_now(si: IArray, sf: FArray, t_s: int, y: int, y_prev: int) -> bool:
+    """The hand-over rule (protocols.HandOver) at this sample: the load is within
+    ``HO_BAND`` of the reference and has not moved for ``HO_STALL_N`` samples, or the
+    phase has run ``HO_MAX_NS``. Counts the still samples (``HO_STILL``)."""
+    if y == y_prev:
+        si[I_HO_STILL] += 1
+    else:
+        si[I_HO_STILL] = 0
+    if t_s - si[I_T_REF] >= si[I_HO_MAX_NS]:
+        return True
+    band = sf[F_HO_BAND]
+    if band <= 0.0 or abs(si[I_REF] - y) > band:
+        return False
+    return bool(si[I_HO_STALL_N] == 0 or si[I_HO_STILL] >= si[I_HO_STALL_N])
+
+
+@njit(cache=True, inline="always")
+def enter_settle(si: IArray, y: int, deadline_ns: int) -> None:
+    """Count identical load readings from ``y`` until ``deadline_ns`` (settle_timeout)."""
+    si[I_MODE] = M_SETTLE
+    si[I_SETTLE_COUNT] = 1
+    si[I_SETTLE_Y] = y
+    si[I_SETTLE_DEADLINE] = deadline_ns
 
 
 @kernel()
@@ -383,7 +207,7 @@ def tick(
     if late == 0:
         si[I_LAT_HIST] += 1  # virtual time: always on time (skips a division)
     else:
-        _hist_add(si, I_LAT_HIST, LAT_BINS, late)
+        hist_add(si, I_LAT_HIST, LAT_BINS, late)
     if si[I_OVERRUN_FLAG] != 0:
         # the deadline had passed before the loop began to wait: the engine's own work
         # (an event's Python, a slow read) overran it; counted as well as lateness
@@ -481,10 +305,7 @@ def tick(
                 si[I_PULSE_START] = t_s
                 si[I_PULSE_ERR] = 0
                 si[I_PULSE_LATE] = 0
-                si[I_MODE] = M_SETTLE
-                si[I_SETTLE_COUNT] = 1
-                si[I_SETTLE_Y] = y
-                si[I_SETTLE_DEADLINE] = t_s + si[I_SETTLE_TIMEOUT_NS]
+                enter_settle(si, y, t_s + si[I_SETTLE_TIMEOUT_NS])
             else:
                 sf[F_OUT] = float(si[I_PULSE_LEVEL])
                 si[I_PULSE_START] = -1  # set by mark_write
@@ -510,10 +331,7 @@ def tick(
                 si[I_PULSE_ERR] = err
                 si[I_PULSE_LATE] = 1 if err > si[I_LATE_BOUND_NS] else 0
                 si[I_LATE_PULSES] += si[I_PULSE_LATE]
-                si[I_MODE] = M_SETTLE
-                si[I_SETTLE_COUNT] = 1
-                si[I_SETTLE_Y] = y
-                si[I_SETTLE_DEADLINE] = si[I_EDGE_ACT] + si[I_SETTLE_TIMEOUT_NS]
+                enter_settle(si, y, si[I_EDGE_ACT] + si[I_SETTLE_TIMEOUT_NS])
         elif mode == M_SETTLE:
             if y == si[I_SETTLE_Y]:
                 si[I_SETTLE_COUNT] += 1
@@ -522,10 +340,17 @@ def tick(
                 si[I_SETTLE_COUNT] = 1
             if si[I_SETTLE_COUNT] >= si[I_SETTLE_N]:
                 ev = EV_SETTLED
-                _enter_idle(si, t_s, True)
+                enter_idle(si, t_s, True)
             elif t_s >= si[I_SETTLE_DEADLINE]:
                 ev = EV_SETTLE_TIMEOUT
-                _enter_idle(si, t_s, False)
+                enter_idle(si, t_s, False)
+        elif mode == M_PID and si[I_HO_ACTIVE] != 0 and _hand_over_now(si, sf, t_s, y, y_prev):
+            # a hybrid's sample phase ends here: zero now, the impulse phase starts with a
+            # settle, like any pulse
+            ev = EV_HANDOVER
+            sf[F_OUT] = 0.0
+            si[I_HO_ACTIVE] = 0
+            enter_settle(si, y, t_s + si[I_SETTLE_TIMEOUT_NS])
         elif mode == M_PID:
             last = si[I_PID_LAST_T]
             dt_ns = t_r - last if last > 0 else period
@@ -536,10 +361,10 @@ def tick(
             u = pid_step(pid_s, pid_p, e, dt_ns * 1e-9)
             sf[F_PID_EFFORT] = u
             sf[F_OUT] = u
-            if t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
+            if si[I_HO_ACTIVE] == 0 and t_s - si[I_T_REF] >= si[I_PID_MAX_NS]:
                 ev = EV_PID_DONE
                 sf[F_OUT] = 0.0
-                _enter_idle(si, t_s, False)
+                enter_idle(si, t_s, False)
 
         if si[I_MOVE_ACTIVE] != 0:
             err_now = si[I_REF] - y
@@ -566,157 +391,3 @@ def tick(
             si[I_RING_HEAD] = head + 1
     si[I_EVENT] = ev
     return ev
-
-
-@kernel()
-def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
-    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
-    sf[F_OUT_W] = sf[F_OUT]
-    si[I_WRITES] += 1
-    if si[I_MODE] == M_PULSE and si[I_PULSE_START] < 0:
-        si[I_PULSE_START] = t_w
-        si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
-        si[I_EDGE_T] = si[I_EDGE_NOM]
-
-
-@kernel()
-def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
-    """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
-    err = t_w - si[I_EDGE_NOM]
-    si[I_EDGE_ACT] = t_w
-    si[I_EDGE_T] = NEVER
-    sf[F_OUT] = 0.0
-    sf[F_OUT_W] = 0.0
-    si[I_WRITES] += 1
-    si[I_EDGE_COUNT] += 1
-    if err > si[I_EDGE_MAX_ERR]:
-        si[I_EDGE_MAX_ERR] = err
-    _hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
-
-
-@kernel()
-def schedule_next(si: IArray, t_s: int, now: int) -> None:
-    """Next deadline after the sample at ``t_s``; skip (and count) deadlines already past."""
-    period = si[I_PERIOD]
-    nxt = t_s + period
-    if now >= nxt + period:
-        n = (now - nxt) // period
-        nxt += n * period
-        si[I_MISSED] += n
-    si[I_T_NEXT] = nxt
-
-
-@njit(cache=True, inline="always")
-def unwrap24(prev_raw: int, raw: int, prev_unwrapped: int) -> int:
-    """Unwrap a 24-bit counter: the change is taken in [-2^23, 2^23)."""
-    d = (raw - prev_raw) & 0xFFFFFF
-    if d >= 0x800000:
-        d -= 0x1000000
-    return prev_unwrapped + d
-
-
-_RUNNERS: dict[tuple[int, int, float, float], Callable[..., int]] = {}
-
-
-def make_virtual_runner(
-    plant_advance: Callable[..., Any],
-    plant_read: Callable[..., Any],
-    current_scale: tuple[float, float] | None = None,
-) -> Callable[..., int]:
-    """The compiled virtual-time loop for one plant: ``loop(si, sf, ring, pid_s, pid_p,
-    pstate, pparams, rbuf, t_stop, max_samples) -> event``.
-
-    ``plant_advance(state, params, duration_s, effort)`` integrates the plant;
-    ``plant_read(state, params, out)`` fills ``out`` with the raw 24-bit load counter,
-    the raw 24-bit motor counter and the current code; the current in amperes is
-    ``(code - offset) * scale`` with ``current_scale = (offset, scale)`` (None: NaN).
-    The plant functions are compile-time constants of the loop (a closure), so the
-    loop is compiled once per process and plant (about a second), not cached on disk.
-    """
-    cur_off, cur_scale = current_scale if current_scale is not None else (0.0, float("nan"))
-    key = (id(plant_advance), id(plant_read), cur_off, cur_scale)
-    if key in _RUNNERS:
-        return _RUNNERS[key]
-    advance = plant_advance
-    read = plant_read
-
-    def _plant_to(si: IArray, sf: FArray, pstate: FArray, pparams: FArray, t: int) -> None:
-        d = t - si[I_PLANT_T]
-        if d > 0:
-            advance(pstate, pparams, d * 1e-9, sf[F_PLANT_EFFORT])
-            si[I_PLANT_T] = t
-
-    plant_to: Any = njit(inline="always")(_plant_to)
-
-    def _loop(
-        si: IArray,
-        sf: FArray,
-        ring: FArray,
-        pid_s: FArray,
-        pid_p: FArray,
-        pstate: FArray,
-        pparams: FArray,
-        rbuf: FArray,
-        t_stop: int,
-        max_samples: int,
-    ) -> int:
-        period = si[I_PERIOD]
-        n = 0
-        while True:
-            t_s = si[I_T_NEXT]
-            if t_s >= t_stop:
-                return EV_TIME
-            if n >= max_samples:
-                return EV_SAMPLES
-            n += 1
-            te = si[I_EDGE_T]
-            if te <= t_s:
-                plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
-                mark_edge(si, sf, te)
-            plant_to(si, sf, pstate, pparams, t_s)
-            read(pstate, pparams, rbuf)
-            raw_l = np.int64(rbuf[0])
-            raw_m = np.int64(rbuf[1])
-            # tick adds the position offset; the unwrap continues the driver's own count
-            y = unwrap24(si[I_RAW_L], raw_l, si[I_Y] - si[I_POS_OFFSET])  # type: ignore[arg-type]
-            ym = unwrap24(si[I_RAW_M], raw_m, si[I_YM])  # type: ignore[arg-type]
-            si[I_RAW_L] = raw_l
-            si[I_RAW_M] = raw_m
-            cur = (float(rbuf[2]) - cur_off) * cur_scale
-            ev = tick(si, sf, ring, pid_s, pid_p, t_s, y, ym, cur)
-            if sf[F_OUT] != sf[F_OUT_W]:
-                sf[F_PLANT_EFFORT] = sf[F_OUT]
-                mark_write(si, sf, t_s)
-            te = si[I_EDGE_T]
-            if te < t_s + period:
-                plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
-                mark_edge(si, sf, te)
-            schedule_next(si, t_s, t_s)
-            if ev != EV_NONE:
-                return ev
-
-    # without numba's runtime, like every kernel it calls (why: aicd.jit)
-    loop: Any = njit(**NO_RUNTIME)(_loop)  # returns the event code as a Python int
-    _RUNNERS[key] = loop
-    return _RUNNERS[key]
-
-
-def percentile_from_hist(hist: IArray, q: float) -> float:
-    """The ``q`` quantile (0..1) of a 100 ns histogram, in µs (upper bin edge)."""
-    total = int(hist.sum())
-    if total == 0:
-        return float("nan")
-    c = np.cumsum(hist)
-    idx = int(np.searchsorted(c, q * total, side="left"))
-    idx = min(idx, len(hist) - 1)
-    return (idx + 1) * HIST_BIN_NS / 1000.0
-
-
-def lateness_hist(si: IArray) -> IArray:
-    return si[I_LAT_HIST : I_LAT_HIST + LAT_BINS]
-
-
-def edge_hist(si: IArray) -> IArray:
-    return si[I_EDGE_HIST : I_EDGE_HIST + EDGE_BINS]
