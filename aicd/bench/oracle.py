@@ -20,6 +20,7 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--out", default=None, help="also write the JSON summary to this file")
 
 
 def _tolerances(text: str) -> list[int]:
@@ -156,8 +158,11 @@ def run(args: argparse.Namespace) -> int:
         "wall_s": time.monotonic() - t0,
         "rows": rows,
     }
+    doc = json.dumps(summary, default=lambda v: None)
+    if args.out:
+        Path(args.out).write_text(doc + "\n")
     if args.json:
-        print(json.dumps(summary, default=lambda v: None))
+        print(doc)
     else:
         print(_text(summary))
     bad = sum(r["predictions"]["events"] - r["predictions"]["matches"] for r in rows)
