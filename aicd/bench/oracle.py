@@ -18,6 +18,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
@@ -28,6 +29,8 @@ import numpy as np
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec, job_seed
 from aicd.bench.settling import SettleRecord
+
+METHOD = "oracle"
 
 BIN_SPLIT_COUNTS = 2000
 
@@ -74,6 +77,7 @@ def _run_part(kind: str, spec: JobSpec) -> dict[str, Any]:
         "matches": res.check.matches,
         "mismatches": res.check.mismatches[:5],
         "status": res.status,
+        "windows_us": res.windows_us,
     }
 
 
@@ -92,7 +96,8 @@ def _side(recs: list[SettleRecord], keep: list[int]) -> dict[str, Any]:
 def compare(
     aic: list[SettleRecord], oracle: list[SettleRecord], steps: list[int]
 ) -> dict[str, Any]:
-    """AIC against the oracle, reference by reference (both settled), overall and per bin."""
+    """A method (here named "aic") against the oracle, reference by reference (both
+    settled), overall and per step-size bin (``steps`` [counts], by reference)."""
     both = [i for i in range(min(len(aic), len(oracle))) if aic[i].met and oracle[i].met]
     out: dict[str, Any] = {"both_settled": len(both)}
 
@@ -111,6 +116,23 @@ def compare(
         ),
     }
     return out
+
+
+def limit_rows(
+    records: Mapping[tuple[str, int], list[SettleRecord]], methods: list[str], tols: list[int]
+) -> list[dict[str, Any]]:
+    """The study's limit row: every method against ``oracle`` at each tolerance, paired by
+    reference (a ``--paired`` study), overall and per step-size bin (the oracle's steps)."""
+    rows = []
+    for t in tols:
+        oracle = records.get((METHOD, t))
+        if oracle is None:
+            continue
+        steps = [r.step_counts for r in oracle]
+        for m in methods:
+            if m != METHOD and (m, t) in records:
+                rows.append({"method": m, "tol": t, **compare(records[(m, t)], oracle, steps)})
+    return rows
 
 
 def run(args: argparse.Namespace) -> int:
@@ -147,6 +169,10 @@ def run(args: argparse.Namespace) -> int:
             "predictions": {"events": o["events"], "matches": o["matches"]},
             "mismatches": o["mismatches"],
             "replays_per_decision": st["replays_per_decision"],
+            "window_us": {
+                "min": min(o["windows_us"], default=math.nan),
+                "median": float(np.median(o["windows_us"])) if o["windows_us"] else math.nan,
+            },
             "unreachable_decisions": st["unreachable"],
             "decision_wall_ms": st["decision_wall_ms_median"],
         }
@@ -192,7 +218,8 @@ def _text(summary: dict[str, Any]) -> str:
         lines.append(
             f"        predictions: {p['matches']} of {p['events']} matched the engine's outcome; "
             f"{r['oracle_one_pulse']} references in one pulse; "
-            f"{r['unreachable_decisions']} decisions found no landing pulse; cost "
+            f"{r['unreachable_decisions']} decisions found no landing pulse; landing window "
+            f"min {r['window_us']['min']:.1f} µs, median {r['window_us']['median']:.1f} µs; cost "
             f"{r['replays_per_decision']:.1f} replays per decision, median "
             f"{r['decision_wall_ms']:.0f} ms wall"
         )

@@ -15,7 +15,6 @@ loop on a copy of its state).
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -84,7 +83,13 @@ class OracleJobResult:
     records: list[SettleRecord]
     check: PredictionCheck
     status: dict[str, Any]  # the oracle's status at the end (decisions, replays, ...)
+    predictions: list[Prediction]  # one per decision, in order
     wall_s: float  # wall time of the measured references (decision cost included)
+
+    @property
+    def windows_us(self) -> list[float]:
+        """Each decision's landing-window width [µs] (within ``resolution_us`` per edge)."""
+        return [w[1] - w[0] for p in self.predictions if (w := p.window_us) is not None]
 
 
 def check_predictions(kept: list[dict[str, Any]], predictions: list[Prediction]) -> PredictionCheck:
@@ -123,7 +128,11 @@ def run_detailed(spec: JobSpec, progress: Callable[[int], None]) -> OracleJobRes
         link.stop()
     law = link.oracle
     return OracleJobResult(
-        records, check_predictions(link.kept, law.predictions), law.status(), wall_s
+        records,
+        check_predictions(link.kept, law.predictions),
+        law.status(),
+        law.predictions,
+        wall_s,
     )
 
 
@@ -143,9 +152,3 @@ def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord
             "(aicd/bench/oracle_clone.py) no longer mirrors the engine"
         )
     return result.records
-
-
-def one_pulse_share(records: list[SettleRecord]) -> float:
-    """Fraction of settled references that took exactly one pulse."""
-    met = [r for r in records if r.met and r.step_counts != 0]
-    return sum(r.pulses == 1 for r in met) / len(met) if met else math.nan

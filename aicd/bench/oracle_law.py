@@ -83,6 +83,7 @@ class Prediction:
     lands: bool
     settling_s: float | None  # t_in - t_ref when it lands [s]
     replays: int  # replays this decision took
+    window_us: tuple[float, float] | None  # the landing window [a, b] of |p| [µs]; None: none
 
 
 class OracleLaw:
@@ -142,18 +143,19 @@ class OracleLaw:
 
         land = self._bracket_and_land(run, kind, moved, target)
         best: Outcome
+        window: tuple[float, float] | None = None
         if land is None:
             self.unreachable += 1
             best = min(seen.values(), key=lambda o: (abs(r - o.y_f_counts), abs(o.p_us)))
         else:
-            best = self._earliest_in_window(run, kind, r, *land)
+            best, window = self._earliest_in_window(run, kind, r, *land)
             self._remember(target, abs(best.p_us))
         t_ref = src.reference_applied_ns()
         lands = kind(best) == 0
         settling = (best.t_in_ns - t_ref) * 1e-9 if lands and best.t_in_ns >= 0 else None
         self.decisions += 1
         self.replays += len(seen)
-        self.predictions.append(Prediction(r, y, best, lands, settling, len(seen)))
+        self.predictions.append(Prediction(r, y, best, lands, settling, len(seen), window))
         self.decision_wall_s.append(time.perf_counter() - t0)
         return best.p_us
 
@@ -278,7 +280,7 @@ class OracleLaw:
 
     def _earliest_in_window(
         self, run: Any, kind: Any, r: int, lo: float, land: float, hi: float
-    ) -> Outcome:
+    ) -> tuple[Outcome, tuple[float, float]]:
         a = self._edge(run, kind, land, lo)  # 3. the window [a, b]
         b = self._edge(run, kind, land, hi)
         n = self.scan_points  # 4. scan
@@ -293,7 +295,7 @@ class OracleLaw:
             if best_key is None or key < best_key:
                 best, best_key = o, key
         assert best is not None  # ``land`` itself lands
-        return best
+        return best, (a, b)
 
 
 def build_oracle(engine: Any, *, resolution_us: float = 0.5, scan_points: int = 12) -> OracleLaw:

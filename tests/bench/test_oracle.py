@@ -30,6 +30,9 @@ def test_every_prediction_is_the_engines_outcome_and_one_pulse_settles(tol: int)
     assert res.check.events == res.status["decisions"] == res.check.matches >= 6
     assert res.status["prediction_matches"] == res.check.events  # observe agreed too
     assert res.status["unreachable"] == 0
+    assert len(res.windows_us) == res.check.events and min(res.windows_us) > 1.0
+    for p in res.predictions:
+        assert p.window_us is not None and p.window_us[0] <= abs(p.outcome.p_us) <= p.window_us[1]
     for r in res.records:  # every band was reachable here: one pulse, settled
         assert r.met and r.pulses == 1, r
         assert 0.0 < r.settling_s <= r.duration_s
@@ -207,3 +210,22 @@ def test_cli_refuses_bad_arguments_before_running() -> None:
     assert proc.returncode != 0 and "expected integers >= 0" in proc.stderr
     proc = subprocess.run([*base, "--references", "0"], capture_output=True, text=True)
     assert proc.returncode != 0 and "--references 0: expected >= 1" in proc.stderr
+
+
+def test_limit_rows_pair_methods_with_the_oracle_by_reference_and_step_bin() -> None:
+    from aicd.bench.oracle import limit_rows
+    from aicd.bench.settling import SettleRecord
+
+    def rec(method: str, i: int, step: int, s: float, met: bool = True) -> SettleRecord:
+        return SettleRecord(method, 0, i, 0, step, step, met, s if met else math.nan, 1, 1.0)
+
+    oracle = [rec("oracle", 0, 500, 0.1), rec("oracle", 1, 3000, 0.2), rec("oracle", 2, 100, 0.1)]
+    aic = [rec("aic", 0, 500, 0.4), rec("aic", 1, 3000, 0.4), rec("aic", 2, 100, 9.9, met=False)]
+    rows = limit_rows({("oracle", 0): oracle, ("aic", 0): aic}, ["aic", "oracle"], [0, 1])
+    assert len(rows) == 1  # tol 1 has no oracle job: no row
+    row = rows[0]
+    # the unsettled third reference is left out of both means, and counted
+    assert row["n"] == 2 and row["aic"]["unsettled"] == 1 and row["oracle"]["unsettled"] == 0
+    assert row["ratio"] == pytest.approx(0.4 / 0.15)
+    assert row["bins"]["below 2000"]["ratio"] == pytest.approx(4.0)
+    assert row["bins"]["2000 and above"]["ratio"] == pytest.approx(2.0)
