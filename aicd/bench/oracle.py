@@ -44,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="processes")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument(
+        "--scan-points", type=int, default=12, help="oracle: pulses scanned over each window"
+    )
     parser.add_argument("--out", default=None, help="also write the JSON summary to this file")
 
 
@@ -59,7 +62,7 @@ def _tolerances(text: str) -> list[int]:
     return tols
 
 
-def _run_part(kind: str, spec: JobSpec) -> dict[str, Any]:
+def _run_part(kind: str, spec: JobSpec, scan_points: int) -> dict[str, Any]:
     """One job in a worker process: AIC's records, or the oracle's with its checks."""
     if kind == "aic":
         from aicd.bench.study_job import run_job
@@ -69,7 +72,7 @@ def _run_part(kind: str, spec: JobSpec) -> dict[str, Any]:
         return {"records": records, "wall_s": time.perf_counter() - t0}
     from aicd.bench.oracle_job import run_detailed
 
-    res = run_detailed(spec, lambda n: None)
+    res = run_detailed(spec, lambda n: None, scan_points=scan_points)
     return {
         "records": res.records,
         "wall_s": res.wall_s,
@@ -141,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     tols = _tolerances(args.tolerances)
     if args.references < 1:
         raise SystemExit(f"aicbench oracle: --references {args.references}: expected >= 1")
+    if args.scan_points < 2:
+        raise SystemExit(f"aicbench oracle: --scan-points {args.scan_points}: expected >= 2")
     if args.jobs < 1:
         raise SystemExit(f"aicbench oracle: --jobs {args.jobs}: expected >= 1")
     t0 = time.monotonic()
@@ -150,10 +155,13 @@ def run(args: argparse.Namespace) -> int:
         for kind in ("oracle", "aic")
     }
     if args.jobs == 1:
-        parts = {key: _run_part(key[0], spec) for key, spec in specs.items()}
+        parts = {key: _run_part(key[0], spec, args.scan_points) for key, spec in specs.items()}
     else:
         with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-            futs = {key: pool.submit(_run_part, key[0], spec) for key, spec in specs.items()}
+            futs = {
+                key: pool.submit(_run_part, key[0], spec, args.scan_points)
+                for key, spec in specs.items()
+            }
             parts = {key: fut.result() for key, fut in futs.items()}
     rows = []
     for t in tols:
@@ -181,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
         "preset": args.preset,
         "seed": args.seed,
         "references": args.references,
+        "scan_points": args.scan_points,
         "wall_s": time.monotonic() - t0,
         "rows": rows,
     }
@@ -198,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
 def _text(summary: dict[str, Any]) -> str:
     lines = [
         f"aicbench oracle: preset {summary['preset']}, {summary['references']} references "
-        f"per tolerance, seed {summary['seed']} (paired trajectory and plant per tolerance)"
+        f"per tolerance, seed {summary['seed']} (paired trajectory and plant per tolerance), "
+        f"oracle scan {summary['scan_points']} points per window"
     ]
     for r in summary["rows"]:
         a, o = r["aic"], r["oracle"]

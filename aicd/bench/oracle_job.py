@@ -35,10 +35,10 @@ class OracleLink(LocalEngineLink):
     """A study link whose ``oracle`` moves run the oracle (in :data:`ENGINE_SLOT`) and
     whose events are also kept (``kept``) for the prediction check."""
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, scan_points: int = 12, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.kept: list[dict[str, Any]] = []
-        self.oracle: OracleLaw = build_oracle(self.engine)
+        self.oracle: OracleLaw = build_oracle(self.engine, scan_points=scan_points)
         self.engine.set_law(ENGINE_SLOT, self.oracle)
 
     def move(
@@ -115,9 +115,11 @@ def check_predictions(kept: list[dict[str, Any]], predictions: list[Prediction])
     return check
 
 
-def run_detailed(spec: JobSpec, progress: Callable[[int], None]) -> OracleJobResult:
+def run_detailed(
+    spec: JobSpec, progress: Callable[[int], None], *, scan_points: int = 12
+) -> OracleJobResult:
     cfg = study_config(spec.preset, ENGINE_SLOT, spec.seed, pid_cap_s=spec.pid_cap_s)
-    link = OracleLink(cfg, samples=False)
+    link = OracleLink(cfg, samples=False, scan_points=scan_points)
     link.start()
     try:
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
