@@ -133,8 +133,14 @@ def limit_rows(
             continue
         steps = [r.step_counts for r in oracle]
         for m in methods:
-            if m != METHOD and (m, t) in records:
-                rows.append({"method": m, "tol": t, **compare(records[(m, t)], oracle, steps)})
+            if m == METHOD or (m, t) not in records:
+                continue
+            if [r.reference for r in records[(m, t)]] != [r.reference for r in oracle]:
+                raise ValueError(
+                    f"limit row: {m} and oracle at tol {t} ran different trajectories; "
+                    "the limit row needs a paired study (aicbench study --paired)"
+                )
+            rows.append({"method": m, "tol": t, **compare(records[(m, t)], oracle, steps)})
     return rows
 
 

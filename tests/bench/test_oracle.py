@@ -231,3 +231,6 @@ def test_limit_rows_pair_methods_with_the_oracle_by_reference_and_step_bin() -> 
     assert row["ratio"] == pytest.approx(0.4 / 0.15)
     assert row["bins"]["below 2000"]["ratio"] == pytest.approx(4.0)
     assert row["bins"]["2000 and above"]["ratio"] == pytest.approx(2.0)
+    shifted = [rec("aic", i, r.reference + 1, 0.4) for i, r in enumerate(oracle)]
+    with pytest.raises(ValueError, match="needs a paired study"):
+        limit_rows({("oracle", 0): oracle, ("aic", 0): shifted}, ["aic", "oracle"], [0])
