@@ -212,6 +212,9 @@ def test_cli_refuses_bad_arguments_before_running() -> None:
     assert proc.returncode != 0 and "--references 0: expected >= 1" in proc.stderr
     proc = subprocess.run([*base, "--scan-points", "1"], capture_output=True, text=True)
     assert proc.returncode != 0 and "--scan-points 1: expected >= 2" in proc.stderr
+    proc = subprocess.run([*base, "--preset", "no-such-rig"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "plant preset 'no-such-rig'" in proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 def test_limit_rows_pair_methods_with_the_oracle_by_reference_and_step_bin() -> None:
