@@ -4,7 +4,8 @@ Everything the oracle knows of the engine and plant is here, so that an engine r
 adapted in this module alone. It uses only public names: ``Engine.si``/``Engine.sf`` (the
 kernel registers ``K.I_*``/``K.F_*``), ``Engine.ecfg``, ``Engine.period_ns``,
 ``Engine.driver.compiled_plant()`` (live plant ``state``/``params`` arrays) and
-``K.make_virtual_runner`` (the engine's own compiled virtual-time loop; it is cached per
+``aicd.engine.vloop.make_virtual_runner`` (the engine's own compiled virtual-time loop; it is
+cached per
 plant, so the replay runs the very function the engine runs).
 
 A decision of an impulse law is taken at the engine's decision sample ``t_d`` (``si[I_T_SAMPLE]``:
@@ -37,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from aicd.engine import kernels as K
+from aicd.engine.vloop import make_virtual_runner
 
 #: The engine slot the oracle runs in. The engine's method list is fixed today (``aic``,
 #: the Y&T laws, ``fixed``, ``pid``); like the study's AIC variants, the oracle takes the
@@ -74,7 +76,7 @@ class EngineCloneSource:
     def __init__(self, engine: Any, compiled: Any) -> None:
         self._engine = engine
         self._cp = compiled
-        self._run = K.make_virtual_runner(compiled.advance, compiled.read, compiled.current_scale)
+        self._run = make_virtual_runner(compiled.advance, compiled.read, compiled.current_scale)
         self._lead_ns = int(engine.ecfg.pulse_lead_samples) * int(engine.period_ns)
         self._max_pulse_us = float(engine.ecfg.max_pulse_us)
         self._snap_si = np.empty_like(engine.si)
