@@ -5,8 +5,7 @@ adapted in this module alone. It uses only public names: ``Engine.si``/``Engine.
 kernel registers ``K.I_*``/``K.F_*``), ``Engine.ecfg``, ``Engine.period_ns``,
 ``Engine.driver.compiled_plant()`` (live plant ``state``/``params`` arrays) and
 ``aicd.engine.vloop.make_virtual_runner`` (the engine's own compiled virtual-time loop; it is
-cached per
-plant, so the replay runs the very function the engine runs).
+cached per plant, so the replay runs the very function the engine runs).
 
 A decision of an impulse law is taken at the engine's decision sample ``t_d`` (``si[I_T_SAMPLE]``:
 the settle sample of the previous pulse, or the sample before the reference was applied).
