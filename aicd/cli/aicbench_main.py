@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "study": ("study", "the settling-time study of chapter 5"),
     "evolution": ("evolution", "the repetitive-trajectory parameter evolution experiment"),
     "response": ("response", "one step response, plotted like figures 28-37"),
+    "axes": ("axes", "a second axis: one engine process per axis or one loop over both"),
 }
 
 
