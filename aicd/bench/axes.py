@@ -2,17 +2,19 @@
 over an axis dimension, at 10 kHz SCHED_FIFO on the simulated plant (docs/axis-model.md).
 
 Variants, each run for ``--seconds`` in every round; the rounds interleave them so that
-a change of the shared machine's load falls on all of them alike:
+a change of the shared machine's load falls on all of them alike. ``--cpus A,B``
+(default ``1,0``): A is the engine's CPU (``engine.realtime.cpu`` of config/sim.yaml),
+B the other one, where the supervisor and everything unpinned run:
 
 =====================  ====================================================================
 ``engine_1axis``       (a) the baseline: one engine process (``ProcessEngineLink``, what
-                       the daemon starts), pinned to CPU 1
+                       the daemon starts), pinned to A
 ``engines_2x_split``   (b) two engine processes, each its own driver and shared state,
-                       pinned to CPU 1 and CPU 0: one CPU each, the second sharing CPU 0
-                       with the supervisor and every other process on the machine
-``engines_2x_1cpu``    (b') the same two processes both pinned to CPU 1 (SCHED_FIFO, same
+                       pinned to A and B: one CPU each, the second sharing B with the
+                       supervisor and every other process on the machine
+``engines_2x_1cpu``    (b') the same two processes both pinned to A (SCHED_FIFO, same
                        priority: each runs until it sleeps, so their spins collide)
-``proto_2axes``        (c) one process, CPU 1, two axes per sample
+``proto_2axes``        (c) one process on A, two axes per sample
                        (:mod:`aicd.bench.axes_loop`: the real kernels on each axis' state)
 ``proto_1axis``        (c0) the same prototype loop with one axis: (c)'s own baseline
 =====================  ====================================================================
@@ -24,20 +26,23 @@ A window starts once every loop runs (after start-up and the edge-phase calibrat
 and is measured as the difference of each axis' kernel counters over it.
 
 Per window and axis: ``lateness_us`` p50/p99/p999/max (wake-up minus deadline, 100 ns
-bins, upper edges), ``late_fraction`` (samples more than one period late), ``missed``
-(deadlines skipped after an overrun), ``pulses``; per window ``cpu_s_per_s``: user +
-system CPU time of the loop's process(es) (``/proc/PID/stat``) per second of wall time.
+bins, upper edges; the last bin holds all from 5 ms), ``late_fraction`` (samples more
+than one period late), ``missed`` (deadlines skipped after an overrun), ``pulses``,
+``fault`` (the axis' fault at the window's end, null: none); per window ``cpu_s_per_s``:
+user + system CPU time of the loop's process(es) (``/proc/PID/stat``) per second of wall
+time, and ``foreign_rt``: the SCHED_FIFO/RR threads already on the machine (another
+user's engine on A makes every variant a shared-CPU one).
 ``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU.
 ``cyclictest_us``: cyclictest (one thread, 100 µs, SCHED_FIFO at the engine's priority)
-on CPU 1 and on CPU 0 in every round, for reference (:func:`aicd.bench.loop.run_cyclictest`).
+on A and on B in every round, for reference (:func:`aicd.bench.loop.run_cyclictest`).
 
 ``--json`` prints ``{"rate_hz", "seconds", "rounds", "realtime", "loadavg_1min":
 {"start","end"}, "variants": {NAME: {"processes","axes_per_process","cpus","windows":
-[{"round","loadavg_1min","steal","cpu_s_per_s","axes":[AXIS...]}], "pooled": {"axes":
-[AXIS...], "p99_us": {"min","max"}, "cpu_s_per_s": {"mean","min","max"}}}},
-"cyclictest_us": {"cpu1": [...], "cpu0": [...]}}`` with AXIS = ``{"cpu", "sched",
-"samples", "lateness_us": {"p50","p99","p999","max"}, "late_fraction", "missed",
-"pulses"}``.
+[{"round","loadavg_1min","steal","foreign_rt","cpu_s_per_s","axes":[AXIS...]}],
+"pooled": {"axes": [AXIS...], "p99_us": {"min","max"}, "cpu_s_per_s": {"mean","min",
+"max"}}}}, "cyclictest_us": {"cpuA": [...], "cpuB": [...]}}`` with AXIS = ``{"cpu",
+"sched", "samples", "lateness_us": {"p50","p99","p999","max"}, "late_fraction",
+"missed", "pulses", "fault"}``.
 """
 
 from __future__ import annotations
@@ -49,22 +54,26 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from aicd.bench.axes_loop import cpu_seconds, stats_from_hist, window_stats
 from aicd.bench.loop import PATTERN_US, _cpu_times, _load, _steal_fraction, run_cyclictest
 from aicd.config import DEFAULT_CONFIG, LoadedConfig, load_config_text
 
-#: variant -> (processes, axes per process, CPU of each process)
+#: variant -> (processes, axes per process, CPU of each process: 0 = the engine's CPU,
+#: ``--cpus`` first; 1 = the other one, ``--cpus`` second)
 VARIANTS: dict[str, tuple[int, int, tuple[int, ...]]] = {
-    "engine_1axis": (1, 1, (1,)),
-    "engines_2x_split": (2, 1, (1, 0)),
-    "engines_2x_1cpu": (2, 1, (1, 1)),
-    "proto_2axes": (1, 2, (1,)),
-    "proto_1axis": (1, 1, (1,)),
+    "engine_1axis": (1, 1, (0,)),
+    "engines_2x_split": (2, 1, (0, 1)),
+    "engines_2x_1cpu": (2, 1, (0, 0)),
+    "proto_2axes": (1, 2, (0,)),
+    "proto_1axis": (1, 1, (0,)),
 }
-AXIS_FIELDS = ("cpu", "sched", "samples", "lateness_us", "late_fraction", "missed", "pulses")
-WINDOW_FIELDS = ("round", "loadavg_1min", "steal", "cpu_s_per_s", "axes")
+AXIS_FIELDS = (
+    "cpu", "sched", "samples", "lateness_us", "late_fraction", "missed", "pulses", "fault",
+)  # fmt: skip
+WINDOW_FIELDS = ("round", "loadavg_1min", "steal", "foreign_rt", "cpu_s_per_s", "axes")
 PROTO_WARMUP_S = 0.3  # the prototype's loop runs this long before its window starts
 START_TIMEOUT_S = 60.0  # an engine process comes up in 2-3 s when quiet, 15+ s when loaded
 
@@ -87,8 +96,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-cyclictest", action="store_true", help="skip the cyclictest runs")
     parser.add_argument(
-        "--watchdog-ms", type=float, default=1000.0, help="engine watchdog for this run"
+        "--cpus",
+        default="1,0",
+        help="the engine's CPU, then the other one (the second process of engines_2x_split)",
     )
+    parser.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=5000.0,
+        help="engine watchdog for this run (a supervisor starved for over 1 s was seen on "
+        "this shared 2-vCPU guest; a watchdog trip would end a window's pulses)",
+    )
+
+
+def parse_cpus(text: str) -> tuple[int, int]:
+    """``--cpus A,B`` -> (A, B): two different CPUs this process may use."""
+    try:
+        a, b = (int(v) for v in str(text).split(","))
+    except ValueError:
+        raise ValueError(f"--cpus must be two CPU numbers like '1,0', got {text!r}") from None
+    allowed = os.sched_getaffinity(0)
+    if a == b or a not in allowed or b not in allowed:
+        raise ValueError(f"--cpus must name two different CPUs of {sorted(allowed)}, got {text!r}")
+    return a, b
+
+
+def foreign_realtime() -> list[str]:
+    """Every SCHED_FIFO/SCHED_RR user thread on the machine now ("comm tid prio cpus"), so a
+    window shows what real-time work it shared its CPUs with (other users' engines)."""
+    found = []
+    for task in Path("/proc").glob("[0-9]*/task/[0-9]*"):
+        try:
+            tid = int(task.name)
+            if os.sched_getscheduler(tid) not in (os.SCHED_FIFO, os.SCHED_RR):
+                continue
+            prio = os.sched_getparam(tid).sched_priority
+            cpus = ",".join(str(c) for c in sorted(os.sched_getaffinity(tid)))
+            comm = (task / "comm").read_text().strip()
+            kernel_thread = not (task.parent.parent / "cmdline").read_bytes()
+        except (OSError, ValueError):
+            continue  # gone meanwhile
+        if kernel_thread:
+            continue  # the kernel's own (watchdogd, threaded IRQs): there on every run
+        found.append(f"{comm} {tid} prio {prio} cpus {cpus}")
+    return found
 
 
 def axis_configs(args: argparse.Namespace, cpus: tuple[int, ...]) -> list[LoadedConfig]:
@@ -161,7 +212,7 @@ def _engine_window(configs: list[LoadedConfig], seconds: float, realtime: bool) 
             time.sleep(0.01)
         cpu1, t1 = sum(cpu_seconds(p) for p in pid), time.monotonic()
         axes = [window_stats(b, link.channels.si) for b, link in zip(before, links, strict=True)]
-        sched = [link.status()["sched"] for link in links]
+        sched = [link.status()["sched"] for link in links]  # (the fault: window_stats)
     finally:
         for link in links:
             link.stop()
@@ -190,7 +241,9 @@ def _proto_window(configs: list[LoadedConfig], seconds: float, realtime: bool) -
 
 def run_window(name: str, args: argparse.Namespace) -> dict[str, Any]:
     """One window of variant ``name``: ``{"cpu_s_per_s", "axes": [...]}`` (+ machine state)."""
-    _procs, per_proc, cpus = VARIANTS[name]
+    _procs, per_proc, roles = VARIANTS[name]
+    cpus = tuple(parse_cpus(args.cpus)[r] for r in roles)
+    foreign = foreign_realtime()
     stat0, load0 = _cpu_times(), os.getloadavg()[0]
     configs = axis_configs(args, cpus * per_proc)
     if name.startswith("proto"):
@@ -198,6 +251,7 @@ def run_window(name: str, args: argparse.Namespace) -> dict[str, Any]:
     else:
         res = _engine_window(configs, args.seconds, args.realtime)
     res["loadavg_1min"] = load0
+    res["foreign_rt"] = foreign
     res["steal"] = _steal_fraction(stat0, _cpu_times())
     return res
 
@@ -214,10 +268,10 @@ def pool(windows: list[dict[str, Any]]) -> dict[str, Any]:
                 sparse[b] = sparse.get(b, 0) + c
             late, missed, pulses = late + ax["_late"], missed + ax["missed"], pulses + ax["pulses"]
         pooled = stats_from_hist(sparse, late, missed, pulses)
-        pooled["cpu"], pooled["sched"] = (
-            windows[0]["axes"][k]["cpu"],
-            windows[0]["axes"][k]["sched"],
-        )
+        first = windows[0]["axes"][k]
+        pooled["cpu"], pooled["sched"] = first["cpu"], first["sched"]
+        faults = sorted({str(w["axes"][k]["fault"]) for w in windows if w["axes"][k]["fault"]})
+        pooled["fault"] = ", ".join(faults) or None
         axes.append(pooled)
     p99 = [ax["lateness_us"]["p99"] for w in windows for ax in w["axes"]]
     cpu = [w["cpu_s_per_s"] for w in windows]
@@ -239,7 +293,7 @@ def _public(doc: Any) -> Any:
 def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     """Every round: each variant in turn, then cyclictest on CPU 1 and CPU 0."""
     windows: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
-    cyclic: dict[str, list[Any]] = {"cpu1": [], "cpu0": []}
+    cyclic: dict[str, list[Any]] = {f"cpu{c}": [] for c in parse_cpus(args.cpus)}
     load_start = os.getloadavg()[0]
     for r in range(args.rounds):
         for name in names:
@@ -247,7 +301,7 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
             w["round"] = r
             windows[name].append(w)
         if not args.no_cyclictest:
-            for cpu in (1, 0):
+            for cpu in parse_cpus(args.cpus):
                 c = run_cyclictest(
                     args.seconds, 100, cpu if args.realtime else None, 80 if args.realtime else None
                 )
@@ -256,11 +310,11 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
                 cyclic[f"cpu{cpu}"].append(c)
     variants = {}
     for name in names:
-        procs, per_proc, cpus = VARIANTS[name]
+        procs, per_proc, roles = VARIANTS[name]
         variants[name] = {
             "processes": procs,
             "axes_per_process": per_proc,
-            "cpus": list(cpus) if args.realtime else None,
+            "cpus": [parse_cpus(args.cpus)[r] for r in roles] if args.realtime else None,
             "windows": windows[name],
             "pooled": pool(windows[name]),
         }
@@ -324,6 +378,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     try:
+        parse_cpus(args.cpus)
         axis_configs(args, (1,))  # a bad --config fails here, before anything starts
     except OSError as exc:
         print(

@@ -214,7 +214,8 @@ def cpu_seconds(pid: int) -> float:
 def window_stats(before: K.IArray, after: K.IArray) -> dict[str, Any]:
     """One axis over a window, from two copies of its ``si``: lateness percentiles
     (100 ns bins, upper edges, µs; the last bin holds everything from 5 ms), late
-    fraction (> 1 period late), missed deadlines, pulses started. ``_hist`` (sparse
+    fraction (> 1 period late), missed deadlines, pulses started, the fault the axis is in
+    at the end (None: none). ``_hist`` (sparse
     lateness histogram, bin -> count) is for pooling windows."""
     hist = K.lateness_hist(after) - K.lateness_hist(before)
     nz = np.flatnonzero(hist)
@@ -222,9 +223,11 @@ def window_stats(before: K.IArray, after: K.IArray) -> dict[str, Any]:
     def d(i: int) -> int:
         return int(after[i]) - int(before[i])
 
-    return stats_from_hist(
+    st = stats_from_hist(
         {int(b): int(hist[b]) for b in nz}, d(K.I_LATE_SAMPLES), d(K.I_MISSED), d(K.I_PULSES)
     )
+    st["fault"] = K.FAULT_NAMES[int(after[K.I_FAULT])] if int(after[K.I_FAULT]) else None
+    return st
 
 
 def stats_from_hist(sparse: dict[int, int], late: int, missed: int, pulses: int) -> dict[str, Any]:

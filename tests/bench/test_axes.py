@@ -110,12 +110,14 @@ def test_figures_from_a_known_histogram() -> None:
     assert (st["missed"], st["pulses"]) == (3, 7)
     pooled = axes.pool(
         [
-            {"cpu_s_per_s": 0.5, "axes": [dict(st, cpu=1, sched="x")]},
-            {"cpu_s_per_s": 0.7, "axes": [dict(st, cpu=1, sched="x")]},
+            {"cpu_s_per_s": 0.5, "axes": [dict(st, cpu=1, sched="x", fault=None)]},
+            {"cpu_s_per_s": 0.7, "axes": [dict(st, cpu=1, sched="x", fault=None)]},
         ]
     )
     assert pooled["axes"][0]["samples"] == 2000
     assert pooled["axes"][0]["missed"] == 6
+    assert pooled["axes"][0]["lateness_us"] == st["lateness_us"]  # same shape, twice the count
+    assert pooled["axes"][0]["fault"] is None
     assert pooled["cpu_s_per_s"] == {"mean": pytest.approx(0.6), "min": 0.5, "max": 0.7}
 
 
@@ -135,6 +137,9 @@ def cli_args(**kw: Any) -> argparse.Namespace:
         ({"seconds": 0.0}, "--seconds must be > 0"),
         ({"rounds": 0}, "--rounds >= 1"),
         ({"config": "/nonexistent/aicd.yaml"}, "/nonexistent/aicd.yaml"),
+        ({"cpus": "1"}, "--cpus must be two CPU numbers like '1,0', got '1'"),
+        ({"cpus": "1,1"}, "--cpus must name two different CPUs"),
+        ({"cpus": "0,4096"}, "--cpus must name two different CPUs"),
     ],
 )
 def test_bad_command_line_is_a_usage_error(
@@ -161,13 +166,14 @@ def test_a_short_real_run_prints_every_field(capsys: pytest.CaptureFixture[str])
         "rate_hz", "seconds", "rounds", "realtime", "loadavg_1min", "variants", "cyclictest_us",
     }  # fmt: skip
     assert set(doc["variants"]) == {"engine_1axis", "proto_2axes"}
-    assert doc["cyclictest_us"] == {"cpu1": [], "cpu0": []}
+    assert doc["cyclictest_us"] == {"cpu1": [], "cpu0": []}  # --cpus 1,0 (the default)
     for name, v in doc["variants"].items():
         n_axes = 2 if name == "proto_2axes" else 1
         assert set(v) == {"processes", "axes_per_process", "cpus", "windows", "pooled"}
         assert len(v["windows"]) == 1
         w = v["windows"][0]
         assert set(w) == set(axes.WINDOW_FIELDS)
+        assert all(isinstance(t, str) for t in w["foreign_rt"])
         assert w["cpu_s_per_s"] >= 0.0
         assert len(w["axes"]) == len(v["pooled"]["axes"]) == n_axes
         for ax in w["axes"] + v["pooled"]["axes"]:
@@ -178,6 +184,7 @@ def test_a_short_real_run_prints_every_field(capsys: pytest.CaptureFixture[str])
             assert lat["p50"] <= lat["p99"] <= lat["p999"] <= lat["max"]
             assert 0.0 <= ax["late_fraction"] <= 1.0
             assert ax["sched"] == "SCHED_OTHER"
+            assert ax["fault"] is None
         assert not math.isnan(v["pooled"]["p99_us"]["max"])
     proto = doc["variants"]["proto_2axes"]["windows"][0]["axes"]
     assert proto[0]["samples"] == proto[1]["samples"]  # one loop: both axes every sample
