@@ -30,19 +30,22 @@ bins, upper edges; the last bin holds all from 5 ms), ``late_fraction`` (samples
 than one period late), ``missed`` (deadlines skipped after an overrun), ``pulses``,
 ``fault`` (the axis' fault at the window's end, null: none); per window ``cpu_s_per_s``:
 user + system CPU time of the loop's process(es) (``/proc/PID/stat``) per second of wall
-time, and ``foreign_rt``: the SCHED_FIFO/RR threads already on the machine (another
+time, and ``foreign_rt``: the SCHED_FIFO/RR user threads already on the machine (another
 user's engine on A makes every variant a shared-CPU one).
-``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU.
+``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU;
+``pooled_clean`` the same over ``clean_rounds`` only: the windows in which no foreign
+thread at the engine's priority or above could run on the variant's CPUs (null: none).
 ``cyclictest_us``: cyclictest (one thread, 100 µs, SCHED_FIFO at the engine's priority)
 on A and on B in every round, for reference (:func:`aicd.bench.loop.run_cyclictest`).
 
 ``--json`` prints ``{"rate_hz", "seconds", "rounds", "realtime", "loadavg_1min":
 {"start","end"}, "variants": {NAME: {"processes","axes_per_process","cpus","windows":
 [{"round","loadavg_1min","steal","foreign_rt","cpu_s_per_s","axes":[AXIS...]}],
-"pooled": {"axes": [AXIS...], "p99_us": {"min","max"}, "cpu_s_per_s": {"mean","min",
-"max"}}}}, "cyclictest_us": {"cpuA": [...], "cpuB": [...]}}`` with AXIS = ``{"cpu",
-"sched", "samples", "lateness_us": {"p50","p99","p999","max"}, "late_fraction",
-"missed", "pulses", "fault"}``.
+"pooled": POOLED, "pooled_clean": POOLED | null, "clean_rounds": [...]}},
+"cyclictest_us": {"cpuA": [...], "cpuB": [...]}}`` with AXIS = ``{"cpu", "sched",
+"samples", "lateness_us": {"p50","p99","p999","max"}, "late_fraction", "missed",
+"pulses", "fault"}``, POOLED = ``{"axes": [AXIS...], "p99_us": {"min","max"},
+"cpu_s_per_s": {"mean","min","max"}}`` and a foreign thread ``{"comm","tid","prio","cpus"}``.
 """
 
 from __future__ import annotations
@@ -121,9 +124,9 @@ def parse_cpus(text: str) -> tuple[int, int]:
     return a, b
 
 
-def foreign_realtime() -> list[str]:
-    """Every SCHED_FIFO/SCHED_RR user thread on the machine now ("comm tid prio cpus"), so a
-    window shows what real-time work it shared its CPUs with (other users' engines)."""
+def foreign_realtime() -> list[dict[str, Any]]:
+    """Every SCHED_FIFO/SCHED_RR user thread on the machine now (``{"comm", "tid", "prio",
+    "cpus"}``), so a window shows what real-time work shared its CPUs (other users' engines)."""
     found = []
     for task in Path("/proc").glob("[0-9]*/task/[0-9]*"):
         try:
@@ -131,14 +134,14 @@ def foreign_realtime() -> list[str]:
             if os.sched_getscheduler(tid) not in (os.SCHED_FIFO, os.SCHED_RR):
                 continue
             prio = os.sched_getparam(tid).sched_priority
-            cpus = ",".join(str(c) for c in sorted(os.sched_getaffinity(tid)))
+            cpus = sorted(os.sched_getaffinity(tid))
             comm = (task / "comm").read_text().strip()
             kernel_thread = not (task.parent.parent / "cmdline").read_bytes()
         except (OSError, ValueError):
             continue  # gone meanwhile
         if kernel_thread:
             continue  # the kernel's own (watchdogd, threaded IRQs): there on every run
-        found.append(f"{comm} {tid} prio {prio} cpus {cpus}")
+        found.append({"comm": comm, "tid": tid, "prio": prio, "cpus": cpus})
     return found
 
 
@@ -282,6 +285,12 @@ def pool(windows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def clean(window: dict[str, Any], cpus: list[int], prio: int) -> bool:
+    """No foreign real-time thread at ``prio`` or above could run on the window's CPUs
+    (one below it is preempted by the engine; one at it runs until it sleeps)."""
+    return not any(t["prio"] >= prio and set(t["cpus"]) & set(cpus) for t in window["foreign_rt"])
+
+
 def _public(doc: Any) -> Any:
     if isinstance(doc, dict):
         return {k: _public(v) for k, v in doc.items() if not str(k).startswith("_")}
@@ -295,6 +304,7 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     windows: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
     cyclic: dict[str, list[Any]] = {f"cpu{c}": [] for c in parse_cpus(args.cpus)}
     load_start = os.getloadavg()[0]
+    prio = axis_configs(args, (0,))[0].config.engine.realtime.sched_fifo_priority
     for r in range(args.rounds):
         for name in names:
             w = run_window(name, args)
@@ -303,7 +313,10 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
         if not args.no_cyclictest:
             for cpu in parse_cpus(args.cpus):
                 c = run_cyclictest(
-                    args.seconds, 100, cpu if args.realtime else None, 80 if args.realtime else None
+                    args.seconds,
+                    100,
+                    cpu if args.realtime else None,
+                    prio if args.realtime else None,
                 )
                 if c is not None:
                     c.pop("_wakeups", None)
@@ -311,12 +324,16 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     variants = {}
     for name in names:
         procs, per_proc, roles = VARIANTS[name]
+        cpus = [parse_cpus(args.cpus)[r] for r in roles]
+        ok = [w for w in windows[name] if clean(w, cpus, prio)]
         variants[name] = {
             "processes": procs,
             "axes_per_process": per_proc,
-            "cpus": [parse_cpus(args.cpus)[r] for r in roles] if args.realtime else None,
+            "cpus": cpus if args.realtime else None,
             "windows": windows[name],
             "pooled": pool(windows[name]),
+            "pooled_clean": pool(ok) if ok else None,
+            "clean_rounds": [w["round"] for w in ok],
         }
     return {
         "rate_hz": 10_000,

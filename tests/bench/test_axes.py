@@ -169,11 +169,16 @@ def test_a_short_real_run_prints_every_field(capsys: pytest.CaptureFixture[str])
     assert doc["cyclictest_us"] == {"cpu1": [], "cpu0": []}  # --cpus 1,0 (the default)
     for name, v in doc["variants"].items():
         n_axes = 2 if name == "proto_2axes" else 1
-        assert set(v) == {"processes", "axes_per_process", "cpus", "windows", "pooled"}
+        assert set(v) == {
+            "processes", "axes_per_process", "cpus", "windows", "pooled", "pooled_clean",
+            "clean_rounds",
+        }  # fmt: skip
+        assert v["cpus"] is None  # --no-realtime: nothing pinned
         assert len(v["windows"]) == 1
         w = v["windows"][0]
         assert set(w) == set(axes.WINDOW_FIELDS)
-        assert all(isinstance(t, str) for t in w["foreign_rt"])
+        for t in w["foreign_rt"]:
+            assert set(t) == {"comm", "tid", "prio", "cpus"}
         assert w["cpu_s_per_s"] >= 0.0
         assert len(w["axes"]) == len(v["pooled"]["axes"]) == n_axes
         for ax in w["axes"] + v["pooled"]["axes"]:
@@ -188,3 +193,12 @@ def test_a_short_real_run_prints_every_field(capsys: pytest.CaptureFixture[str])
         assert not math.isnan(v["pooled"]["p99_us"]["max"])
     proto = doc["variants"]["proto_2axes"]["windows"][0]["axes"]
     assert proto[0]["samples"] == proto[1]["samples"]  # one loop: both axes every sample
+
+
+def test_a_window_is_clean_only_without_foreign_realtime_work_at_our_priority() -> None:
+    other_engine = {"comm": "python", "tid": 7, "prio": 80, "cpus": [1]}
+    low = {"comm": "python", "tid": 8, "prio": 10, "cpus": [0, 1]}
+    assert axes.clean({"foreign_rt": [low]}, [1], 80)  # preempted by the engine
+    assert not axes.clean({"foreign_rt": [low, other_engine]}, [1], 80)
+    assert axes.clean({"foreign_rt": [other_engine]}, [0], 80)  # another CPU
+    assert not axes.clean({"foreign_rt": [other_engine]}, [0, 1], 80)
