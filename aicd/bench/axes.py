@@ -30,8 +30,8 @@ bins, upper edges; the last bin holds all from 5 ms), ``late_fraction`` (samples
 than one period late), ``missed`` (deadlines skipped after an overrun), ``pulses``,
 ``fault`` (the axis' fault at the window's end, null: none); per window ``cpu_s_per_s``:
 user + system CPU time of the loop's process(es) (``/proc/PID/stat``) per second of wall
-time, and ``foreign_rt``: the SCHED_FIFO/RR user threads already on the machine (another
-user's engine on A makes every variant a shared-CPU one).
+time, and ``foreign_rt``: the SCHED_FIFO/RR user threads on the machine just before or just
+after the window (another user's engine on A makes every variant a shared-CPU one).
 ``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU;
 ``pooled_clean`` the same over ``clean_rounds`` only: the windows in which no foreign
 thread at the engine's priority or above could run on the variant's CPUs (null: none).
@@ -254,7 +254,9 @@ def run_window(name: str, args: argparse.Namespace) -> dict[str, Any]:
     else:
         res = _engine_window(configs, args.seconds, args.realtime)
     res["loadavg_1min"] = load0
-    res["foreign_rt"] = foreign
+    # before and after (ours have ended by then): one that came or went meanwhile counts
+    seen = {t["tid"] for t in foreign}
+    res["foreign_rt"] = foreign + [t for t in foreign_realtime() if t["tid"] not in seen]
     res["steal"] = _steal_fraction(stat0, _cpu_times())
     return res
 
