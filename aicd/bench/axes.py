@@ -32,7 +32,8 @@ than one period late), ``missed`` (deadlines skipped after an overrun), ``pulses
 user + system CPU time of the loop's process(es) (``/proc/PID/stat``) per second of wall
 time, and ``foreign_rt``: the SCHED_FIFO/RR user threads on the machine just before or just
 after the window (another user's engine on A makes every variant a shared-CPU one).
-``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU;
+``pooled``: the rounds' histograms summed, and the spread of the per-window p99 and CPU
+(a window whose engine did not start in time is left out and listed in ``failed_windows``);
 ``pooled_clean`` the same over ``clean_rounds`` only: the windows in which no foreign
 thread at the engine's priority or above could run on the variant's CPUs (null: none).
 ``cyclictest_us``: cyclictest (one thread, 100 µs, SCHED_FIFO at the engine's priority)
@@ -41,7 +42,8 @@ on A and on B in every round, for reference (:func:`aicd.bench.loop.run_cyclicte
 ``--json`` prints ``{"rate_hz", "seconds", "rounds", "realtime", "loadavg_1min":
 {"start","end"}, "variants": {NAME: {"processes","axes_per_process","cpus","windows":
 [{"round","loadavg_1min","steal","foreign_rt","cpu_s_per_s","axes":[AXIS...]}],
-"pooled": POOLED, "pooled_clean": POOLED | null, "clean_rounds": [...]}},
+"failed_windows": [{"round","error"}], "pooled": POOLED | null, "pooled_clean": POOLED |
+null, "clean_rounds": [...]}},
 "cyclictest_us": {"cpuA": [...], "cpuB": [...]}}`` with AXIS = ``{"cpu", "sched",
 "samples", "lateness_us": {"p50","p99","p999","max"}, "late_fraction", "missed",
 "pulses", "fault"}``, POOLED = ``{"axes": [AXIS...], "p99_us": {"min","max"},
@@ -304,12 +306,18 @@ def _public(doc: Any) -> Any:
 def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
     """Every round: each variant in turn, then cyclictest on CPU 1 and CPU 0."""
     windows: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
+    failed: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
     cyclic: dict[str, list[Any]] = {f"cpu{c}": [] for c in parse_cpus(args.cpus)}
     load_start = os.getloadavg()[0]
     prio = axis_configs(args, (0,))[0].config.engine.realtime.sched_fifo_priority
     for r in range(args.rounds):
         for name in names:
-            w = run_window(name, args)
+            try:
+                w = run_window(name, args)
+            except RuntimeError as exc:  # an engine that did not come up in time: loaded
+                print(f"aicbench axes: {name} round {r}: {exc}", file=sys.stderr)
+                failed[name].append({"round": r, "error": str(exc)})
+                continue
             w["round"] = r
             windows[name].append(w)
         if not args.no_cyclictest:
@@ -333,7 +341,8 @@ def measure(args: argparse.Namespace, names: list[str]) -> dict[str, Any]:
             "axes_per_process": per_proc,
             "cpus": cpus if args.realtime else None,
             "windows": windows[name],
-            "pooled": pool(windows[name]),
+            "failed_windows": failed[name],
+            "pooled": pool(windows[name]) if windows[name] else None,
             "pooled_clean": pool(ok) if ok else None,
             "clean_rounds": [w["round"] for w in ok],
         }
@@ -353,7 +362,7 @@ def _table(doc: dict[str, Any]) -> str:
     head += f"{'max':>7} {'late%':>7} {'missed':>6} {'CPU s/s':>8}  p99 per window [µs]"
     lines = [head]
     for name, v in doc["variants"].items():
-        for k, ax in enumerate(v["pooled"]["axes"]):
+        for k, ax in enumerate(v["pooled"]["axes"] if v["pooled"] else []):
             lat = ax["lateness_us"]
             per = " ".join(f"{w['axes'][k]['lateness_us']['p99']:.1f}" for w in v["windows"])
             cpu = " ".join(f"{w['cpu_s_per_s']:.2f}" for w in v["windows"]) if k == 0 else ""

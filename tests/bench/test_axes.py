@@ -170,9 +170,10 @@ def test_a_short_real_run_prints_every_field(capsys: pytest.CaptureFixture[str])
     for name, v in doc["variants"].items():
         n_axes = 2 if name == "proto_2axes" else 1
         assert set(v) == {
-            "processes", "axes_per_process", "cpus", "windows", "pooled", "pooled_clean",
-            "clean_rounds",
+            "processes", "axes_per_process", "cpus", "windows", "failed_windows", "pooled",
+            "pooled_clean", "clean_rounds",
         }  # fmt: skip
+        assert v["failed_windows"] == []
         assert v["cpus"] is None  # --no-realtime: nothing pinned
         assert len(v["windows"]) == 1
         w = v["windows"][0]
