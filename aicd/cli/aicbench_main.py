@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evolution": ("evolution", "the repetitive-trajectory parameter evolution experiment"),
     "response": ("response", "one step response, plotted like figures 28-37"),
     "oracle": ("oracle", "AIC against the impulsive limit (the oracle) on a paired trajectory"),
+    "axes": ("axes", "a second axis: one engine process per axis or one loop over both"),
 }
 
 
