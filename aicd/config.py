@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from aicd.configfile import ConfigError, SourceMap, load_yaml, load_yaml_file, validate
+from aicd.configfile import ConfigError, SourceMap, dotted, load_yaml, load_yaml_file, validate
 from aicd.control.config import ControllerConfig
 from aicd.daemon.config import DaemonConfig
 from aicd.engine.config import EngineConfig
@@ -49,6 +49,7 @@ def _finish(data: Any, smap: SourceMap) -> LoadedConfig:
 
     if not isinstance(data, dict):
         raise ConfigError([f"{smap.where(())}: (top level): expected a mapping of sections"])
+    _check_plugin_params(data, smap)
     cfg = validate(AicdConfig, data, smap)
     try:
         driver_cls = load(cfg.driver.name)
@@ -58,6 +59,29 @@ def _finish(data: Any, smap: SourceMap) -> LoadedConfig:
         driver_cls.params_model, dict(cfg.driver.params), smap, prefix=("driver", "params")
     )
     return LoadedConfig(source=smap.path, config=cfg, driver_params=params, raw=data)
+
+
+def _check_plugin_params(data: dict[str, Any], smap: SourceMap) -> None:
+    """Validate each ``controller.laws.<name>`` with that law's params model first, so that
+    a wrong key is reported at its own line (the model check repeats this without lines)."""
+    from aicd.control import registry
+
+    controller = data.get("controller")
+    laws = controller.get("laws") if isinstance(controller, dict) else None
+    if not isinstance(laws, dict):
+        return
+    for name, params in laws.items():
+        if name in registry.BUILTIN or name not in registry.law_names():
+            continue  # the model's check names the problem
+        where = ("controller", "laws", name)
+        try:
+            model = registry.plugin(name).params_model
+        except Exception as exc:  # a broken plug-in is a config problem, not a crash
+            raise ConfigError(
+                [f"{smap.where(where)}: {dotted(where)}: cannot load law {name!r}: {exc}"]
+            ) from None
+        if model is not None:
+            validate(model, params, smap, prefix=where)
 
 
 def load_config(path: str | Path) -> LoadedConfig:

@@ -13,7 +13,9 @@ other belt pre-tension, brake texture and friction noise) and prints, per method
 mean ± sample sd of the pulses (AIC's training pulses apart) and of the references met;
 the figures are those of the first seed. The cold start's training is a named entry of
 ``TRAININGS`` (``--training``; ``source``: the source's vector, the engine's
-``map.train``); another training scheme registers itself there.
+``map.train``); another training scheme registers itself there. ``--methods`` takes any
+pulse law of the registry (:func:`aicd.control.registry.impulse_law_names`); a law other
+than these three records the numbers of its ``status()`` after every pulse.
 """
 
 from __future__ import annotations
@@ -31,15 +33,19 @@ from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config, train_cold
+from aicd.control import registry
 from aicd.control.factory import make_controller
 from aicd.control.protocols import LawContext
 from aicd.engine.link import LocalEngineLink
 
 TEN_POINT_GRID = (-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4)
 TRAJECTORY = [2000, 0] * 6
-#: AIC's cold start by name: a callable that trains the engine's AIC law and returns the
-#: training's ``done`` event (with ``pulses``)
-TRAININGS: dict[str, Callable[[LocalEngineLink], dict[str, Any]]] = {"source": train_cold}
+#: A trainable law's cold start by name: a callable that trains the engine's law (named by
+#: its second argument) and returns the training's ``done`` event (with ``pulses``)
+TRAININGS: dict[str, Callable[[LocalEngineLink, str], dict[str, Any]]] = {"source": train_cold}
+#: the laws with their own parameter record (d/p² per map point, or b); any other
+#: registered impulse law records the numbers of its ``status()``
+OWN_SNAPSHOT = ("aic", "yt-output", "fixed")
 
 
 class _Recorder:
@@ -58,6 +64,8 @@ class _Recorder:
         self.history.append(self.snapshot())
 
     def snapshot(self) -> list[float]:
+        if self._kind not in OWN_SNAPSHOT:
+            return [v for _, v in status_numbers(self._law.status())]
         if self._kind == "aic":
             m = self._law.map
             return [
@@ -68,20 +76,34 @@ class _Recorder:
         return [float(self._law.b)]  # the STR and the fixed law: one b
 
 
-def run_method(method: str, preset: str, seed: int, training: str = "source") -> dict[str, Any]:
+def status_numbers(status: dict[str, Any]) -> list[tuple[str, float]]:
+    """The plain numbers of a law's status, by key (bools and non-numbers left out)."""
+    return [
+        (k, float(v))
+        for k, v in sorted(status.items())
+        if isinstance(v, int | float) and not isinstance(v, bool)
+    ]
+
+
+def _law(method: str, preset: str, seed: int) -> Any:
     if method == "aic":
-        law: Any = make_controller("aic", d_grid=TEN_POINT_GRID)
-    elif method == "yt-output":
-        law = make_controller("yt-output", **YT_TUNED["yt-output"])
-    else:
-        law = make_controller("fixed", b=fixed_law_b(JobSpec(preset, "fixed", 1, 0, seed)))
-    rec = _Recorder(law, method)
+        return make_controller("aic", d_grid=TEN_POINT_GRID)
+    if method == "yt-output":
+        return make_controller("yt-output", **YT_TUNED["yt-output"])
+    if method == "fixed":
+        return make_controller("fixed", b=fixed_law_b(JobSpec(preset, "fixed", 1, 0, seed)))
+    return registry.build_law(method, study_config(preset, method, seed).controller)
+
+
+def run_method(method: str, preset: str, seed: int, training: str = "source") -> dict[str, Any]:
+    rec = _Recorder(_law(method, preset, seed), method)
     link = LocalEngineLink(study_config(preset, method, seed), laws={method: rec}, samples=False)
     link.start()
     out: dict[str, Any] = {"method": method}
+    trainable = registry.plugin(method).kind == "trainable"
     try:
-        if method == "aic":
-            out["training_pulses"] = int(TRAININGS[training](link)["pulses"])
+        if trainable:
+            out["training_pulses"] = int(TRAININGS[training](link, method)["pulses"])
             rec.history.clear()
         out["initial"] = rec.snapshot()
         per_ref = []
@@ -104,6 +126,8 @@ def run_method(method: str, preset: str, seed: int, training: str = "source") ->
     out["history_d_over_p2"] = rec.history
     if method == "aic":
         out["grid"] = list(TEN_POINT_GRID)
+    elif method not in OWN_SNAPSHOT:
+        out["keys"] = [k for k, _ in status_numbers(rec.status())]
     return out
 
 
@@ -119,7 +143,7 @@ def plot(results: dict[str, dict[str, Any]], out_dir: Path) -> list[Path]:
         hist = [res["initial"], *res["history_d_over_p2"]]
         fig, ax = plt.subplots(figsize=(7, 4))
         cols = list(zip(*hist, strict=True))
-        labels = [f"d = {d:g}" for d in res.get("grid", [])] or ["b"]
+        labels = [f"d = {d:g}" for d in res.get("grid", [])] or res.get("keys") or ["b"]
         for col, label in zip(cols, labels, strict=True):
             ax.plot(range(len(col)), [abs(v) for v in col], marker=".", label=label)
         ax.set_yscale("log")
@@ -152,9 +176,13 @@ def spread(values: list[float]) -> dict[str, float]:
 
 def run(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    bad = [m for m in methods if m not in ("aic", "yt-output", "fixed")]
+    known = registry.impulse_law_names()
+    bad = [m for m in methods if m not in known]
     if bad or not methods:
-        raise SystemExit(f"aicbench evolution: methods {bad} unknown; expected aic,yt-output,fixed")
+        raise SystemExit(
+            f"aicbench evolution: methods {bad} unknown; expected some of {', '.join(known)} "
+            "(pulse laws of the registry)"
+        )
     if args.seeds < 1:
         raise SystemExit("aicbench evolution: --seeds must be >= 1")
     seeds = list(range(args.seed, args.seed + args.seeds))

@@ -15,6 +15,7 @@ figures (PNG + SVG) and ``report.html``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -28,6 +29,8 @@ from aicd.bench.plots import plot_study
 from aicd.bench.report import headline, write_report
 from aicd.bench.settling import paired_difference, summarise
 
+#: the source's study (its figure order); ``--methods`` takes any registered law
+#: (:func:`aicd.control.registry.law_names`) or an AIC variant of ``study_job``
 ALL_METHODS = ("pid", "yt-output", "yt-input", "yt-mrac", "fixed", "aic")
 ALL_TOLS = (10, 5, 2, 1, 0)
 
@@ -66,13 +69,16 @@ def _nan_to_none(obj: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from aicd.bench.study_job import AIC_VARIANTS
+    from aicd.bench.study_job import AIC_VARIANTS, VARIANT_ALIASES
+    from aicd.control.registry import law_names
 
-    methods = _csv_list(args.methods)
-    known = (*ALL_METHODS, *AIC_VARIANTS)
+    methods = [VARIANT_ALIASES.get(m, m) for m in _csv_list(args.methods)]
+    known = (*law_names(), *AIC_VARIANTS)
     unknown = [m for m in methods if m not in known]
     if unknown or not methods:
-        raise SystemExit(f"aicbench study: unknown method(s) {unknown}; expected {known}")
+        raise SystemExit(
+            f"aicbench study: unknown method(s) {unknown}; expected some of {', '.join(known)}"
+        )
     try:
         tols = [int(t) for t in _csv_list(args.tolerances)]
     except ValueError:
@@ -87,7 +93,17 @@ def run(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     t0 = time.monotonic()
-    jobs = plan_jobs(args.preset, methods, tols, args.settles, args.seed, paired=args.paired)
+    # a renamed variant keeps its earlier name's job seed, so its numbers do not change
+    seed_names = {new: old for old, new in VARIANT_ALIASES.items()}
+    planned = plan_jobs(
+        args.preset,
+        [seed_names.get(m, m) for m in methods],
+        tols,
+        args.settles,
+        args.seed,
+        paired=args.paired,
+    )
+    jobs = [dataclasses.replace(j, method=VARIANT_ALIASES.get(j.method, j.method)) for j in planned]
     records = run_jobs(jobs, out / "raw", run_job, max(1, args.jobs))
     wall_s = time.monotonic() - t0
     results = [summarise(m, t, records[(m, t)]) for m in methods for t in tols]

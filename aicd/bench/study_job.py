@@ -28,6 +28,7 @@ from aicd.bench.jobs import JobSpec
 from aicd.bench.settling import SettleRecord
 from aicd.bench.trajectory import random_references
 from aicd.config import AicdConfig, DriverSection
+from aicd.control import registry
 from aicd.control.config import ControllerConfig, YTConfig
 from aicd.control.factory import make_controller
 from aicd.control.fixed_law import fixed_b_from_output_str
@@ -35,13 +36,20 @@ from aicd.engine.config import EngineConfig
 from aicd.engine.link import LocalEngineLink
 
 #: Beyond the source: AIC variants the study can run beside the six methods (``--methods
-#: aic,aic-log``). Each is the engine's ``aic`` law with other settings; its records
-#: carry the variant's name.
+#: aic,aic-enhanced-log``). Each is an AIC law with other settings, named after what
+#: differs from ``aic``; it runs in the engine under its own name (see
+#: :func:`engine_method`) and its records carry that name.
 AIC_VARIANTS: dict[str, dict[str, Any]] = {
-    "aic-log": {"distribution": "enhanced-log"},  # exact pass-through under log-log
-    "aic-lookup-xi": {"distribution": "enhanced-lookup-xi"},  # the log-log lookup's ξ
+    "aic-enhanced-log": {"distribution": "enhanced-log"},  # exact pass-through under log-log
+    "aic-enhanced-lookup-xi": {"distribution": "enhanced-lookup-xi"},  # the lookup's ξ
     "aic-pchip": {"interp": "pchip"},
-    "aic-fast": {"lam": 0.3},
+    "aic-lam-0.3": {"lam": 0.3},
+}
+#: the variants' earlier names (docs/study/PROVENANCE.md's commands use them)
+VARIANT_ALIASES: dict[str, str] = {
+    "aic-log": "aic-enhanced-log",
+    "aic-lookup-xi": "aic-enhanced-lookup-xi",
+    "aic-fast": "aic-lam-0.3",
 }
 
 FIXED_INIT_PULSES = 1000
@@ -96,13 +104,26 @@ def laws_for(spec: JobSpec) -> dict[str, Any]:
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
     if spec.method in AIC_VARIANTS:
-        return {"aic": make_controller("aic", **AIC_VARIANTS[spec.method])}
+        return {engine_method(spec.method): make_controller("aic", **AIC_VARIANTS[spec.method])}
+    if spec.method not in registry.BUILTIN:  # a plug-in law, with its defaults
+        cfg = study_config(spec.preset, spec.method, spec.seed, pid_cap_s=spec.pid_cap_s)
+        return {spec.method: registry.build_law(spec.method, cfg.controller)}
     return {}
 
 
 def engine_method(method: str) -> str:
-    """The engine law a study method runs (a variant runs ``aic``)."""
-    return "aic" if method in AIC_VARIANTS else method
+    """The name a study method's law runs under in the engine: its own.
+
+    Transitional: while the engine's method list is closed (``aicd.engine.engine.METHODS``,
+    refusing any other name), an AIC variant runs as ``aic``; its records carry its own
+    name either way, and the numbers are the same.
+    """
+    from aicd.engine import engine
+
+    closed: tuple[str, ...] | None = getattr(engine, "METHODS", None)
+    if method in AIC_VARIANTS and closed is not None and method not in closed:
+        return "aic"
+    return method
 
 
 def fixed_law_b(spec: JobSpec) -> float:
@@ -170,9 +191,13 @@ def measure(
     return records
 
 
-def train_cold(link: LocalEngineLink) -> dict[str, Any]:
-    """AIC's cold start: the open-loop training pulses; return their ``done`` event."""
-    link.post({"cmd": "map.train", "id": "train"})
+def train_cold(link: LocalEngineLink, method: str = "aic") -> dict[str, Any]:
+    """A trainable law's cold start: the open-loop training pulses of the engine's law
+    ``method``; return their ``done`` event."""
+    cmd: dict[str, Any] = {"cmd": "map.train", "id": "train"}
+    if method != "aic":
+        cmd["method"] = method
+    link.post(cmd)
     link.run()
     trained = [e for e in link.poll_events(1_000_000) if e.get("cmd_id") == "train"]
     done = [e for e in trained if e.get("ev") == "done" and e.get("met")]
@@ -183,12 +208,13 @@ def train_cold(link: LocalEngineLink) -> dict[str, Any]:
 
 def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord]:
     law = engine_method(spec.method)
-    cfg = study_config(spec.preset, law, spec.seed, pid_cap_s=spec.pid_cap_s)
+    base = "aic" if spec.method in AIC_VARIANTS else spec.method
+    cfg = study_config(spec.preset, base, spec.seed, pid_cap_s=spec.pid_cap_s)
     link = LocalEngineLink(cfg, laws=laws_for(spec), samples=False)
     link.start()
     try:
-        if law == "aic":
-            train_cold(link)
+        if registry.plugin(base).kind == "trainable":
+            train_cold(link, law)
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
         return measure(link, spec.method, spec.tol, refs, progress)
     finally:

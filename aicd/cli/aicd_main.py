@@ -17,6 +17,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "safe-stop": ("cmd_safe_stop", "zero the actuator now, even with the daemon dead"),
     "probe": ("cmd_probe", "check the configured hardware and print what was found"),
     "drivers": ("cmd_drivers", "list the registered drivers"),
+    "laws": ("cmd_laws", "list the registered control laws, their params and origin"),
     "web": ("cmd_web", "the live view in the browser (a client of the daemon's socket)"),
 }
 

@@ -10,8 +10,10 @@ import os
 from typing import Any
 
 from aicd.client import DEFAULT_SOCKET
+from aicd.control.registry import law_names
 
-METHODS = ("aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid")
+#: the installed laws (the registry's entry points; nothing is imported)
+METHODS: tuple[str, ...] = law_names()
 DEFAULT_TIMEOUT_S = 10.0
 #: a motion asked for right after ``aicd run`` waits this long for the daemon to come up
 DEFAULT_WAIT_DAEMON_S = 60.0

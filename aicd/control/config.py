@@ -8,11 +8,11 @@ Pure data: importing this module does not import the laws.
 from __future__ import annotations
 
 import itertools
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-Method = Literal["aic", "yt-output", "yt-input", "yt-mrac", "fixed", "pid"]
+from aicd.control import registry
 
 DEFAULT_D_GRID: tuple[float, ...] = (
     -1e5, -1e4, -1e3, -100.0, -10.0, -1.0, 0.0, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5,
@@ -95,11 +95,52 @@ class PIDConfig(BaseModel):
     derivative_on_measurement: bool = True
 
 
+def _params_problem(name: str, exc: ValidationError) -> str:
+    first = exc.errors()[0]
+    key = ".".join(str(p) for p in first["loc"])
+    what = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+    return f"laws.{name}.{key}: {what} ({exc.error_count()} problem(s) in laws.{name})"
+
+
 class ControllerConfig(BaseModel):
+    """``method``: a law of the registry (:func:`registry.law_names`). The built-in laws
+    read their sections (``aic``, ``yt``, ``fixed``, ``pid``); a plug-in law reads
+    ``laws.<name>``, validated by that law's params model (see :mod:`registry`)."""
+
     model_config = ConfigDict(extra="forbid", frozen=True)
-    method: Method = "aic"
+    method: str = "aic"
     n_max: int = Field(50, ge=20, le=200, description="give up after this many pulses")
     aic: AICConfig = Field(default_factory=AICConfig)
     yt: YTConfig = Field(default_factory=YTConfig)
     fixed: FixedConfig = Field(default_factory=FixedConfig)
     pid: PIDConfig = Field(default_factory=PIDConfig)
+    laws: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="a plug-in law's params, by law name"
+    )
+
+    @field_validator("method")
+    @classmethod
+    def _registered(cls, v: str) -> str:
+        if v not in registry.law_names():
+            raise ValueError(registry.unknown_law_message(v))
+        return v
+
+    @field_validator("laws")
+    @classmethod
+    def _plugin_params(cls, v: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        for name, params in v.items():
+            if name in registry.BUILTIN:
+                section = "yt" if name.startswith("yt-") else name
+                raise ValueError(f"laws.{name}: a built-in law; its params are in {section}")
+            law = registry.plugin(name)  # UnknownLawError names the known laws
+            if law.params_model is None:
+                if params:
+                    raise ValueError(f"laws.{name}: this law takes no params (got {params})")
+                out[name] = {}
+                continue
+            try:
+                out[name] = law.params_model.model_validate(params).model_dump()
+            except ValidationError as exc:
+                raise ValueError(_params_problem(name, exc)) from None
+        return out

@@ -79,5 +79,10 @@ def controller_params(cfg: ControllerConfig) -> dict[str, Any]:
     return cfg.pid.model_dump()
 
 
-def controller_from_config(cfg: ControllerConfig) -> ImpulseLaw | SampleLaw:
+def controller_from_config(cfg: ControllerConfig) -> Any:
+    """The law ``cfg.method`` from its section; a plug-in law through the registry."""
+    if cfg.method not in LAWS:
+        from aicd.control.registry import build_law
+
+        return build_law(cfg.method, cfg)
     return make_controller(cfg.method, **controller_params(cfg))

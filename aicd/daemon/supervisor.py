@@ -43,7 +43,6 @@ import json
 import os
 import signal
 import time
-import typing
 from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +52,7 @@ import structlog
 
 from aicd.config import LoadedConfig, load_config
 from aicd.configfile import ConfigError
-from aicd.control.config import Method
+from aicd.control.registry import law_names
 from aicd.daemon import rpc
 from aicd.daemon.config import DaemonConfig
 from aicd.daemon.devicelock import DeviceLock, device_keys
@@ -77,7 +76,7 @@ from aicd.engine.api import CLEAN_EXITS, Command, EngineLink, Event
 
 log = structlog.get_logger("aicd.supervisor")
 
-METHODS: tuple[str, ...] = typing.get_args(Method)
+METHODS: tuple[str, ...] = law_names()
 EVENT_KINDS: tuple[str, ...] = (
     "pulse", "done", "fault", "error", "map", "state", "ack", "status",
 )  # fmt: skip
