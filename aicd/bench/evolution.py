@@ -108,7 +108,7 @@ def run_method(method: str, preset: str, seed: int, training: str = "source") ->
         out["initial"] = rec.snapshot()
         per_ref = []
         for r in TRAJECTORY:
-            done = link.move(r, 1, method)
+            done = link.move(r, 1)  # the configured method: this one
             link.poll_events(1_000_000)
             per_ref.append(
                 {

@@ -159,9 +159,14 @@ def measure(
     tol: int,
     refs: Sequence[int],
     progress: Callable[[int], None] = lambda n: None,
+    law: str | None = "",
 ) -> list[SettleRecord]:
-    """Move to ``refs[0]`` (unmeasured), then measure one settle per later reference."""
-    law = engine_method(method)
+    """Move to ``refs[0]`` (unmeasured), then measure one settle per later reference.
+
+    ``law``: the engine law the moves name: ``""`` = :func:`engine_method` of ``method``;
+    None = the engine's configured method (:func:`run_job` configures the job's law)."""
+    if law == "":
+        law = engine_method(method)
     first = link.move(int(refs[0]), tol, law)
     link.poll_events(1_000_000)
     y = int(first["y"])
@@ -216,6 +221,6 @@ def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord
         if registry.plugin(base).kind == "trainable":
             train_cold(link, law)
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
-        return measure(link, spec.method, spec.tol, refs, progress)
+        return measure(link, spec.method, spec.tol, refs, progress, None if law == base else law)
     finally:
         link.stop()

@@ -1,10 +1,12 @@
-"""``aicd demo --config PATH``: a simulated AIC move from a cold start, in virtual time.
+"""``aicd demo --config PATH``: simulated moves of the configured law from a cold start,
+in virtual time (AIC with the default config).
 
 Runs the real engine (the same kernels and figure-17 loop the daemon runs) in this
-process on a virtual clock against the configured simulated plant: the open-loop
-training pulses that build the map, then each reference as the source's per-pulse
-records ``[r, y_i, e_i, p, δ, e_f, t_f]`` and the settle. Needs the ``sim`` driver
-(its ``clock`` setting is ignored: the demo is always virtual time).
+process on a virtual clock against the configured simulated plant: for a trainable law
+(AIC) the open-loop training pulses that build the map, then each reference as the
+source's per-pulse records ``[r, y_i, e_i, p, δ, e_f, t_f]`` and the settle. Any law of
+the registry (``controller.method``) runs. Needs the ``sim`` driver (its ``clock``
+setting is ignored: the demo is always virtual time).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ def _refs(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> int:
     from aicd.config import load_config
     from aicd.configfile import ConfigError
+    from aicd.control.registry import plugin
     from aicd.engine.link import LocalEngineLink
 
     try:
@@ -65,14 +68,19 @@ def run(args: argparse.Namespace) -> int:
     say = _Printer(args.json)
     say.line(
         f"aicd demo: simulated plant {p.get('preset', 'ecp220')} (seed {p.get('seed', 0)}), "
-        f"{cfg.engine.sample_rate_hz} Hz, AIC from a cold start, virtual time"
+        f"{cfg.engine.sample_rate_hz} Hz, {cfg.controller.method} from a cold start, "
+        "virtual time"
     )
     rc = 0
     try:
-        say.line("training (open loop): pulse p [us] -> displacement d [counts]")
-        link.post({"cmd": "map.train", "id": "train", "method": "aic"})
-        link.run()
-        rc |= say.events(link.poll_events(1_000_000))
+        if plugin(cfg.controller.method).kind == "trainable":
+            say.line("training (open loop): pulse p [us] -> displacement d [counts]")
+            train: dict[str, Any] = {"cmd": "map.train", "id": "train"}
+            if cfg.controller.method != "aic":  # the engine's train defaults to aic
+                train["method"] = cfg.controller.method
+            link.post(train)
+            link.run()
+            rc |= say.events(link.poll_events(1_000_000))
         m = link.current_map()
         if m is not None and not args.json:
             d, pp = m.get("d_counts", []), m.get("p_us", [])
