@@ -21,6 +21,10 @@ monotone, ``"skip"`` drops it, ``"raise"`` raises :class:`MapUpdateError` out of
 Cold start: the map is built from open-loop training (``training_pulses()``, default
 ``±100, ±1000, ±1e4, ±1e5, ±1e6`` µs) with :meth:`train`; until then
 ``needs_training()`` is true and ``next_pulse`` raises ``RuntimeError``.
+
+State (:class:`~aicd.control.protocols.StatefulLaw`): ``{"law": "aic", "version": 1,
+"map": AICMap.to_dict()}`` or None while untrained; the fingerprint names the d grid the
+law trains on (``aic/state-v1/d_grid=...``).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from aicd.control import lawstate
 from aicd.control.aicmap import GUARDS, AICMap
 from aicd.control.config import DEFAULT_D_GRID, DEFAULT_TRAINING_PULSES_US
 from aicd.control.distribution import check_distribution
@@ -51,6 +56,7 @@ class AICController:
     """
 
     name = "aic"
+    STATE_VERSION = 1
 
     def __init__(
         self,
@@ -129,6 +135,27 @@ class AICController:
             m.update(ei, ef, self.lam, self.distribution, guard=self.update_guard)
         self.pulses += 1
         self.last = {"e_i": ei, "p_us": pv, "e_f": ef}
+
+    def state_dict(self) -> dict[str, Any] | None:
+        if self.map is None:
+            return None
+        return lawstate.make_state("aic", self.STATE_VERSION, map=self.map.to_dict())
+
+    def load_state(self, state: dict[str, Any] | None) -> None:
+        if state is None:
+            self.map = None
+            return
+
+        def a_map(name: str, v: Any) -> AICMap:
+            try:
+                return AICMap.from_dict(v)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"state field {name!r}: {exc}") from None
+
+        self.map = lawstate.read_state(state, "aic", self.STATE_VERSION, {"map": a_map})["map"]
+
+    def state_fingerprint(self) -> str:
+        return lawstate.fingerprint("aic", self.STATE_VERSION, d_grid=self.d_grid)
 
     def status(self) -> dict[str, Any]:
         return {

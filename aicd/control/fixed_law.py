@@ -3,6 +3,9 @@
 ``p = sgn(e)·sqrt(|e|/b)`` [µs] for error ``e`` [counts], ``b`` [counts/µs²] fixed.
 ``observe`` learns nothing (it records the last pulse for ``status()``).
 
+State (:class:`~aicd.control.protocols.StatefulLaw`): ``{"law": "fixed", "version": 1,
+"b": b, "b_source": "config" | "aic map", "steps": n}``; fingerprint ``fixed/state-v1``.
+
 The source's ``b`` (chapter 5): run the Yang & Tomizuka output-error STR for 1000
 iterations and take the mean of ``b_k`` over the last 100. :func:`fixed_b_from_output_str`
 does that from data the caller supplies — either recorded ``(u, δ)`` pairs
@@ -13,10 +16,11 @@ errors to command — and never builds or runs a plant itself.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
+from aicd.control import lawstate
 from aicd.control.interpolation import check_finite
 from aicd.control.protocols import LawContext
 from aicd.control.yang_tomizuka import OutputSTR, pulse_from_u
@@ -26,6 +30,12 @@ class FixedLaw:
     """``p = sgn(e)·sqrt(|e|/b)`` (an :class:`~aicd.control.protocols.ImpulseLaw`)."""
 
     name = "fixed"
+    STATE_VERSION = 1
+    _STATE_RULES: ClassVar[Mapping[str, lawstate.Rule]] = {
+        "b": lawstate.positive,
+        "b_source": lawstate.one_of("config", "aic map"),
+        "steps": lawstate.count,
+    }
 
     def __init__(self, b: float) -> None:
         v = check_finite("b", b)
@@ -46,6 +56,21 @@ class FixedLaw:
         vals = {k: check_finite(k, v) for k, v in pairs}
         self.steps += 1
         self.last = vals
+
+    def state_dict(self) -> dict[str, Any]:
+        return lawstate.make_state(
+            "fixed", self.STATE_VERSION, b=self.b, b_source=self.b_source, steps=self.steps
+        )
+
+    def load_state(self, state: dict[str, Any] | None) -> None:
+        """A state from :meth:`state_dict`; None keeps ``b`` (the law has no cold start)."""
+        if state is None:
+            return
+        v = lawstate.read_state(state, "fixed", self.STATE_VERSION, self._STATE_RULES)
+        self.b, self.b_source, self.steps = v["b"], v["b_source"], v["steps"]
+
+    def state_fingerprint(self) -> str:
+        return lawstate.fingerprint("fixed", self.STATE_VERSION)
 
     def status(self) -> dict[str, Any]:
         return {

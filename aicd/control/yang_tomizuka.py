@@ -39,13 +39,21 @@ our default (the source gives only the ranges); F = 2.5e5, K = 1 likewise: for
 ``K·e² ≫ 1`` an MRAC step maps the error of ``a`` by ``1 − F/(K·a_true)``, which lies
 in [0, 1) when ``F/K ≤ a_true`` (any ``b ≤ 4e-6``), so ``a`` approaches its value from
 the cold start without crossing zero (eq. 152 needs only ``F/K < 2a/Kc``).
+
+State (:class:`~aicd.control.protocols.StatefulLaw`): the estimate and the counters,
+``{"law": name, "version": 1, "theta", "f_inv", "eps", "steps", "skipped", "rejected"}``
+for the STRs (``theta`` = b for the output STR, a for the input STR), ``"a", "eps0",
+"eps", "margin_152"`` + counters for MRAC; None before the first step (``load_state(None)``
+= the cold start from ``b0``). Fingerprint ``<name>/state-v1``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
+from aicd.control import lawstate
 from aicd.control.interpolation import check_finite
 from aicd.control.protocols import LawContext
 
@@ -77,8 +85,18 @@ def _lambdas(lambda1: float, lambda2: float, f_inv0: float) -> tuple[float, floa
     return l1, l2, f0
 
 
+_COUNTERS: dict[str, lawstate.Rule] = {
+    "steps": lawstate.count,
+    "skipped": lawstate.count,
+    "rejected": lawstate.count,
+}
+
+
 class _YTBase:
     name = "yt"
+    STATE_VERSION = 1
+    #: the state's fields (attributes of the same name) and their rules
+    _STATE_RULES: ClassVar[Mapping[str, lawstate.Rule]] = _COUNTERS
 
     def __init__(self, b0: float, kc: float) -> None:
         self.b0 = _positive("b0", b0)
@@ -87,6 +105,29 @@ class _YTBase:
         self.skipped = 0
         self.rejected = 0
         self.last: dict[str, float] = {}
+
+    def _cold(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def state_dict(self) -> dict[str, Any] | None:
+        if self.steps == 0:
+            return None
+        fields = {k: getattr(self, k) for k in self._STATE_RULES}
+        return lawstate.make_state(self.name, self.STATE_VERSION, **fields)
+
+    def load_state(self, state: dict[str, Any] | None) -> None:
+        if state is None:
+            self._cold()
+            self.steps = self.skipped = self.rejected = 0
+            self.last = {}
+            return
+        values = lawstate.read_state(state, self.name, self.STATE_VERSION, self._STATE_RULES)
+        for key, value in values.items():
+            setattr(self, key, value)
+        self.last = {}
+
+    def state_fingerprint(self) -> str:
+        return lawstate.fingerprint(self.name, self.STATE_VERSION)
 
     @property
     def b(self) -> float:  # pragma: no cover - overridden
@@ -139,6 +180,16 @@ class _STR(_YTBase):
     ) -> None:
         super().__init__(b0, kc)
         self.lambda1, self.lambda2, self.f_inv0 = _lambdas(lambda1, lambda2, f_inv0)
+        self._cold()
+
+    _STATE_RULES: ClassVar[Mapping[str, lawstate.Rule]] = {
+        "theta": lawstate.positive,
+        "f_inv": lawstate.non_negative,
+        "eps": lawstate.finite,
+        **_COUNTERS,
+    }
+
+    def _cold(self) -> None:
         self.theta = self._theta_of_b(self.b0)
         self.f_inv = self.f_inv0
         self.eps = 0.0
@@ -221,6 +272,17 @@ class MRAC(_YTBase):
         self.k_gain = check_finite("k_gain", k_gain)
         if self.k_gain < 0.0:
             raise ValueError(f"k_gain must be >= 0, got {k_gain!r}")
+        self._cold()
+
+    _STATE_RULES: ClassVar[Mapping[str, lawstate.Rule]] = {
+        "a": lawstate.positive,
+        "eps0": lawstate.finite,
+        "eps": lawstate.finite,
+        "margin_152": lawstate.optional(lawstate.finite),
+        **_COUNTERS,
+    }
+
+    def _cold(self) -> None:
         self.a = 1.0 / self.b0
         self.eps0 = 0.0
         self.eps = 0.0
