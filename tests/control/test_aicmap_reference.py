@@ -1,377 +1,259 @@
-"""The map's plain-float path against the straightforward numpy implementation it replaced.
+"""The AIC map against references that share no code with it.
 
-``_RefMap`` below is the earlier array implementation of lookup, sensitivity and update
-(np.interp-style bracket, logs recomputed at every call, dense Δp, guard over every gap,
-the table clamped as an array), kept here only as a reference. Over random lookups and
-lock-step updates in every interpolation mode, distribution and guard, with and without
-the stability clamp, the sensitivity filter and a virtual zero, both must agree to within
-1e-12 relative (the sums differ in rounding only: numpy's pairwise mean vs ``fsum``).
+Lookups: SciPy's interpolators (``interp1d`` linear and nearest, ``PchipInterpolator``)
+and the log-log rule rebuilt with ``interp1d`` on ``(ln|d|, ln|p|)``, on the source's map
+of eq. 25 and on a map without a zero point. Sensitivity and updates: a five-point map
+small enough to do by hand, ``d = [-100, -10, 0, 10, 100]`` counts,
+``p = [-1000, -300, 0, 300, 1000]`` µs, where every number below is written out from
+the equations (eq. 31, 43-45, 47-62 of the source; the module headers of aicmap.py and
+distribution.py) rather than computed by aicd.
 """
 
 from __future__ import annotations
 
 import math
-import random
-from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 import pytest
+from scipy.interpolate import PchipInterpolator, interp1d
 
-from aicd.control import AICController, AICMap, MapUpdateError
-from aicd.control.protocols import LawContext
+from aicd.control import AICMap, MapUpdateError
 
-from .conftest import D25, P25, TRAIN_DISPL, TRAIN_PULSES
+from .conftest import D25, P25
 
-Array = npt.NDArray[np.float64]
-REL = 1e-12
-INTERPS = ("loglog", "linear", "nearest", "pchip")
-DISTS = ("enhanced", "simple", "one-point", "global", "enhanced-log", "enhanced-lookup-xi")
-D_NO_ZERO = [-1e4, -1e3, -100, -10, -1, 1, 10, 100, 1e3, 1e4]
-P_NO_ZERO = [-106651, -12109, -1797, -361, -100, 100, 280, 1639, 12103, 109140]
-
-
-# ----- the reference (the earlier numpy implementation) ------------------------------
-def _bracket(d: Array, x: float) -> int:
-    j = int(np.searchsorted(d, x, side="right")) - 1
-    return min(max(j, 0), d.size - 2)
+D5 = [-100.0, -10.0, 0.0, 10.0, 100.0]
+P5 = [-1000.0, -300.0, 0.0, 300.0, 1000.0]
+#: eq. 44 by hand: A = mean(|p|/sqrt|d|) = (2·1000/10 + 2·300/sqrt(10))/4
+A5 = (200.0 + 600.0 / math.sqrt(10.0)) / 4.0
+QUERIES = [-150000.0, -1e5, -31000.0, -4567.0, -100.0, -37.5, -1.0, -0.4, 0.0, 0.3, 0.5,
+           1.0, 5.0, 42.0, 999.0, 1000.0, 77777.0, 1e5, 2.5e5]  # fmt: skip
 
 
-def _log_segment(d: Array, j: int) -> bool:
-    return bool(d[j] != 0.0 and d[j + 1] != 0.0)
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
 
 
-def _fraction(d: Array, x: float, interp: str) -> tuple[int, float]:
-    j = _bracket(d, x)
-    if interp == "loglog" and _log_segment(d, j) and x != 0.0 and (x > 0) == (d[j] > 0):
-        lx = math.log(abs(x))
-        l0 = math.log(abs(d[j]))
-        l1 = math.log(abs(d[j + 1]))
-        return j, (lx - l0) / (l1 - l0)
-    return j, float((x - d[j]) / (d[j + 1] - d[j]))
-
-
-def _pchip_end(h0: float, h1: float, m0: float, m1: float) -> float:
-    s = ((2.0 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
-    if math.copysign(1.0, s) != math.copysign(1.0, m0):
+# ----- lookup --------------------------------------------------------------------------
+def _loglog_reference(d: list[float], p: list[float], x: float) -> float:
+    """Log-log on each side of zero (extrapolating the end segments' power law), linear
+    toward (0, 0) below the smallest nonzero |d| of that side."""
+    if x == 0.0:
         return 0.0
-    if math.copysign(1.0, m0) != math.copysign(1.0, m1) and abs(s) > abs(3.0 * m0):
-        return 3.0 * m0
-    return s
+    side = [(dj, pj) for dj, pj in zip(d, p, strict=True) if dj * x > 0.0]
+    ds = np.array([abs(a) for a, _ in side])
+    ps = np.array([abs(b) for _, b in side])
+    order = np.argsort(ds)
+    ds, ps = ds[order], ps[order]
+    if abs(x) <= ds[0]:
+        return math.copysign(float(ps[0]) * abs(x) / float(ds[0]), x)
+    f = interp1d(np.log(ds), np.log(ps), kind="linear", fill_value="extrapolate")
+    return math.copysign(math.exp(float(f(math.log(abs(x))))), x)
 
 
-def _pchip_slopes(d: Array, p: Array) -> Array:
-    h = np.diff(d)
-    delta = np.diff(p) / h
-    n = d.size
-    m = np.zeros(n)
-    if n == 2:
-        m[:] = delta[0]
-        return m
-    for k in range(1, n - 1):
-        if delta[k - 1] * delta[k] > 0.0:
-            w1 = 2.0 * h[k] + h[k - 1]
-            w2 = h[k] + 2.0 * h[k - 1]
-            m[k] = (w1 + w2) / (w1 / delta[k - 1] + w2 / delta[k])
-    m[0] = _pchip_end(h[0], h[1], delta[0], delta[1])
-    m[-1] = _pchip_end(h[-1], h[-2], delta[-1], delta[-2])
-    return m
+def _with_zero(d: list[float], p: list[float]) -> tuple[list[float], list[float]]:
+    pairs = sorted({*zip(d, p, strict=True), (0.0, 0.0)})
+    return [a for a, _ in pairs], [b for _, b in pairs]
 
 
-def _pchip_eval(d: Array, p: Array, m: Array, j: int, x: float) -> float:
-    if x < d[0]:
-        return float(p[0] + m[0] * (x - d[0]))
-    if x > d[-1]:
-        return float(p[-1] + m[-1] * (x - d[-1]))
-    h = d[j + 1] - d[j]
-    t = (x - d[j]) / h
-    h00 = (1.0 + 2.0 * t) * (1.0 - t) ** 2
-    h10 = t * (1.0 - t) ** 2
-    h01 = t * t * (3.0 - 2.0 * t)
-    h11 = t * t * (t - 1.0)
-    return float(h00 * p[j] + h10 * h * m[j] + h01 * p[j + 1] + h11 * h * m[j + 1])
+def _pchip_reference(d: list[float], p: list[float], x: float) -> float:
+    f = PchipInterpolator(d, p, extrapolate=False)
+    if d[0] <= x <= d[-1]:
+        return float(f(x))
+    end = 0 if x < d[0] else -1  # beyond the ends: linear with the end slope
+    slope = float(f.derivative()(d[end]))
+    return p[end] + slope * (x - d[end])
 
 
-def _interpolate(d: Array, p: Array, x: float, interp: str) -> float:
-    if interp == "nearest":
-        return float(p[int(np.argmin(np.abs(d - x)))])
-    j, xi = _fraction(d, x, interp)
-    if interp == "pchip":
-        return _pchip_eval(d, p, _pchip_slopes(d, p), j, x)
-    if xi == 0.0 or xi == 1.0:
-        return float(p[j] if xi == 0.0 else p[j + 1])
-    if interp == "loglog" and _log_segment(d, j) and x != 0.0 and (x > 0) == (d[j] > 0):
-        lp = (1.0 - xi) * math.log(abs(p[j])) + xi * math.log(abs(p[j + 1]))
-        return math.copysign(math.exp(lp), d[j])
-    return float(p[j] + xi * (p[j + 1] - p[j]))
+MAPS = {
+    "eq25": (list(map(float, D25)), list(map(float, P25))),
+    "no-zero": (
+        [-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4],
+        [-106651.0, -12109.0, -1797.0, -361.0, -100.0, 100.0, 280.0, 1639.0, 12103.0, 109140.0],
+    ),
+}
 
 
-def _enhanced_weights(xi: float) -> tuple[float, float]:
+@pytest.mark.parametrize("which", sorted(MAPS))
+def test_linear_lookup_is_scipys_interp1d(which: str) -> None:
+    d, p = _with_zero(*MAPS[which])
+    m = AICMap(*MAPS[which], "linear")
+    ref = interp1d(d, p, kind="linear", fill_value="extrapolate")
+    for x in QUERIES:
+        assert m.lookup(x) == pytest.approx(float(ref(x)), rel=1e-12, abs=1e-9), x
+
+
+@pytest.mark.parametrize("which", sorted(MAPS))
+def test_nearest_lookup_is_scipys_interp1d_nearest(which: str) -> None:
+    d, p = _with_zero(*MAPS[which])
+    m = AICMap(*MAPS[which], "nearest")
+    ref = interp1d(d, p, kind="nearest")  # ties go to the lower d, as ours
+    for x in QUERIES:
+        clipped = min(max(x, d[0]), d[-1])  # beyond the ends: the end point
+        assert m.lookup(x) == float(ref(clipped)), x
+    # a tie half way between 10 and 100 (eq. 25 map): the lower point
+    if which == "eq25":
+        assert m.lookup(55.0) == 280.0 and m.lookup(55.0001) == 1639.0
+
+
+@pytest.mark.parametrize("which", sorted(MAPS))
+def test_pchip_lookup_is_scipys_pchip(which: str) -> None:
+    d, p = _with_zero(*MAPS[which])
+    m = AICMap(*MAPS[which], "pchip")
+    for x in QUERIES:
+        assert m.lookup(x) == pytest.approx(_pchip_reference(d, p, x), rel=1e-10, abs=1e-9), x
+
+
+@pytest.mark.parametrize("which", sorted(MAPS))
+def test_loglog_lookup_is_linear_in_log_log(which: str) -> None:
+    d, p = _with_zero(*MAPS[which])
+    m = AICMap(*MAPS[which], "loglog")
+    for x in QUERIES:
+        assert m.lookup(x) == pytest.approx(_loglog_reference(d, p, x), rel=1e-12), x
+
+
+def test_loglog_closed_form_values_on_eq25() -> None:
+    m = AICMap(D25, P25, "loglog")
+    # halfway in log between d = 10 and 100: the geometric mean of 280 and 1639
+    assert m.lookup(math.sqrt(1000.0)) == pytest.approx(math.sqrt(280.0 * 1639.0), rel=1e-12)
+    # between 0 and 1 count: linear toward (0, 0)
+    assert m.lookup(0.25) == pytest.approx(25.0, rel=1e-12)
+    # beyond 1e5: the last segment's power law p = 1032332·(x/1e5)^k
+    k = math.log(1032332.0 / 109140.0) / math.log(10.0)
+    assert m.lookup(4e5) == pytest.approx(1032332.0 * 4.0**k, rel=1e-12)
+
+
+# ----- sensitivity ---------------------------------------------------------------------
+def test_sensitivity_is_the_square_root_fit() -> None:
+    m = AICMap(D5, P5, "linear")
+    assert m.a == pytest.approx(A5, rel=1e-15)
+    assert m.sensitivity(40.0) == pytest.approx(A5 / (2.0 * math.sqrt(40.0)), rel=1e-15)
+    assert m.sensitivity(-9.0) == pytest.approx(A5 / 6.0, rel=1e-15)
+    assert m.sensitivity(0.3) == pytest.approx(A5 / 2.0, rel=1e-15)  # |e| < 1: µ(1)
+
+
+def test_sensitivity_filter_blends_the_fit() -> None:
+    # α = 0.25, A_0 given as 50: after one update A_1 = 0.75·50 + 0.25·A5
+    m = AICMap(D5, P5, "linear", alpha=0.25, a=50.0)
+    r = m.update(40.0, 5.0, 0.5, "simple", guard="raise")
+    a1 = 0.75 * 50.0 + 0.25 * A5
+    assert r.a == pytest.approx(a1, rel=1e-15)
+    assert r.mu_us_per_count == pytest.approx(a1 / (2.0 * math.sqrt(40.0)), rel=1e-15)
+
+
+# ----- updates on the five-point map -----------------------------------------------------
+E_I, E_F, LAM = 40.0, 5.0, 0.5
+MU = A5 / (2.0 * math.sqrt(E_I))  # eq. 45
+STEP = LAM * MU * E_F  # λΥ, Υ = µ·e_f (eq. 31)
+XI = (E_I - 10.0) / (100.0 - 10.0)  # 1/3: linear in d, bracket [10, 100] (eq. 55-57)
+
+
+def _update(interp: str, dist: str, e_i: float = E_I, e_f: float = E_F) -> tuple[AICMap, list]:  # type: ignore[type-arg]
+    m = AICMap(D5, P5, interp)
+    r = m.update(e_i, e_f, LAM, dist, guard="raise")
+    return m, [r]
+
+
+def _delta(m: AICMap) -> list[float]:
+    return [float(a - b) for a, b in zip(m.p, P5, strict=True)]
+
+
+def test_simple_split_eq52_53() -> None:
+    m, (r,) = _update("linear", "simple")
+    assert r.upsilon_us == pytest.approx(MU * E_F, rel=1e-14)
+    assert (r.d_left_counts, r.d_right_counts, r.xi) == (10.0, 100.0, pytest.approx(1 / 3))
+    want = [0.0, 0.0, 0.0, (2 / 3) * STEP, (1 / 3) * STEP]
+    assert _delta(m) == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def test_enhanced_split_eq61_62_with_linear_xi_in_every_lookup_mode() -> None:
+    # D = 1 - 2/3 + 2/9 = 5/9; weights (2/3)/(5/9) = 6/5 and (1/3)/(5/9) = 3/5
+    want = [0.0, 0.0, 0.0, 1.2 * STEP, 0.6 * STEP]
+    for interp in ("linear", "loglog", "pchip", "nearest"):
+        m, (r,) = _update(interp, "enhanced")
+        assert r.xi == pytest.approx(1 / 3, rel=1e-15), interp
+        assert _delta(m) == pytest.approx(want, rel=1e-12, abs=1e-12), interp
+
+
+def test_enhanced_split_on_the_negative_side_and_next_to_the_pinned_zero() -> None:
+    # e_i = -40, e_f = -5: bracket [-100, -10], ξ = 60/90 = 2/3, Υ < 0;
+    # D = 1 - 4/3 + 8/9 = 5/9, weights (1/3)/(5/9) = 3/5 and (2/3)/(5/9) = 6/5
+    m, (r,) = _update("linear", "enhanced", -40.0, -5.0)
+    step = LAM * (A5 / (2.0 * math.sqrt(40.0))) * -5.0
+    assert r.xi == pytest.approx(2 / 3)
+    assert _delta(m) == pytest.approx([0.6 * step, 1.2 * step, 0.0, 0.0, 0.0], rel=1e-12)
+    # e_i = 4: bracket [0, 10], ξ = 0.4; the zero's share is dropped
+    # D = 1 - 0.8 + 0.32 = 0.52; right weight 0.4/0.52
+    m, _ = _update("linear", "enhanced", 4.0, 1.0)
+    step = LAM * (A5 / (2.0 * 2.0)) * 1.0
+    assert _delta(m) == pytest.approx([0.0, 0.0, 0.0, 0.4 / 0.52 * step, 0.0], rel=1e-12)
+
+
+def test_one_point_eq47_49_rounds_the_interpolated_index() -> None:
+    m, _ = _update("linear", "one-point")  # jγ = 3 + 1/3 -> point 3
+    assert _delta(m) == pytest.approx([0.0, 0.0, 0.0, STEP, 0.0], rel=1e-12, abs=1e-12)
+    m, _ = _update("linear", "one-point", 70.0, 5.0)  # jγ = 3 + 2/3 -> point 4
+    step = LAM * (A5 / (2.0 * math.sqrt(70.0))) * 5.0
+    assert _delta(m) == pytest.approx([0.0, 0.0, 0.0, 0.0, step], rel=1e-12, abs=1e-12)
+
+
+def test_global_amplification_eq50_51_scales_every_point() -> None:
+    p_gamma = 300.0 + (1 / 3) * 700.0  # the linear lookup at 40
+    m, (r,) = _update("linear", "global")
+    assert r.p_gamma_us == pytest.approx(p_gamma, rel=1e-15)
+    gain = (p_gamma + STEP) / p_gamma
+    assert list(m.p) == pytest.approx([gain * v for v in P5], rel=1e-12)
+    # and the lookup passes through the pro-forma point p_γ + λΥ
+    assert m.lookup(E_I) == pytest.approx(p_gamma + STEP, rel=1e-12)
+
+
+def test_enhanced_lookup_xi_uses_the_log_fraction_under_loglog() -> None:
+    xi = math.log(4.0) / math.log(10.0)  # (ln 40 - ln 10)/(ln 100 - ln 10)
     den = 1.0 - 2.0 * xi + 2.0 * xi * xi
-    return (1.0 - xi) / den, xi / den
+    m, (r,) = _update("loglog", "enhanced-lookup-xi")
+    assert r.xi == pytest.approx(xi, rel=1e-14)
+    want = [0.0, 0.0, 0.0, (1 - xi) / den * STEP, xi / den * STEP]
+    assert _delta(m) == pytest.approx(want, rel=1e-12, abs=1e-12)
 
 
-def _update_vector(
-    d: Array, p: Array, e_i: float, step: float, p_gamma: float, dist: str, interp: str
-) -> tuple[Array, int, float]:
-    delta = np.zeros_like(p)
-    j, xi = _fraction(d, e_i, interp)
-    if dist == "global":
-        if p_gamma == 0.0:
-            raise ValueError("global amplification needs a nonzero lookup p_γ at e_i")
-        delta[:] = (step / p_gamma) * p
-        return delta, j, xi
-    if dist == "one-point":
-        jl, xil = _fraction(d, e_i, "linear")
-        k = min(max(math.floor(jl + xil + 0.5), 0), d.size - 1)
-        delta[k] = step
-    else:
-        if dist in ("enhanced", "simple"):  # the source's ξ, linear in d (eq. 38, 55-57)
-            xi = (e_i - d[j]) / (d[j + 1] - d[j])
-        wl, wr = (1.0 - xi, xi) if dist == "simple" else _enhanced_weights(xi)
-        g = (p_gamma + step) / p_gamma if p_gamma != 0.0 else 0.0
-        if dist == "enhanced-log" and d[j] * d[j + 1] > 0.0 and g > 0.0:
-            delta[j] = p[j] * (g**wl - 1.0)
-            delta[j + 1] = p[j + 1] * (g**wr - 1.0)
-        else:
-            delta[j] = wl * step
-            delta[j + 1] = wr * step
-    delta[d == 0.0] = 0.0
-    return delta, j, xi
+def test_enhanced_log_passes_through_the_pro_forma_point_under_loglog() -> None:
+    xi = math.log(4.0) / math.log(10.0)
+    den = 1.0 - 2.0 * xi + 2.0 * xi * xi
+    p_gamma = math.exp((1 - xi) * math.log(300.0) + xi * math.log(1000.0))
+    g = (p_gamma + STEP) / p_gamma
+    m, _ = _update("loglog", "enhanced-log")
+    want = [0.0, 0.0, 0.0, 300.0 * (g ** ((1 - xi) / den) - 1), 1000.0 * (g ** (xi / den) - 1)]
+    assert _delta(m) == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert m.lookup(E_I) == pytest.approx(p_gamma + STEP, rel=1e-12)
 
 
-def _monotone_limit(p: Array, delta: Array) -> float:
-    gap = np.diff(p)
-    closing = np.diff(delta)
-    shrinking = closing < 0.0
-    if not shrinking.any():
-        return math.inf
-    with np.errstate(over="ignore"):
-        return float(np.min(gap[shrinking] / -closing[shrinking]))
+def test_guard_limit_applies_half_the_step_at_which_points_meet() -> None:
+    # simple split at e_i = 10.9 (ξ = 0.01): a big negative Υ pulls p_3 = 300 down
+    # towards p_2 = 0; they meet at s* = 300/|Δp_3|; "limit" applies s*/2
+    e_i, e_f = 10.9, -2000.0
+    step = LAM * (A5 / (2.0 * math.sqrt(e_i))) * e_f
+    xi = (e_i - 10.0) / 90.0
+    d3, d4 = (1 - xi) * step, xi * step
+    # the closing gaps: p_3 - p_2 (300 by Δp_3) and p_4 - p_3 (700 by Δp_4 - Δp_3 > 0: opens)
+    s_star = 300.0 / -d3
+    assert s_star < 1.0
+    m = AICMap(D5, P5, "linear")
+    r = m.update(e_i, e_f, LAM, "simple", guard="limit")
+    assert (r.outcome, r.scale) == ("limited", pytest.approx(s_star / 2, rel=1e-12))
+    assert _delta(m) == pytest.approx([0, 0, 0, s_star / 2 * d3, s_star / 2 * d4], rel=1e-12)
+    with pytest.raises(MapUpdateError):
+        AICMap(D5, P5, "linear").update(e_i, e_f, LAM, "simple", guard="raise")
+    skipped = AICMap(D5, P5, "linear")
+    assert skipped.update(e_i, e_f, LAM, "simple", guard="skip").outcome == "skipped"
+    assert list(skipped.p) == P5
 
 
-def _sqrt_fit(d: Array, p: Array) -> float:
-    nz = d != 0.0
-    return float(np.mean(np.abs(p[nz]) / np.sqrt(np.abs(d[nz]))))
-
-
-def _mu_of(a: float, d: float) -> float:
-    return a / (2.0 * math.sqrt(abs(d))) if abs(d) >= 1.0 else a / 2.0
-
-
-def _clamp_pulse(p: float, e: float, b: float) -> float:
-    if b <= 0.0:
-        return p
-    if e == 0.0:
-        return 0.0
-    return math.copysign(min(abs(p), 2.0 * math.sqrt(abs(e) / b)), e)
-
-
-def _clamp_table(d: Array, p: Array, b: float) -> Array:
-    if b <= 0.0:
-        return p.copy()
-    return np.sign(d) * np.minimum(np.abs(p), 2.0 * np.sqrt(np.abs(d) / b))
-
-
-class _RefMap:
-    """The earlier AICMap's arithmetic (inputs assumed valid: the real map checks them)."""
-
-    def __init__(self, d: list[float], p: list[float], interp: str, alpha: float, b: float):
-        dv = np.array(d, dtype=np.float64)
-        pv = np.array(p, dtype=np.float64)
-        self.virtual_zero = not bool((dv == 0.0).any())
-        if self.virtual_zero:
-            k = int(np.searchsorted(dv, 0.0))
-            dv = np.insert(dv, k, 0.0)
-            pv = np.insert(pv, k, 0.0)
-        self.d, self.p, self.interp, self.alpha, self.b = dv, pv, interp, alpha, b
-        self.a = _sqrt_fit(dv, pv)
-
-    def visible(self, arr: Array) -> Array:
-        if self.virtual_zero:
-            return np.delete(arr, int(np.flatnonzero(self.d == 0.0)[0]))
-        return arr.copy()
-
-    def lookup_unclamped(self, x: float) -> float:
-        return 0.0 if x == 0.0 else _interpolate(self.d, self.p, x, self.interp)
-
-    def lookup(self, x: float) -> float:
-        return _clamp_pulse(self.lookup_unclamped(x), x, self.b)
-
-    def peek(self) -> float:
-        return (1.0 - self.alpha) * self.a + self.alpha * _sqrt_fit(self.d, self.p)
-
-    def sensitivity(self, x: float) -> float:
-        return _mu_of(self.peek(), x)
-
-    def update(self, ei: float, ef: float, lam: float, dist: str, guard: str) -> dict[str, Any]:
-        a_next = self.peek()
-        mu = _mu_of(a_next, ei)
-        upsilon = mu * ef
-        p_gamma = self.lookup_unclamped(ei)
-        delta, j, xi = _update_vector(self.d, self.p, ei, lam * upsilon, p_gamma, dist, self.interp)
-        s_crit = _monotone_limit(self.p, delta)
-        scale, outcome = 1.0, "applied"
-        if s_crit <= 1.0:
-            if guard == "raise":
-                raise MapUpdateError("non-monotone")
-            scale, outcome = (0.0, "skipped") if guard == "skip" else (0.5 * s_crit, "limited")
-        new_p = self.p + scale * delta
-        limited = _clamp_table(self.d, new_p, self.b)
-        clamped = bool(np.any(limited != new_p))
-        self.a = a_next
-        self.p = limited
-        return {
-            "a": a_next,
-            "mu_us_per_count": mu,
-            "upsilon_us": upsilon,
-            "p_gamma_us": p_gamma,
-            "d_left_counts": float(self.d[j]),
-            "d_right_counts": float(self.d[j + 1]),
-            "xi": xi,
-            "scale": scale,
-            "outcome": outcome,
-            "clamped": clamped,
-            "delta_us": [float(v) for v in self.visible(scale * delta)],
-        }
-
-
-# ----- the comparison ----------------------------------------------------------------
-class _Diff:
-    """Largest relative difference seen (0 where both are equal, zeros included)."""
-
-    def __init__(self) -> None:
-        self.max_rel = 0.0
-        self.count = 0
-        self.refused = 0
-
-    def check(self, what: str, fast: float, ref: float) -> None:
-        self.count += 1
-        assert math.isfinite(fast) and math.isfinite(ref), (what, fast, ref)
-        if fast == ref:
-            return
-        rel = abs(fast - ref) / max(abs(fast), abs(ref))
-        self.max_rel = max(self.max_rel, rel)
-        assert rel <= REL, f"{what}: fast {fast!r} vs reference {ref!r} (rel {rel:.3g})"
-
-
-def _error(rng: random.Random, d: list[float]) -> float:
-    """A query [counts]: mostly log-uniform over and beyond the grid, sometimes a knot or
-    the midpoint of two (a tie for ``nearest``)."""
-    r = rng.random()
-    if r < 0.1:
-        return float(rng.choice([v for v in d if v != 0.0]))
-    if r < 0.2:
-        k = rng.randrange(len(d) - 1)
-        return 0.5 * (d[k] + d[k + 1]) or 0.5 * d[k]
-    mag = 10.0 ** rng.uniform(-1.5, 5.6)
-    return math.copysign(mag, rng.random() - 0.5)
-
-
-def _compare(
-    d: list[float],
-    p: list[float],
-    interp: str,
-    dist: str,
-    guard: str,
-    *,
-    alpha: float,
-    b: float,
-    seed: int,
-    steps: int,
-    diff: _Diff,
-) -> None:
-    rng = random.Random(seed)
-    fast = AICMap(d, p, interp, alpha=alpha, stability_b=b)
-    ref = _RefMap(d, p, interp, alpha, b)
-    for step in range(steps):
-        tag = f"{interp}/{dist}/{guard}/b={b}/alpha={alpha} step {step}"
-        for _ in range(3):
-            x = _error(rng, d)
-            diff.check(f"{tag} lookup({x!r})", fast.lookup(x), ref.lookup(x))
-            diff.check(f"{tag} sensitivity({x!r})", fast.sensitivity(x), ref.sensitivity(x))
-        ei = _error(rng, d)
-        ef = ei * rng.uniform(-0.6, 1.6) if rng.random() < 0.8 else ei * rng.uniform(-8, 8)
-        lam = rng.choice([0.1, 0.5, 1.0])
-        try:
-            want = ref.update(ei, ef, lam, dist, guard)
-        except ValueError as exc:  # MapUpdateError, or global with p_γ = 0 (nearest)
-            before = fast.to_dict()
-            with pytest.raises(type(exc)):
-                fast.update(ei, ef, lam, dist, guard=guard)
-            assert fast.to_dict() == before, f"{tag}: a refused update changed the map"
-            diff.refused += 1
-            continue
-        got = fast.update(ei, ef, lam, dist, guard=guard)
-        for key in ("outcome", "clamped", "d_left_counts", "d_right_counts"):
-            assert getattr(got, key) == want[key], (tag, key, getattr(got, key), want[key])
-        for key in ("a", "mu_us_per_count", "upsilon_us", "p_gamma_us", "xi", "scale"):
-            diff.check(f"{tag} {key}", getattr(got, key), want[key])
-        assert len(got.delta_us) == len(want["delta_us"])
-        for k, (g, w) in enumerate(zip(got.delta_us, want["delta_us"], strict=True)):
-            # Δp is a difference of nearby pulses: compare it on the scale of the pulse
-            scale = max(abs(g), abs(w), abs(float(ref.visible(ref.p)[k])), 1.0)
-            assert abs(g - w) <= REL * scale, (tag, "delta_us", k, g, w)
-        assert fast.a == got.a
-        for k, (g, w) in enumerate(zip(fast.p.tolist(), ref.visible(ref.p).tolist(), strict=True)):
-            diff.check(f"{tag} p[{k}]", g, w)
-        assert fast.d.tolist() == ref.visible(ref.d).tolist()
-
-
-@pytest.mark.parametrize("interp", INTERPS)
-@pytest.mark.parametrize("dist", DISTS)
-def test_fast_path_matches_the_reference(interp: str, dist: str) -> None:
-    diff = _Diff()
-    seed = INTERPS.index(interp) * 100 + DISTS.index(dist)
-    cases: list[tuple[list[float], list[float], float, float]] = [
-        (D25, P25, 1.0, 0.0),  # the default map's settings
-        (D25, P25, 0.3, 1e-6),  # filter and a stability clamp that bites at the ends
-        (D_NO_ZERO, P_NO_ZERO, 1.0, 3e-4),  # virtual zero; the clamp bites near 1 count
-    ]
-    for k, (d, p, alpha, b) in enumerate(cases):
-        dl = [float(v) for v in d]
-        pl = [float(v) for v in p]
-        _compare(
-            dl, pl, interp, dist, "limit", alpha=alpha, b=b, seed=seed + 17 * k, steps=40, diff=diff
-        )
-    assert diff.count > 1000
-    assert diff.max_rel <= REL
-
-
-@pytest.mark.parametrize("guard", ["limit", "skip", "raise"])
-def test_fast_path_matches_the_reference_for_every_guard(guard: str) -> None:
-    diff = _Diff()
-    for k, dist in enumerate(DISTS):
-        _compare(
-            [float(v) for v in D25],
-            [float(v) for v in P25],
-            "loglog",
-            dist,
-            guard,
-            alpha=1.0,
-            b=0.0,
-            seed=1000 + k,
-            steps=60,
-            diff=diff,
-        )
-    assert diff.max_rel <= REL
-    if guard == "raise":
-        assert diff.refused > 0  # the refusal path was compared too
-
-
-def test_controller_on_the_trained_map_matches_the_reference() -> None:
-    """The default controller (loglog, enhanced, λ = 0.1, guard "limit") over 300 pulses."""
-    c = AICController()
-    m = c.train(TRAIN_PULSES, TRAIN_DISPL)
-    ref = _RefMap(m.d.tolist(), m.p.tolist(), "loglog", 1.0, 0.0)
-    diff = _Diff()
-    rng = random.Random(7)
-    for _ in range(300):
-        ei = _error(rng, m.d.tolist())
-        ef = ei * rng.uniform(-0.5, 1.2)
-        diff.check("next_pulse", c.next_pulse(LawContext.at_error(ei)), ref.lookup(ei))
-        c.observe(LawContext.at_error(ei), c.last["p_us"], ef)
-        ref.update(ei, ef, 0.1, "enhanced", "limit")
-        for g, w in zip(m.p.tolist(), ref.visible(ref.p).tolist(), strict=True):
-            diff.check("p", g, w)
-    assert diff.max_rel <= REL
+def test_stability_clamp_eq27_116() -> None:
+    b = 1e-3  # counts/µs²: envelope 2·sqrt(|d|/B) = 2·sqrt(1000 |d|)
+    m = AICMap(D5, P5, "linear", stability_b=b)
+    env = [2.0 * math.sqrt(abs(x) / b) for x in (40.0, 100.0)]  # 400, 632.46
+    assert m.lookup(40.0) == pytest.approx(min(533.3333333333, env[0]), rel=1e-12)
+    assert m.lookup(-40.0) == pytest.approx(-env[0], rel=1e-12)
+    r = m.update(E_I, E_F, LAM, "simple", guard="raise")
+    # after the update every point is clamped to its envelope: p_4 = min(1000 + ..., 632.46)
+    assert r.clamped and m.p[4] == pytest.approx(env[1], rel=1e-12)
+    assert m.p[3] == pytest.approx(min(300.0 + (2 / 3) * STEP, 2 * math.sqrt(10 / b)), rel=1e-12)
