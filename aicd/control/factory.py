@@ -3,7 +3,8 @@
 ``params`` are the law's constructor keywords (checked by name first: an unknown one is
 a ``TypeError`` listing the accepted ones; values are checked by the law itself,
 ``ValueError``). :func:`controller_from_config` maps a :class:`ControllerConfig`
-section onto those keywords.
+section onto those keywords; a method that is not one of the six (a plug-in law) is
+built through :func:`aicd.control.registry.build_law` from ``controller.laws.<name>``.
 
 ==============  ==================================  =========================
 name            class                               config section
