@@ -1,6 +1,7 @@
 """``aicbench response``: one step response, plotted like the source's figures 28-37.
 
-From a cold start (AIC trains first; Y&T from b = 1e-7; PID with the model's ZN gains),
+From a cold start (a trainable law such as AIC trains first; Y&T from b = 1e-7; PID
+with the model's ZN gains; ``--method`` is any law of the registry),
 the axis is moved to ``--start`` (unrecorded), then one step of ``--step`` counts is
 commanded at tolerance ``--tol`` and the 10 kS/s sample stream of the engine is
 plotted: load and motor position (top), motor voltage and current (bottom), with the
@@ -20,15 +21,15 @@ import numpy as np
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
-from aicd.bench.study import ALL_METHODS
 from aicd.bench.study_job import laws_for, study_config, train_cold
+from aicd.control import registry
 from aicd.engine.link import LocalEngineLink
 
 VSAT_V = 10.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--method", default="aic", choices=ALL_METHODS)
+    parser.add_argument("--method", default="aic", choices=registry.law_names())
     parser.add_argument("--step", type=int, default=2000, help="counts")
     parser.add_argument("--tol", type=int, default=1, help="counts")
     parser.add_argument("--start", type=int, default=0, help="counts")
@@ -43,12 +44,12 @@ def record_step(args: argparse.Namespace) -> tuple[dict[str, Any], np.ndarray, l
     link = LocalEngineLink(study_config(args.preset, args.method, args.seed), laws=laws_for(spec))
     link.start()
     try:
-        if args.method == "aic":
-            train_cold(link)
-        link.move(args.start, args.tol, args.method)
+        if registry.plugin(args.method).kind == "trainable":
+            train_cold(link, args.method)
+        link.move(args.start, args.tol)  # the configured method: this one
         link.poll_events(1_000_000)
         link.read_samples(1 << 24)
-        done = link.move(args.start + args.step, args.tol, args.method)
+        done = link.move(args.start + args.step, args.tol)
         events = link.poll_events(1_000_000)
         samples = link.read_samples(1 << 24)
     finally:
