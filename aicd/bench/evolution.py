@@ -180,8 +180,8 @@ def run(args: argparse.Namespace) -> int:
     bad = [m for m in methods if m not in known]
     if bad or not methods:
         raise SystemExit(
-            f"aicbench evolution: methods {bad} unknown; expected some of {', '.join(known)} "
-            "(pulse laws of the registry)"
+            f"aicbench evolution: methods {bad} are not pulse laws of the registry; "
+            f"expected some of {', '.join(known)}"
         )
     if args.seeds < 1:
         raise SystemExit("aicbench evolution: --seeds must be >= 1")

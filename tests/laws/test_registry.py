@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 from pydantic import ValidationError
@@ -108,3 +109,22 @@ def test_every_method_list_is_the_registry() -> None:
     assert registry.law_names() == METHODS
     with pytest.raises(SystemExit):
         build_parser().parse_args(["move", "10", "--method", "bangbang"])
+
+
+def test_bench_method_lists_are_the_registry(tmp_path: Any) -> None:
+    bench = [sys.executable, "-m", "aicd.cli.aicbench_main"]
+    r = subprocess.run(
+        [*bench, "evolution", "--methods", "pid", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode != 0
+    assert "['pid'] are not pulse laws of the registry; expected some of aic, yt-output" in (
+        r.stderr
+    )
+    r = subprocess.run(
+        [*bench, "study", "--methods", "nosuch", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode != 0 and "expected some of aic, yt-output, yt-input" in r.stderr
+    assert "aic-enhanced-lookup-xi" in r.stderr  # the study's AIC variants by their names
+    assert not any(tmp_path.iterdir())
