@@ -19,6 +19,8 @@ from typing import Any
 
 from aicd.config import DEFAULT_CONFIG
 
+_LABELS = {"aic": "AIC"}  # how the header names a law (the README shows it)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (sim driver)")
@@ -65,19 +67,20 @@ def run(args: argparse.Namespace) -> int:
     link = LocalEngineLink(loaded, fast=True, samples=False)
     link.start()
     p = cfg.driver.params
+    method = cfg.controller.method
     say = _Printer(args.json)
     say.line(
         f"aicd demo: simulated plant {p.get('preset', 'ecp220')} (seed {p.get('seed', 0)}), "
-        f"{cfg.engine.sample_rate_hz} Hz, {cfg.controller.method} from a cold start, "
+        f"{cfg.engine.sample_rate_hz} Hz, {_LABELS.get(method, method)} from a cold start, "
         "virtual time"
     )
     rc = 0
     try:
-        if plugin(cfg.controller.method).kind == "trainable":
+        if plugin(method).kind == "trainable":
             say.line("training (open loop): pulse p [us] -> displacement d [counts]")
             train: dict[str, Any] = {"cmd": "map.train", "id": "train"}
-            if cfg.controller.method != "aic":  # the engine's train defaults to aic
-                train["method"] = cfg.controller.method
+            if method != "aic":  # the engine's train defaults to aic
+                train["method"] = method
             link.post(train)
             link.run()
             rc |= say.events(link.poll_events(1_000_000))
