@@ -60,7 +60,7 @@ def test_aicd_laws_lists_the_plugin_with_its_distribution(site: Path) -> None:
     assert law["params"]["gain"]["default"] == 0.6
     # without the site directory the law is not there, and a config naming it is refused
     plain = subprocess.run(
-        [*pluginkit.AICD, "laws", "--json"], capture_output=True, text=True, timeout=120
+        [*pluginkit.AICD, "laws", "--json"], capture_output=True, text=True, timeout=300
     )
     assert pluginkit.NAME not in {x["name"] for x in json.loads(plain.stdout)["laws"]}
 

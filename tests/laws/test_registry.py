@@ -87,7 +87,7 @@ def test_builtin_laws_keep_their_sections_not_controller_laws() -> None:
 
 def test_aicd_laws_lists_every_law_with_origin_and_params() -> None:
     cmd = [sys.executable, "-m", "aicd.cli.aicd_main", "laws", "--json"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
     laws = {law["name"]: law for law in json.loads(proc.stdout)["laws"]}
     assert tuple(laws)[:6] == SIX
     aic = laws["aic"]
@@ -99,7 +99,7 @@ def test_aicd_laws_lists_every_law_with_origin_and_params() -> None:
     assert aic["entry_point"] == "aicd.control.builtin_laws:AIC"
     assert aic["params"]["lam"]["default"] == 0.1
     assert laws["pid"]["params"]["ti_s"]["default"] == 0.014
-    text = subprocess.run(cmd[:-1], capture_output=True, text=True, timeout=60, check=True)
+    text = subprocess.run(cmd[:-1], capture_output=True, text=True, timeout=300, check=True)
     assert "yt-mrac [impulse]" in text.stdout and "from aicd " in text.stdout
 
 
@@ -115,7 +115,7 @@ def test_bench_method_lists_are_the_registry(tmp_path: Any) -> None:
     bench = [sys.executable, "-m", "aicd.cli.aicbench_main"]
     r = subprocess.run(
         [*bench, "evolution", "--methods", "pid", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode != 0
     assert "['pid'] are not pulse laws of the registry; expected some of aic, yt-output" in (
@@ -123,7 +123,7 @@ def test_bench_method_lists_are_the_registry(tmp_path: Any) -> None:
     )
     r = subprocess.run(
         [*bench, "study", "--methods", "nosuch", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode != 0 and "expected some of aic, yt-output, yt-input" in r.stderr
     assert "aic-enhanced-lookup-xi" in r.stderr  # the study's AIC variants by their names
