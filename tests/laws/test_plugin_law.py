@@ -118,7 +118,7 @@ def daemon(site: Path, tmp_path: Path) -> Iterator[tuple[str, subprocess.Popen[b
         stdout=open(log, "ab"), stderr=subprocess.STDOUT, env=pluginkit.env(site),  # noqa: SIM115
     )  # fmt: skip
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300  # start-up compiles; slow at high load
         while True:
             assert proc.poll() is None, f"aicd exited: {log.read_text()[-3000:]}"
             assert time.monotonic() < deadline, "aicd never became ready"
