@@ -3,7 +3,8 @@
 ``params`` are the law's constructor keywords (checked by name first: an unknown one is
 a ``TypeError`` listing the accepted ones; values are checked by the law itself,
 ``ValueError``). :func:`controller_from_config` maps a :class:`ControllerConfig`
-section onto those keywords.
+section onto those keywords; a method that is not one of the six (a plug-in law) is
+built through :func:`aicd.control.registry.build_law` from ``controller.laws.<name>``.
 
 ==============  ==================================  =========================
 name            class                               config section
@@ -79,5 +80,10 @@ def controller_params(cfg: ControllerConfig) -> dict[str, Any]:
     return cfg.pid.model_dump()
 
 
-def controller_from_config(cfg: ControllerConfig) -> ImpulseLaw | SampleLaw:
+def controller_from_config(cfg: ControllerConfig) -> Any:
+    """The law ``cfg.method`` from its section; a plug-in law through the registry."""
+    if cfg.method not in LAWS:
+        from aicd.control.registry import build_law
+
+        return build_law(cfg.method, cfg)
     return make_controller(cfg.method, **controller_params(cfg))
