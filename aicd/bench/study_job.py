@@ -37,8 +37,8 @@ from aicd.engine.link import LocalEngineLink
 
 #: Beyond the source: AIC variants the study can run beside the six methods (``--methods
 #: aic,aic-enhanced-log``). Each is an AIC law with other settings, named after what
-#: differs from ``aic``; it runs in the engine under its own name (see
-#: :func:`engine_method`) and its records carry that name.
+#: differs from ``aic``; it runs in the engine under its own name and its records
+#: carry that name.
 AIC_VARIANTS: dict[str, dict[str, Any]] = {
     "aic-enhanced-log": {"distribution": "enhanced-log"},  # exact pass-through under log-log
     "aic-enhanced-lookup-xi": {"distribution": "enhanced-lookup-xi"},  # the lookup's ξ
@@ -104,26 +104,11 @@ def laws_for(spec: JobSpec) -> dict[str, Any]:
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
     if spec.method in AIC_VARIANTS:
-        return {engine_method(spec.method): make_controller("aic", **AIC_VARIANTS[spec.method])}
+        return {spec.method: make_controller("aic", **AIC_VARIANTS[spec.method])}
     if spec.method not in registry.BUILTIN:  # a plug-in law, with its defaults
         cfg = study_config(spec.preset, spec.method, spec.seed, pid_cap_s=spec.pid_cap_s)
         return {spec.method: registry.build_law(spec.method, cfg.controller)}
     return {}
-
-
-def engine_method(method: str) -> str:
-    """The name a study method's law runs under in the engine: its own.
-
-    Transitional: while the engine's method list is closed (``aicd.engine.engine.METHODS``,
-    refusing any other name), an AIC variant runs as ``aic``; its records carry its own
-    name either way, and the numbers are the same.
-    """
-    from aicd.engine import engine
-
-    closed: tuple[str, ...] | None = getattr(engine, "METHODS", None)
-    if method in AIC_VARIANTS and closed is not None and method not in closed:
-        return "aic"
-    return method
 
 
 def fixed_law_b(spec: JobSpec) -> float:
@@ -163,10 +148,10 @@ def measure(
 ) -> list[SettleRecord]:
     """Move to ``refs[0]`` (unmeasured), then measure one settle per later reference.
 
-    ``law``: the engine law the moves name: ``""`` = :func:`engine_method` of ``method``;
+    ``law``: the engine law the moves name: ``""`` = ``method`` itself;
     None = the engine's configured method (:func:`run_job` configures the job's law)."""
     if law == "":
-        law = engine_method(method)
+        law = method
     first = link.move(int(refs[0]), tol, law)
     link.poll_events(1_000_000)
     y = int(first["y"])
@@ -212,7 +197,7 @@ def train_cold(link: LocalEngineLink, method: str = "aic") -> dict[str, Any]:
 
 
 def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord]:
-    law = engine_method(spec.method)
+    law = spec.method
     base = "aic" if spec.method in AIC_VARIANTS else spec.method
     cfg = study_config(spec.preset, base, spec.seed, pid_cap_s=spec.pid_cap_s)
     link = LocalEngineLink(cfg, laws=laws_for(spec), samples=False)

@@ -30,11 +30,11 @@ def test_pid_job_is_capped_and_counts_unsettled_honestly() -> None:
 
 
 def test_aic_variant_runs_the_aic_law_with_its_settings() -> None:
-    from aicd.bench.study_job import engine_method, laws_for
+    from aicd.bench.study_job import laws_for
 
     spec = JobSpec("ecp220", "aic-enhanced-lookup-xi", 2, 3, seed=5)
     laws = laws_for(spec)
-    assert list(laws) == [engine_method("aic-enhanced-lookup-xi")]
+    assert list(laws) == ["aic-enhanced-lookup-xi"]
     assert next(iter(laws.values())).distribution == "enhanced-lookup-xi"
     recs = run_job(spec, lambda n: None)
     assert [r.method for r in recs] == ["aic-enhanced-lookup-xi"] * 3
