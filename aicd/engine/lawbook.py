@@ -78,6 +78,11 @@ class LawBook:
         self._build = factory or (lambda name: registry.build_law(name, controller))
         self._laws: dict[str, Law] = {}
         self._kinds: dict[str, str] = {}
+        # what each law is, found once when it is put: a runtime-checkable protocol's
+        # isinstance walks its attributes, too slow for every pulse
+        self._impulse: dict[str, ImpulseLaw | None] = {}
+        self._trainable: dict[str, TrainableLaw | None] = {}
+        self._stateful: dict[str, StatefulLaw | None] = {}
         for name, law in (laws or {}).items():
             self.put(name, law)
 
@@ -99,6 +104,14 @@ class LawBook:
         kind = law_kind(law)
         self._laws[name] = law
         self._kinds[name] = kind
+        impulse = law.impulse_phase() if isinstance(law, HybridLaw) else law
+        self._impulse[name] = impulse if isinstance(impulse, ImpulseLaw) else None
+        self._trainable[name] = impulse if isinstance(impulse, TrainableLaw) else None
+        self._stateful[name] = law if isinstance(law, StatefulLaw) else None
+
+    def _forget(self, name: str) -> None:
+        for table in (self._laws, self._kinds, self._impulse, self._trainable, self._stateful):
+            table.pop(name, None)
 
     def get(self, name: str) -> Law:
         """The law for ``name``, built now if it was not yet (raises what the build
@@ -121,11 +134,10 @@ class LawBook:
     def impulse(self, name: str) -> ImpulseLaw:
         """The impulse law of ``name`` (a hybrid's impulse phase)."""
         law = self.get(name)
-        if isinstance(law, HybridLaw):
-            return law.impulse_phase()
-        if isinstance(law, ImpulseLaw):
-            return law
-        raise TypeError(f"method {name} ({type(law).__name__}) decides no pulses")
+        impulse = self._impulse[name]
+        if impulse is None:
+            raise TypeError(f"method {name} ({type(law).__name__}) decides no pulses")
+        return impulse
 
     def sample(self, name: str) -> SampleLaw:
         """The sample-rate law of ``name`` (a hybrid's sample phase)."""
@@ -143,16 +155,15 @@ class LawBook:
         return law.hand_over()
 
     def trainable(self, name: str) -> TrainableLaw | None:
-        law = self.impulse(name)
-        return law if isinstance(law, TrainableLaw) else None
+        self.impulse(name)
+        return self._trainable[name]
 
     def stateful(self, name: str) -> StatefulLaw | None:
         """The law of ``name`` if it is built and a StatefulLaw, else None."""
-        law = self._laws.get(name)
-        return law if isinstance(law, StatefulLaw) else None
+        return self._stateful.get(name)
 
     def stateful_names(self) -> list[str]:
-        return [n for n, law in self._laws.items() if isinstance(law, StatefulLaw)]
+        return [n for n, law in self._stateful.items() if law is not None]
 
     # ---- AIC's map (the older names of AIC's state) ---------------------------------
     def aic_map(self) -> AICMap | None:
@@ -173,8 +184,7 @@ class LawBook:
         law.map = None if data is None else AICMap.from_dict(data)
         fixed = self._laws.get(FIXED)
         if isinstance(fixed, FixedLaw) and fixed.b_source == "aic map" and current_method != FIXED:
-            del self._laws[FIXED]
-            del self._kinds[FIXED]
+            self._forget(FIXED)
 
     def _fixed_from_map(self) -> Law:
         """The fixed law with ``b`` from the AIC map in force (fixed_law.fixed_b_from_map)."""

@@ -84,7 +84,8 @@ def test_a_stateful_law_publishes_and_takes_its_state(fast: bool) -> None:
     link, _drv = toy_link(fast=fast, laws={"st": law})
     link.post({"cmd": "method.set", "id": "ms", "method": "st"})
     link.run()
-    states = [e for e in link.poll_events(100_000) if e["ev"] == "law_state"]
+    evs0 = link.poll_events(100_000)
+    states = [e for e in evs0 if e["ev"] == "law_state" and e["method"] == "st"]
     assert states[-1] == {
         "ev": "law_state",
         "method": "st",
