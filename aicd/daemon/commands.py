@@ -1,11 +1,12 @@
 """Every engine command the supervisor posts is built here (aicd.engine.api's table).
 
 The handlers, the law-state channel and the life cycle call these builders and never
-spell a command dict themselves, so the day aicd.engine.api declares its commands as
-TypedDicts with one validator (``parse_command``), this module is the one place that
-changes: each builder returns that TypedDict, and a test runs every builder's output
-through the validator. The id is added by aicd.daemon.ops.OpTable.post (or, for the
-stops posted without an op, by the caller).
+spell a command dict themselves. Each builder's command goes through the engine's own
+validator, :func:`aicd.engine.api.parse_command`, before it leaves this module: the
+supervisor and the engine share one definition of a valid command, and a command the
+engine would refuse for its shape raises :class:`~aicd.engine.api.CommandError` here,
+naming the key. The id is added by aicd.daemon.ops.OpTable.post (or, for the stops
+posted without an op, by the caller).
 
 Units: references, tolerances, counts and positions in load encoder counts; pulses in
 µs. ``method`` is a registry law name (aicd.control.registry), None = the engine's.
@@ -15,7 +16,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from aicd.engine.api import Command
+from aicd.engine.api import Command, parse_command
+
+
+def _checked(command: Command) -> Command:
+    """``command`` itself, once the engine's validator has taken it."""
+    parse_command(command)
+    return command
 
 
 def motion(
@@ -37,43 +44,45 @@ def motion(
         command["references"] = refs
     else:
         raise ValueError(f"motion kind {kind!r}: expected move, run or jog")
-    return command
+    return _checked(command)
 
 
 def stop(cmd_id: int) -> Command:
-    return {"cmd": "stop", "id": cmd_id}
+    return _checked({"cmd": "stop", "id": cmd_id})
 
 
 def simple(name: str) -> Command:
     """A command with no parameters: ``reset``, ``enable``, ``disable``."""
     if name not in ("reset", "enable", "disable"):
         raise ValueError(f"command {name!r}: expected reset, enable or disable")
-    return {"cmd": name}
+    return _checked({"cmd": name})
 
 
 def position_set(position_counts: int) -> Command:
-    return {"cmd": "position.set", "position": position_counts}
+    return _checked({"cmd": "position.set", "position": position_counts})
 
 
 def position_offset(offset_counts: int) -> Command:
-    return {"cmd": "position.set", "offset": offset_counts}
+    return _checked({"cmd": "position.set", "offset": offset_counts})
 
 
 def method_set(method: str) -> Command:
-    return {"cmd": "method.set", "method": method}
+    return _checked({"cmd": "method.set", "method": method})
 
 
 def map_set(aic_map: dict[str, Any] | None) -> Command:
-    return {"cmd": "map.set", "map": aic_map}
+    return _checked({"cmd": "map.set", "map": aic_map})
 
 
 def map_train() -> Command:
-    return {"cmd": "map.train"}
+    return _checked({"cmd": "map.train"})
 
 
 def law_set_state(method: str, fingerprint: str, state: dict[str, Any] | None) -> Command:
-    return {"cmd": "law.set_state", "method": method, "fingerprint": fingerprint, "state": state}
+    return _checked(
+        {"cmd": "law.set_state", "method": method, "fingerprint": fingerprint, "state": state}
+    )
 
 
 def law_train(method: str) -> Command:
-    return {"cmd": "law.train", "method": method}
+    return _checked({"cmd": "law.train", "method": method})

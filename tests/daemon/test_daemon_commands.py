@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from aicd.daemon import commands
+from aicd.engine.api import CommandError, parse_command
 
 
 def test_motion_commands_have_the_engine_tables_keys() -> None:
@@ -34,3 +35,31 @@ def test_law_state_commands() -> None:
     }  # fmt: skip
     assert commands.law_train("aic") == {"cmd": "law.train", "method": "aic"}
     assert commands.position_offset(-7) == {"cmd": "position.set", "offset": -7}
+
+
+def test_a_command_the_engine_would_refuse_is_refused_here_naming_the_key() -> None:
+    with pytest.raises(CommandError, match="tolerance") as exc:
+        commands.motion("move", [2000], -1, None)
+    assert exc.value.key == "tolerance"
+    with pytest.raises(CommandError, match="method"):
+        commands.method_set("")
+    with pytest.raises(CommandError, match="state"):
+        commands.law_set_state("aic", "fp", [1, 2])  # type: ignore[arg-type]
+
+
+def test_every_builder_passes_the_engines_validator() -> None:
+    built = [
+        commands.motion("move", [2000], 1, None),
+        commands.motion("run", [1, 2], 0, "pid"),
+        commands.motion("jog", [-50], 0, None, 3000.0),
+        commands.stop(3),
+        *(commands.simple(n) for n in ("reset", "enable", "disable")),
+        commands.position_set(5),
+        commands.position_offset(-7),
+        commands.method_set("aic"),
+        commands.map_set(None),
+        commands.map_train(),
+        commands.law_set_state("aic", "fp", None),
+        commands.law_train("aic"),
+    ]
+    assert [parse_command(c)["cmd"] for c in built] == [c["cmd"] for c in built]
