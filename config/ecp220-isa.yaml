@@ -50,7 +50,7 @@ engine:
 
 controller:
   method: aic
-  n_max: 50
+  n_max: 200  # the source's upper bound on pulses per reference (as config/sim.yaml)
 
 daemon:
   socket_path: /run/aicd/aicd.sock

@@ -60,7 +60,7 @@ def test_out_of_range(test_plugins: object) -> None:
 def test_bad_enum(test_plugins: object) -> None:
     [msg] = problems(GOOD.replace("method: aic", "method: magic"))
     assert msg.startswith("t.yaml:10: controller.method: ")
-    assert "'aic'" in msg and "'magic'" in msg
+    assert "expected one of aic, yt-output" in msg and "'magic'" in msg
 
 
 def test_driver_params_validated_by_the_drivers_own_model(test_plugins: object) -> None:
