@@ -154,9 +154,13 @@ def test_a_move_from_the_page_completes_and_shows_in_the_pulse_table(rig: Rig) -
     frames = rig.stats()["frames"]
     assert rig.js(f"return zoomToMove({cmd_id})") is True
     rig.wait(lambda: rig.stats()["frames"] > frames, "the zoomed frame")
+    # the move's pulses go either way (this one starts negative and may never reverse):
+    # the largest effort of either sign
     peak = rig.js(
         "const n = plots.scope.eff.data[0].length;"
-        "return Math.max(...Array.from(cols.emax.subarray(0, n)).filter(isFinite))"
+        "const hi = Array.from(cols.emax.subarray(0, n)).filter(isFinite);"
+        "const lo = Array.from(cols.emin.subarray(0, n)).filter(isFinite);"
+        "return Math.max(...hi.map(Math.abs), ...lo.map(Math.abs))"
     )
     assert peak > 0.05, "the zoomed scope shows no pulse"
     shot = os.environ.get("AICD_WEB_SCREENSHOT")
