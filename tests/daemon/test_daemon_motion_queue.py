@@ -98,8 +98,10 @@ def test_a_client_that_goes_away_mid_move_stops_it(harness: Harness, how: str) -
     c.close()
     wait_for(lambda: harness.link.active is None)
     assert harness.link.posted[-1]["cmd"] == "stop" and harness.link.effort == 0.0
+    # the engine stopped first; the supervisor ends the motion when the stop's done
+    # event reaches it, one pump later
+    wait_for(lambda: harness.call("status")["motion"] is None)
     st = harness.call("status")
-    assert st["motion"] is None
     assert st["last_done"]["reference"] == 4000 and st["last_done"]["reason"] == "stopped"
 
 
