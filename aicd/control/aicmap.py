@@ -18,10 +18,12 @@ It is pinned: no update moves it (no pulse, no motion).
 1. ``A_k = (1-α)A_{k-1} + α·mean(|p_j|/sqrt|d_j|)`` and ``µ = µ(e_i)``
    (:mod:`aicd.control.sensitivity`); ``Υ = µ·e_f`` (eq. 31).
 2. ``Δp`` from ``λΥ`` by the distribution (:mod:`aicd.control.distribution`).
-3. Guard: the new table must stay strictly monotone. If ``p + Δp`` would not, the
+3. Guard: the new table must stay strictly monotone, every gap ``p_{i+1} - p_i`` at
+   least ``MIN_GAP_US`` (1 ns, the engine's pulse resolution). If ``p + Δp`` would not, the
    ``guard`` decides: ``"raise"`` (default; ``MapUpdateError``, nothing changes),
    ``"skip"`` (nothing changes, counted), ``"limit"`` (apply ``s·Δp`` with ``s`` half
-   the scale at which two points would meet; counted, ``s`` reported).
+   the scale at which a gap would reach the floor; counted, ``s`` reported). The floor
+   keeps repeated halving from making two points equal in floating point.
 4. With ``B > 0`` every ``p_j`` is then clamped to the envelope at ``d_j`` (eq. 116;
    the minimum of two increasing sequences, so the table stays monotone).
 
@@ -48,6 +50,7 @@ from aicd.control.config import DEFAULT_D_GRID
 from aicd.control.distribution import (
     check_distribution,
     deltas,
+    MIN_GAP_US,
     gap_range,
     monotone_limit_range,
     split_fraction,
@@ -217,8 +220,8 @@ class AICMap:
             if guard == "raise":
                 raise MapUpdateError(
                     f"update Δp = {np.round(self._visible(delta), 3).tolist()} µs at "
-                    f"e_i = {ei:g} would make the map non-monotone (points meet at "
-                    f"{s_crit:.3g} of the step); map unchanged"
+                    f"e_i = {ei:g} would make the map non-monotone (a gap reaches "
+                    f"the {MIN_GAP_US:g} µs floor at {s_crit:.3g} of the step); map unchanged"
                 )
             scale, outcome = (0.0, "skipped") if guard == "skip" else (0.5 * s_crit, "limited")
         new_p = list(p)

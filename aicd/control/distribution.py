@@ -172,19 +172,31 @@ def gap_range(n: int, touched: tuple[int, ...] | None) -> tuple[int, int]:
     return max(min(touched) - 1, 0), min(max(touched) + 1, n - 1)
 
 
-def monotone_limit_range(p: list[float], delta: list[float], lo: int, hi: int) -> float:
+#: The smallest gap ``p_{i+1} - p_i`` [µs] an update may leave: 1 ns, the engine's pulse
+#: resolution. Without a floor, a guard that halves a closing gap at every pulse (a point
+#: pushed again and again toward a neighbour it may not pass) lets the gap shrink
+#: geometrically until the two points are equal in floating point, and the map is then no
+#: longer strictly monotone: it can be neither saved nor loaded.
+MIN_GAP_US = 1e-3
+
+
+def monotone_limit_range(
+    p: list[float], delta: list[float], lo: int, hi: int, min_gap_us: float = MIN_GAP_US
+) -> float:
     """:func:`monotone_limit` over the gaps ``lo..hi-1`` only (``Δp`` is 0 elsewhere)."""
     s = math.inf
     for i in range(lo, hi):
         closing = delta[i + 1] - delta[i]
         if closing < 0.0:
-            v = (p[i + 1] - p[i]) / -closing  # a vanishing step: inf, as it should be
+            # a vanishing step gives inf, as it should; a gap already at the floor gives 0
+            v = max(p[i + 1] - p[i] - min_gap_us, 0.0) / -closing
             if v < s:
                 s = v
     return s
 
 
-def monotone_limit(p: Array, delta: Array) -> float:
-    """Largest ``s ≥ 0`` below which ``p + s·Δp`` stays strictly increasing (inf if none)."""
+def monotone_limit(p: Array, delta: Array, min_gap_us: float = MIN_GAP_US) -> float:
+    """Largest ``s ≥ 0`` for which every gap of ``p + s·Δp`` stays ≥ ``min_gap_us`` [µs]
+    (inf if no gap closes); 0 = strictly increasing, nothing more."""
     pl = floats(p)
-    return monotone_limit_range(pl, floats(delta), 0, len(pl) - 1)
+    return monotone_limit_range(pl, floats(delta), 0, len(pl) - 1, min_gap_us)

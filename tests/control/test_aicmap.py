@@ -173,3 +173,22 @@ def test_bad_calls_change_nothing() -> None:
             m.sensitivity(x)
     assert m.to_dict() == before
     assert m.last_update is None
+
+
+def test_a_pulse_that_never_moves_cannot_make_the_map_unsavable() -> None:
+    # The cold start's map when the ±100/±1000 µs training pulses moved nothing: d = ±1 and
+    # ±10 are extrapolated (54 and 543 µs). A 54 µs pulse at e = 1 moves nothing, so every
+    # update pushes p(1) toward p(10), which it may not pass: the "limit" guard halves the
+    # gap each time. Without a floor the two points became equal after ~50 pulses and the
+    # store refused the map ("p[7] = 543.478 >= p[8] = 543.478").
+    d = [-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4]
+    p = [-26925.6, -5434.8, -2000.0, -543.478, -54.348, 54.348, 543.478, 5434.78, 26925.6, 191622.7]
+    m = AICMap(d, p, "loglog")
+    for _ in range(300):
+        m.update(1.0, 1.0, 1.0, guard="limit")
+    gaps = np.diff(m.p)
+    assert gaps.min() >= 1e-3 * (1 - 1e-9)
+    assert m.p[5] > 543.478 - 1e-3 - 1e-6 and m.p[6] == 543.478
+    assert m.counters["limited"] > 0
+    back = AICMap.from_dict(copy.deepcopy(m.to_dict()))
+    assert np.array_equal(back.p, m.p)

@@ -226,15 +226,16 @@ def test_enhanced_log_passes_through_the_pro_forma_point_under_loglog() -> None:
     assert m.lookup(E_I) == pytest.approx(p_gamma + STEP, rel=1e-12)
 
 
-def test_guard_limit_applies_half_the_step_at_which_points_meet() -> None:
+def test_guard_limit_applies_half_the_step_at_which_a_gap_reaches_the_floor() -> None:
     # simple split at e_i = 10.9 (ξ = 0.01): a big negative Υ pulls p_3 = 300 down
-    # towards p_2 = 0; they meet at s* = 300/|Δp_3|; "limit" applies s*/2
+    # towards p_2 = 0; the gap reaches the 1 ns floor at s* = (300 - 0.001)/|Δp_3|;
+    # "limit" applies s*/2
     e_i, e_f = 10.9, -2000.0
     step = LAM * (A5 / (2.0 * math.sqrt(e_i))) * e_f
     xi = (e_i - 10.0) / 90.0
     d3, d4 = (1 - xi) * step, xi * step
     # the closing gaps: p_3 - p_2 (300 by Δp_3) and p_4 - p_3 (700 by Δp_4 - Δp_3 > 0: opens)
-    s_star = 300.0 / -d3
+    s_star = (300.0 - 1e-3) / -d3
     assert s_star < 1.0
     m = AICMap(D5, P5, "linear")
     r = m.update(e_i, e_f, LAM, "simple", guard="limit")

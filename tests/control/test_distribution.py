@@ -183,7 +183,8 @@ def test_guards_on_a_non_monotone_update() -> None:
     r = m.update(10.0, -50.0, 0.1, guard="limit")
     assert r.outcome == "limited" and 0 < r.scale < 1
     assert np.all(np.diff(m.p) > 0)
-    assert m.p[8] == pytest.approx(100 + (280 - 100) / 2)  # half-way to meeting p(1)
+    # half-way to the 1 ns floor above p(1) = 100 µs
+    assert m.p[8] == pytest.approx(100 + 1e-3 + (280 - 100 - 1e-3) / 2, rel=1e-12)
     assert m.counters == {"applied": 0, "limited": 1, "skipped": 1, "clamped": 0}
 
 
