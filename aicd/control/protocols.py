@@ -14,6 +14,15 @@ A law is one of (checked by the engine with ``isinstance``, never ``hasattr``):
 
 A law whose learned state must outlive the process is also a :class:`StatefulLaw`.
 
+Two optional abilities of an impulse law (the engine checks them with ``isinstance`` too):
+
+* :class:`PlanningLaw`: each positioning event is a :class:`PulsePlan`, a move pulse and
+  an optional reverse braking pulse at a set gap after it (both timed by the kernel with
+  the same sub-sample edges as any pulse); the law learns from a :class:`PulseOutcome`.
+* :class:`HoldingLaw`: the engine holds an effort between this law's pulses (an integral
+  term against a steady load such as a return spring or gravity); pulses stay full
+  voltage of their sign.
+
 Every impulse decision gets a :class:`LawContext`: the error and everything else the
 engine knows at the decision sample, so that a position-dependent law can be written
 without the engine changing.
@@ -165,4 +174,67 @@ class StatefulLaw(Protocol):
         """What the state belongs to: the law, its state schema version and the shape
         parameters (e.g. AIC's d grid). A stored state with another fingerprint is not
         loaded."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class PulsePlan:
+    """One positioning event of a :class:`PlanningLaw`.
+
+    ``move_us``: the move pulse [signed µs], as :meth:`ImpulseLaw.next_pulse` returns.
+    ``brake_us``: a braking pulse [signed µs] of the opposite sign, or 0.0 = no brake.
+    ``brake_gap_us``: from the move pulse's end to the brake pulse's start [µs, >= 0].
+    The engine refuses (ValueError naming the field) a brake of the move's sign, a
+    negative gap and non-finite values, and caps both pulses like any pulse.
+    """
+
+    move_us: float
+    brake_us: float = 0.0
+    brake_gap_us: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class PulseOutcome:
+    """What the engine measured of one positioning event, for :class:`PlanningLaw`.
+
+    ``e_f_counts``: the error at rest (as ``observe``'s ``e_f``).
+    ``peak_counts``: the furthest the load went past its start in the move pulse's
+    direction [counts, >= 0]. ``reversal_counts``: how far it came back from that peak
+    before rest [counts, >= 0]; 0 = it stopped without reversing.
+    ``move_us`` / ``brake_us``: what was applied after the engine's caps (signed µs).
+    ``rest_s``: from the move pulse's start to the settle detection [s].
+    """
+
+    e_f_counts: float
+    peak_counts: float
+    reversal_counts: float
+    move_us: float
+    brake_us: float
+    rest_s: float
+
+
+@runtime_checkable
+class PlanningLaw(Protocol):
+    """An impulse law whose events may carry a braking pulse (it is an ImpulseLaw too:
+    ``next_pulse`` is the plan without a brake, for callers that apply single pulses)."""
+
+    name: str
+
+    def next_plan(self, ctx: LawContext) -> PulsePlan: ...
+
+    def observe_plan(self, ctx: LawContext, plan: PulsePlan, outcome: PulseOutcome) -> None:
+        """Learn from an applied plan; called instead of ``observe`` for events the engine
+        ran as plans."""
+        ...
+
+
+@runtime_checkable
+class HoldingLaw(Protocol):
+    """An impulse law that asks the engine to hold an effort between its pulses."""
+
+    def hold_effort(self, ctx: LawContext) -> float:
+        """The effort to hold from this decision on [signed fraction of full scale,
+        -1..1; 0 = none]. Asked at every decision of the law and after each settle
+        (with the context at rest); the engine clamps it to its ``hold_max`` and drops it
+        to 0 on stop, disable, fault, watchdog, a change of method and every exit."""
         ...
