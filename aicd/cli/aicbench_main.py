@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "response": ("response", "one step response, plotted like figures 28-37"),
     "oracle": ("oracle", "AIC against the impulsive limit (the oracle) on a paired trajectory"),
     "axes": ("axes", "a second axis: one engine process per axis or one loop over both"),
+    "hybrid-sweep": ("hybrid_sweep", "the hybrid law's hand-over band against settling time"),
 }
 
 

@@ -48,9 +48,9 @@ import numpy.typing as npt
 
 from aicd.control.config import DEFAULT_D_GRID
 from aicd.control.distribution import (
+    MIN_GAP_US,
     check_distribution,
     deltas,
-    MIN_GAP_US,
     gap_range,
     monotone_limit_range,
     split_fraction,

@@ -1,0 +1,92 @@
+"""The hybrid law in the engine (virtual time, the ecp220 preset): built from the config
+through the registry, cold-started by ``law.train``, PID then pulses on one reference,
+its state published and given back to a fresh engine (what a restart does)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from aicd.config import AicdConfig
+from aicd.engine.link import LocalEngineLink
+
+
+def _link() -> LocalEngineLink:
+    cfg = AicdConfig.model_validate(
+        {
+            "driver": {
+                "name": "sim",
+                "params": {"preset": "ecp220", "seed": 3, "clock": "virtual"},
+            },
+            "engine": {"watchdog_ms": 0},
+            "controller": {"method": "hybrid", "n_max": 200},
+        }
+    )
+    link = LocalEngineLink(cfg, samples=False)
+    link.start()
+    return link
+
+
+def _run(link: LocalEngineLink, cmd: dict[str, Any]) -> list[dict[str, Any]]:
+    link.post(cmd)
+    link.run()
+    return [e for e in link.poll_events(1_000_000) if e.get("cmd_id") == cmd["id"] or
+            e.get("ev") == "law_state"]  # fmt: skip
+
+
+def test_trained_then_pid_then_pulses_and_the_state_survives_a_new_engine() -> None:
+    link = _link()
+    try:
+        evs = _run(link, {"cmd": "law.train", "id": "t", "method": "hybrid"})
+        (done,) = [e for e in evs if e["ev"] == "done"]
+        assert done["met"] and done["reason"].startswith("trained")
+        states = [e for e in evs if e["ev"] == "law_state" and e["method"] == "hybrid"]
+        assert states and states[-1]["state"]["law"] == "hybrid"
+        fingerprint = states[-1]["fingerprint"]
+        assert fingerprint.startswith("hybrid/state-v1/d_grid=")
+        moves = []
+        for k, r in enumerate((3000, 2980, -1500)):
+            evs = _run(link, {"cmd": "move", "id": f"m{k}", "reference": r, "tolerance": 0,
+                              "method": "hybrid"})  # fmt: skip
+            moves.append(evs)
+        for evs, r in zip(moves, (3000, 2980, -1500), strict=True):
+            (done,) = [e for e in evs if e["ev"] == "done"]
+            assert done["met"] and done["y"] == r, done
+            assert [e["ev"] for e in evs].count("handover") == 1
+        learned = [e for e in moves[-1] if e["ev"] == "law_state"][-1]["state"]
+    finally:
+        link.stop()
+    fresh = _link()
+    try:
+        evs = _run(fresh, {"cmd": "law.set_state", "id": "s", "method": "hybrid",
+                           "fingerprint": fingerprint, "state": learned})  # fmt: skip
+        assert not [e for e in evs if e["ev"] == "error"], evs
+        assert [e for e in evs if e["ev"] == "law_state"][-1]["state"] == learned
+        evs = _run(fresh, {"cmd": "move", "id": "m", "reference": 500, "tolerance": 0,
+                           "method": "hybrid"})  # fmt: skip
+        (done,) = [e for e in evs if e["ev"] == "done"]
+        assert done["met"] and done["y"] == 500  # no training needed: the map came back
+        bad = _run(fresh, {"cmd": "law.set_state", "id": "b", "method": "hybrid",
+                           "fingerprint": fingerprint, "state": {**learned, "map": 3}})  # fmt: skip
+        (err,) = [e for e in bad if e["ev"] == "error"]
+        assert "state field 'map'" in err["message"]
+    finally:
+        fresh.stop()
+
+
+def test_the_sweep_prints_one_row_per_band_and_the_two_references() -> None:
+    import argparse
+
+    from aicd.bench import hybrid_sweep
+
+    parser = argparse.ArgumentParser()
+    hybrid_sweep.add_arguments(parser)
+    args = parser.parse_args(["--references", "3", "--bands", "0,10", "--tolerances", "10"])
+    rows = hybrid_sweep.sweep(args)
+    assert [(r["method"], r["band_counts"]) for r in rows] == [
+        ("pid", None), ("aic", None), ("hybrid", 0.0), ("hybrid", 10.0),
+    ]  # fmt: skip
+    assert all(r["references"] == 3 and r["tol"] == 10 for r in rows)
+    best = min(rows[0]["mean_s"], rows[1]["mean_s"])
+    assert rows[3]["vs_best_of_pid_aic"] == rows[3]["mean_s"] / best
+    lines = hybrid_sweep.table(rows).splitlines()
+    assert len(lines) == 6 and lines[5].startswith("| 10 | hybrid | 10 | 20 |")
