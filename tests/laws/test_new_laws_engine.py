@@ -1,16 +1,19 @@
-"""The hybrid law in the engine (virtual time, the ecp220 preset): built from the config
-through the registry, cold-started by ``law.train``, PID then pulses on one reference,
-its state published and given back to a fresh engine (what a restart does)."""
+"""The new laws in the engine (virtual time, the ecp220 preset): built from the config
+through the registry, cold-started by ``law.train``, references met at tolerance 0 (the
+hybrid: PID then pulses), the state published and given back to a fresh engine (what a
+restart does), a bad state refused naming its field; and the hybrid's sweep."""
 
 from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from aicd.config import AicdConfig
 from aicd.engine.link import LocalEngineLink
 
 
-def _link() -> LocalEngineLink:
+def _link(method: str) -> LocalEngineLink:
     cfg = AicdConfig.model_validate(
         {
             "driver": {
@@ -18,7 +21,7 @@ def _link() -> LocalEngineLink:
                 "params": {"preset": "ecp220", "seed": 3, "clock": "virtual"},
             },
             "engine": {"watchdog_ms": 0},
-            "controller": {"method": "hybrid", "n_max": 200},
+            "controller": {"method": method, "n_max": 200},
         }
     )
     link = LocalEngineLink(cfg, samples=False)
@@ -33,42 +36,43 @@ def _run(link: LocalEngineLink, cmd: dict[str, Any]) -> list[dict[str, Any]]:
             e.get("ev") == "law_state"]  # fmt: skip
 
 
-def test_trained_then_pid_then_pulses_and_the_state_survives_a_new_engine() -> None:
-    link = _link()
+@pytest.mark.parametrize(("method", "field"), [("hybrid", "map"), ("aic-pos", "maps")])
+def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: str) -> None:
+    link = _link(method)
     try:
-        evs = _run(link, {"cmd": "law.train", "id": "t", "method": "hybrid"})
+        evs = _run(link, {"cmd": "law.train", "id": "t", "method": method})
         (done,) = [e for e in evs if e["ev"] == "done"]
         assert done["met"] and done["reason"].startswith("trained")
-        states = [e for e in evs if e["ev"] == "law_state" and e["method"] == "hybrid"]
-        assert states and states[-1]["state"]["law"] == "hybrid"
+        states = [e for e in evs if e["ev"] == "law_state" and e["method"] == method]
+        assert states and states[-1]["state"]["law"] == method
         fingerprint = states[-1]["fingerprint"]
-        assert fingerprint.startswith("hybrid/state-v1/d_grid=")
+        assert fingerprint.startswith(f"{method}/state-v1/d_grid=")
         moves = []
         for k, r in enumerate((3000, 2980, -1500)):
             evs = _run(link, {"cmd": "move", "id": f"m{k}", "reference": r, "tolerance": 0,
-                              "method": "hybrid"})  # fmt: skip
+                              "method": method})  # fmt: skip
             moves.append(evs)
         for evs, r in zip(moves, (3000, 2980, -1500), strict=True):
             (done,) = [e for e in evs if e["ev"] == "done"]
             assert done["met"] and done["y"] == r, done
-            assert [e["ev"] for e in evs].count("handover") == 1
+            assert [e["ev"] for e in evs].count("handover") == (method == "hybrid")
         learned = [e for e in moves[-1] if e["ev"] == "law_state"][-1]["state"]
     finally:
         link.stop()
-    fresh = _link()
+    fresh = _link(method)
     try:
-        evs = _run(fresh, {"cmd": "law.set_state", "id": "s", "method": "hybrid",
+        evs = _run(fresh, {"cmd": "law.set_state", "id": "s", "method": method,
                            "fingerprint": fingerprint, "state": learned})  # fmt: skip
         assert not [e for e in evs if e["ev"] == "error"], evs
         assert [e for e in evs if e["ev"] == "law_state"][-1]["state"] == learned
         evs = _run(fresh, {"cmd": "move", "id": "m", "reference": 500, "tolerance": 0,
-                           "method": "hybrid"})  # fmt: skip
+                           "method": method})  # fmt: skip
         (done,) = [e for e in evs if e["ev"] == "done"]
         assert done["met"] and done["y"] == 500  # no training needed: the map came back
-        bad = _run(fresh, {"cmd": "law.set_state", "id": "b", "method": "hybrid",
-                           "fingerprint": fingerprint, "state": {**learned, "map": 3}})  # fmt: skip
+        bad = _run(fresh, {"cmd": "law.set_state", "id": "b", "method": method,
+                           "fingerprint": fingerprint, "state": {**learned, field: 3}})  # fmt: skip
         (err,) = [e for e in bad if e["ev"] == "error"]
-        assert "state field 'map'" in err["message"]
+        assert f"state field '{field}'" in err["message"]
     finally:
         fresh.stop()
 
