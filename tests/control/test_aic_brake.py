@@ -1,0 +1,153 @@
+"""aic-brake: the plan (move from the map, brake and gap from the tables), the tables'
+learning from the outcome, the state and its refusals (hand-computed values)."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import pytest
+
+from aicd.control import registry
+from aicd.control.aic_brake import AICBrake, BrakeParams, cell
+from aicd.control.config import ControllerConfig
+from aicd.control.protocols import (
+    LawContext,
+    PlanningLaw,
+    PulseOutcome,
+    PulsePlan,
+    StatefulLaw,
+    TrainableLaw,
+)
+
+from .conftest import TRAIN_DISPL, TRAIN_PULSES
+
+
+def _trained(**kw: object) -> AICBrake:
+    law = AICBrake(BrakeParams.model_validate(kw))
+    law.train(TRAIN_PULSES, TRAIN_DISPL)
+    return law
+
+
+def _outcome(plan: PulsePlan, e_f: float = 3.0, reversal: float = 0.0) -> PulseOutcome:
+    return PulseOutcome(e_f, 990.0, reversal, plan.move_us, plan.brake_us, 0.3)
+
+
+def test_cells_are_the_decades_of_the_error_by_sign() -> None:
+    assert [cell(e) for e in (5, -10, 99.9, 100, -4e4, 2e6)] == [
+        (1, 0), (0, 1), (1, 1), (1, 2), (0, 4), (1, 5),
+    ]  # fmt: skip
+
+
+def test_the_plan_is_the_maps_move_and_the_tables_brake() -> None:
+    law = _trained()
+    plan = law.next_plan(LawContext.at_error(1000))
+    assert plan.move_us == pytest.approx(12103, abs=1)  # eq. 25: p(1000)
+    assert plan.brake_us == pytest.approx(-0.1 * plan.move_us)  # beta0
+    assert plan.brake_gap_us == pytest.approx(0.2 * plan.move_us)  # gamma0
+    assert law.next_pulse(LawContext.at_error(1000)) == plan.move_us
+    neg = law.next_plan(LawContext.at_error(-1000))
+    assert neg.move_us < 0 < neg.brake_us
+    small = law.next_plan(LawContext.at_error(50))  # below brake_from_counts: no brake
+    assert small == PulsePlan(law.next_pulse(LawContext.at_error(50)), 0.0, 0.0)
+    assert _trained(brake_from_counts=0).next_plan(LawContext.at_error(5)).brake_us < 0
+
+
+def test_the_tables_learn_from_reversals() -> None:
+    law = _trained()
+    ctx = LawContext.at_error(1000)
+    plan = law.next_plan(ctx)
+    law.observe_plan(ctx, plan, _outcome(plan))  # no reversal: a longer brake
+    assert law.beta[1][3] == pytest.approx(0.105) and law.gamma[1][3] == 0.2
+    law.observe_plan(ctx, plan, _outcome(plan, reversal=2.0))  # reversal: shorter
+    assert law.beta[1][3] == pytest.approx(0.0735)
+    assert (law.events[1][3], law.reversals[1][3]) == (2, 1)
+    assert law.beta[0][3] == 0.1 and law.beta[1][2] == 0.1  # other cells untouched
+    tol = _trained(reversal_tol_counts=2.0)
+    tol.observe_plan(ctx, plan, _outcome(plan, reversal=2.0))  # within the tolerance
+    assert tol.beta[1][3] == pytest.approx(0.105)
+
+
+def test_at_its_clamps_the_gap_moves_instead() -> None:
+    ctx = LawContext.at_error(-3000)
+    top = _trained(beta0=0.5, beta_max=0.5)
+    plan = top.next_plan(ctx)
+    top.observe_plan(ctx, plan, _outcome(plan))
+    assert (top.beta[0][3], top.gamma[0][3]) == (0.5, pytest.approx(0.18))  # earlier
+    low = _trained(beta0=0.05, beta_min=0.05)
+    plan = low.next_plan(ctx)
+    low.observe_plan(ctx, plan, _outcome(plan, reversal=1.0))
+    assert (low.beta[0][3], low.gamma[0][3]) == (0.05, pytest.approx(0.23))  # later
+
+
+def test_the_map_learns_the_applied_move_like_aic() -> None:
+    law, ref = _trained(), _trained()
+    ctx = LawContext.at_error(1000)
+    plan = law.next_plan(ctx)
+    capped = PulseOutcome(-40.0, 1040.0, 0.0, 11000.0, plan.brake_us, 0.3)
+    law.observe_plan(ctx, plan, capped)
+    ref.aic.observe(ctx, 11000.0, -40.0)
+    assert law.map is not None and ref.map is not None
+    assert law.map.p.tolist() == ref.map.p.tolist()
+    no_brake = PulseOutcome(1.0, 999.0, 0.0, plan.move_us, 0.0, 0.2)
+    beta = [list(r) for r in law.beta]
+    law.observe_plan(ctx, plan, no_brake)
+    assert law.beta == beta  # an event without a brake teaches the map only
+
+
+def test_bad_outcomes_are_refused_naming_the_field_and_change_nothing() -> None:
+    law = _trained()
+    ctx = LawContext.at_error(1000)
+    plan = law.next_plan(ctx)
+    before = law.state_dict()
+    for bad, field in [
+        (PulseOutcome(math.nan, 1.0, 0.0, plan.move_us, plan.brake_us, 0.1), "e_f_counts"),
+        (PulseOutcome(1.0, 1.0, -1.0, plan.move_us, plan.brake_us, 0.1), "reversal_counts"),
+        (PulseOutcome(1.0, -1.0, 0.0, plan.move_us, plan.brake_us, 0.1), "peak_counts"),
+        (PulseOutcome(1.0, 1.0, 0.0, math.inf, plan.brake_us, 0.1), "move_us"),
+    ]:
+        with pytest.raises(ValueError, match=field):
+            law.observe_plan(ctx, plan, bad)
+        assert law.state_dict() == before
+
+
+def test_state_round_trip_and_refusals() -> None:
+    law = _trained()
+    ctx = LawContext.at_error(1000)
+    plan = law.next_plan(ctx)
+    law.observe_plan(ctx, plan, _outcome(plan, reversal=3.0))
+    state = json.loads(json.dumps(law.state_dict()))
+    fresh = AICBrake()
+    assert fresh.state_dict() is None and fresh.needs_training()
+    fresh.load_state(state)
+    assert fresh.state_dict() == law.state_dict()
+    assert law.state_fingerprint().endswith("/decades=6")
+    assert law.state_fingerprint().startswith("aic-brake/state-v1/d_grid=-100000,")
+    before = law.state_dict()
+    beta_high = json.loads(json.dumps(state))
+    beta_high["beta"][1][3] = 0.9
+    for bad, field in [
+        ({**state, "beta": state["beta"][:1]}, "beta"),
+        (beta_high, "beta[1][3]"),
+        ({**state, "events": [[0] * 6, [0] * 5]}, "events[1]"),
+        ({**state, "map": {"format": "x"}}, "map"),
+        ({**state, "gamma": [[0.2] * 6, [0.2] * 5 + ["x"]]}, "gamma[1][5]"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(f"state field '{field}'")):
+            law.load_state(bad)
+        assert law.state_dict() == before
+    fresh.load_state(None)
+    assert fresh.needs_training() and fresh.beta[1][3] == 0.1
+
+
+def test_registry_protocols_and_params() -> None:
+    cfg = ControllerConfig(method="aic-brake", laws={"aic-brake": {"beta0": 0.2, "k_up": 0.1}})
+    law = registry.build_law("aic-brake", cfg)
+    assert isinstance(law, PlanningLaw) and isinstance(law, TrainableLaw)
+    assert isinstance(law, StatefulLaw) and registry.plugin("aic-brake").kind == "trainable"
+    assert law.params.beta0 == 0.2 and law.status()["k_up"] == 0.1
+    with pytest.raises(ValueError, match="beta0 must be within"):
+        ControllerConfig(method="aic-brake", laws={"aic-brake": {"beta0": 0.9}})
+    with pytest.raises(ValueError, match="unknown key"):
+        ControllerConfig(method="aic-brake", laws={"aic-brake": {"beta": 0.2}})
