@@ -48,6 +48,14 @@ from aicd.control.protocols import LawContext
 from aicd.control.sensitivity import check_alpha
 
 
+def map_field(name: str, v: Any) -> AICMap:
+    """A state field that holds an :meth:`AICMap.to_dict` (a lawstate rule)."""
+    try:
+        return AICMap.from_dict(v)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"state field {name!r}: {exc}") from None
+
+
 class AICController:
     """Adaptive Impulse Control (an :class:`~aicd.control.protocols.ImpulseLaw`).
 
@@ -146,13 +154,7 @@ class AICController:
             self.map = None
             return
 
-        def a_map(name: str, v: Any) -> AICMap:
-            try:
-                return AICMap.from_dict(v)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"state field {name!r}: {exc}") from None
-
-        self.map = lawstate.read_state(state, "aic", self.STATE_VERSION, {"map": a_map})["map"]
+        self.map = lawstate.read_state(state, "aic", self.STATE_VERSION, {"map": map_field})["map"]
 
     def state_fingerprint(self) -> str:
         return lawstate.fingerprint("aic", self.STATE_VERSION, d_grid=self.d_grid)

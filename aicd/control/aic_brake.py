@@ -49,7 +49,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from aicd.control import lawstate
-from aicd.control.aic import AICController
+from aicd.control.aic import AICController, map_field
 from aicd.control.aicmap import AICMap
 from aicd.control.config import AICConfig
 from aicd.control.interpolation import check_finite
@@ -217,14 +217,8 @@ class AICBrake:
 
             return check
 
-        def a_map(name: str, v: Any) -> AICMap:
-            try:
-                return AICMap.from_dict(v)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"state field {name!r}: {exc}") from None
-
         rules = {
-            "map": a_map,
+            "map": map_field,
             "beta": table(lawstate.finite, p.beta_min, p.beta_max),
             "gamma": table(lawstate.finite, 0.0, p.gamma_max),
             "events": table(lawstate.count),
