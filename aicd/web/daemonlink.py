@@ -56,11 +56,13 @@ class DaemonLink:
         publish: Publish,
         samples_hz: float = 1000.0,
         status_poll_s: float = 1.0,
+        status_timeout_s: float = 10.0,
     ) -> None:
         self.socket_path = socket_path
         self.publish = publish
         self.samples_hz = samples_hz
         self.status_poll_s = status_poll_s
+        self.status_timeout_s = status_timeout_s
         self.connected = False
         self.last_error: str | None = "not connected yet"
         self.connects = 0
@@ -145,7 +147,10 @@ class DaemonLink:
             self.publish({"type": "status", "status": self.status})
             self.publish({"type": "map", "map": self.map})
             poll = asyncio.create_task(self._poll_status())
-            await reading
+            await asyncio.wait({reading, poll}, return_when=asyncio.FIRST_COMPLETED)
+            stalled = poll.exception() if poll.done() else None
+            if stalled is not None:
+                raise stalled
             raise ConnectionError("the daemon closed the connection")
         finally:
             for task in (reading, poll):
@@ -173,11 +178,18 @@ class DaemonLink:
         self._pending.clear()
 
     async def _poll_status(self) -> None:
+        """Poll the status; a daemon that keeps the socket open but stops answering (hung,
+        SIGSTOPped, or a dead supervisor whose socket a child still holds) ends the
+        session, so the view shows it disconnected instead of a frozen status."""
         while True:
             await asyncio.sleep(self.status_poll_s)
-            with contextlib.suppress(RemoteError, DaemonUnavailable):
-                self.status = await self.call("status", timeout_s=10.0)
-                self.publish({"type": "status", "status": self.status})
+            try:
+                self.status = await self.call("status", timeout_s=self.status_timeout_s)
+            except RemoteError:
+                continue
+            except DaemonUnavailable as exc:
+                raise ConnectionError(f"the daemon stopped answering: {exc}") from None
+            self.publish({"type": "status", "status": self.status})
 
     async def _read_loop(self, reader: asyncio.StreamReader) -> None:
         while True:
