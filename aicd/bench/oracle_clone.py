@@ -14,10 +14,11 @@ A replay of a candidate pulse ``p`` [µs], on copies of everything that evolves:
     si', sf', plant state'  = copies of si, sf, plant state   (the plant state holds the
                               friction noise n(t), its next update time and the Park-Miller
                               LCG state S_RNG: the noise generator is cloned with it)
-    p = clamp(p, ±max_pulse_us)                                as Engine._arm
-    si'[ARM_T] = t_d + pulse_lead_samples·T;  si'[PULSE_NS] = round(|p|·1000)
-    si'[PULSE_LEVEL] = sgn(p);  si'[TRAVEL_CUT] = 0;  si'[PULSES] += 1;  si'[MODE] = ARMED
+    p = cap_pulse(p, max_pulse_us)                             as the engine's _arm
     si'[RING_CAP] = 0                                          (no samples to a ring)
+    arm_pulse(si', arm_t_ns = t_d + pulse_lead_samples·T, p)   the engine's own arming
+                              (aicd.engine.arming: ARM_T, PULSE_NS, PULSE_LEVEL, no travel
+                              cut, no brake, PULSES += 1, MODE = ARMED)
     run the compiled loop on the copies until SETTLED, SETTLE_TIMEOUT or FAULT
 
 The outcome is read from the copies exactly as the engine reads its own registers at that
@@ -37,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from aicd.engine import kernels as K
+from aicd.engine.arming import arm_pulse, cap_pulse
 from aicd.engine.vloop import make_virtual_runner
 
 #: The engine slot the oracle runs in. The engine's method list is fixed today (``aic``,
@@ -116,18 +118,13 @@ class EngineCloneSource:
         """Apply ``p_us`` to a copy of the snapshot and run it to its settle event."""
         if not math.isfinite(p_us):
             raise ValueError(f"replay: pulse must be a finite number of µs, got {p_us!r}")
-        p = max(-self._max_pulse_us, min(self._max_pulse_us, float(p_us)))
+        p, _clamped = cap_pulse(float(p_us), self._max_pulse_us)
         si, sf, ps = self._si, self._sf, self._ps
         np.copyto(si, self._snap_si)
         np.copyto(sf, self._snap_sf)
         np.copyto(ps, self._snap_ps)
         si[K.I_RING_CAP] = 0
-        si[K.I_ARM_T] = int(self._snap_si[K.I_T_SAMPLE]) + self._lead_ns
-        si[K.I_TRAVEL_CUT] = 0
-        si[K.I_PULSE_NS] = round(abs(p) * 1000.0)
-        si[K.I_PULSE_LEVEL] = 1 if p > 0 else -1
-        si[K.I_PULSES] += 1
-        si[K.I_MODE] = K.M_ARMED
+        arm_pulse(si, arm_t_ns=int(self._snap_si[K.I_T_SAMPLE]) + self._lead_ns, p_us=p)
         self.replays += 1
         while True:
             ev = int(

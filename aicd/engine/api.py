@@ -339,6 +339,9 @@ class PulseEvent(TypedDict):
     training: bool
     open_loop: bool
     method: str
+    #: a plan's (PlanningLaw) event only: its brake and the measured PulseOutcome
+    brake: NotRequired[dict[str, Any]]
+    outcome: NotRequired[dict[str, float]]
 
 
 class LawStateEvent(TypedDict):

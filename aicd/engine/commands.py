@@ -212,6 +212,8 @@ class Commands(EngineState):
             self._error(cmd, "busy: method.set is refused while a move runs")
             return
         self.laws.get(method)
+        if method != self.method:
+            self._zero_now()  # the hold belongs to the law that set it
         self.method = method
         self._use_law(method)
         self._ack(cmd)

@@ -111,6 +111,14 @@ class EngineConfig(BaseModel):
         description="a training pulse is cut once the load has covered 1/(1 + this) of "
         "its room to the soft limit (the rest is for the coast after the cut)",
     )
+    hold_max: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="the most effort [fraction of full scale] a HoldingLaw may hold between "
+        "its pulses; a law's hold is clamped to +/- this; 0 = holding off (a law's hold is "
+        "ignored, and the status says so)",
+    )
     recovery_slack_counts: int = Field(
         50,
         ge=0,

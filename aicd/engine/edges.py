@@ -5,9 +5,9 @@
 (wake-up lateness, pulse-end edge error). See :mod:`aicd.engine.kernels` for a
 sample's order.
 
-``tick`` (kernels.py) inlines :func:`hist_add`: numba's disk cache of a kernel is keyed on
-its own file only, so a change here must touch kernels.py too (as a change of the
-register table rewrites both stamps).
+``tick`` (kernels.py) takes in :func:`hist_add`'s code: numba's disk cache of a kernel is
+keyed on its own file only, so kernels.py's stamp covers this file's text (a change here
+makes it stale; ``python -m aicd.engine.registers`` rewrites it).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from numba import njit
 from aicd.engine.layout import *  # noqa: F403
 from aicd.jit import kernel
 
-# register layout: 764d7bd1d0f1
+# kernel cache stamp: 0b270efbf64b
 
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
@@ -46,28 +46,56 @@ def hist_add(si: IArray, base: int, nbins: int, value_ns: int) -> None:
 
 @kernel()
 def mark_write(si: IArray, sf: FArray, t_w: int) -> None:
-    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here."""
+    """The output ``sf[F_OUT]`` was written at ``t_w``; a starting pulse is timed from here
+    (its end is due at ``t_w + |p|`` and writes the hold, ``EDGE_OUT``)."""
     sf[F_OUT_W] = sf[F_OUT]
     si[I_WRITES] += 1
     if si[I_MODE] == M_PULSE and si[I_PULSE_START] < 0:
         si[I_PULSE_START] = t_w
+        si[I_ON_T] = t_w
         si[I_EDGE_NOM] = t_w + si[I_PULSE_NS]
         si[I_EDGE_T] = si[I_EDGE_NOM]
+        sf[F_EDGE_OUT] = sf[F_HOLD_EFFORT]
 
 
 @kernel()
 def mark_edge(si: IArray, sf: FArray, t_w: int) -> None:
-    """The pulse-end 0 was written at ``t_w`` (nominal time ``si[I_EDGE_T]``)."""
+    """The edge due at ``si[I_EDGE_T]`` wrote ``sf[F_EDGE_OUT]`` at ``t_w``.
+
+    An ordinary pulse end (``BRAKE_STAGE`` NONE) or a brake's end (BRAKE) is the event's
+    last edge: ``EDGE_ACT = t_w``, nothing more is due. A plan's move end (MOVE) makes
+    the brake's start due ``BRAKE_GAP_NS`` later (it will write ``BRAKE_LEVEL``); the
+    brake's start (GAP) makes its end due ``BRAKE_NS`` later (it will write the hold).
+    Every edge's error ``t_w - EDGE_NOM`` goes into the histogram."""
     err = t_w - si[I_EDGE_NOM]
-    si[I_EDGE_ACT] = t_w
-    si[I_EDGE_T] = NEVER
-    sf[F_OUT] = 0.0
-    sf[F_OUT_W] = 0.0
+    out = sf[F_EDGE_OUT]
+    sf[F_OUT] = out
+    sf[F_OUT_W] = out
     si[I_WRITES] += 1
     si[I_EDGE_COUNT] += 1
     if err > si[I_EDGE_MAX_ERR]:
         si[I_EDGE_MAX_ERR] = err
     hist_add(si, I_EDGE_HIST, EDGE_BINS, err)
+    stage = si[I_BRAKE_STAGE]
+    if stage != BS_MOVE and stage != BS_GAP:  # the event's last edge
+        si[I_EDGE_ACT] = t_w
+        si[I_EDGE_T] = NEVER
+        si[I_BRAKE_STAGE] = BS_NONE
+        return
+    if err > si[I_BRAKE_EDGE_ERR]:
+        si[I_BRAKE_EDGE_ERR] = err
+    if stage == BS_MOVE:
+        si[I_MOVE_END] = t_w
+        si[I_EDGE_NOM] = t_w + si[I_BRAKE_GAP_NS]
+        sf[F_EDGE_OUT] = float(si[I_BRAKE_LEVEL])
+        si[I_BRAKE_STAGE] = BS_GAP
+    else:  # BS_GAP: the brake started now
+        si[I_BRAKE_START] = t_w
+        si[I_ON_T] = t_w
+        si[I_EDGE_NOM] = t_w + si[I_BRAKE_NS]
+        sf[F_EDGE_OUT] = sf[F_HOLD_EFFORT]
+        si[I_BRAKE_STAGE] = BS_BRAKE
+    si[I_EDGE_T] = si[I_EDGE_NOM]
 
 
 @kernel()

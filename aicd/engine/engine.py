@@ -11,7 +11,8 @@ The Python that runs once per *event* is split by job:
   the compiled loop of :mod:`aicd.engine.vloop` when the driver's ``compiled_plant()``
   gives one, else the same Python loop on the virtual clock);
 * :mod:`aicd.engine.motion` -- figure 17: the jobs (:mod:`aicd.engine.jobs`) at each
-  kernel event;
+  kernel event; a reference's decisions (:mod:`aicd.engine.references`), arming and
+  the open-loop jobs (:mod:`aicd.engine.openloop`), the hold (:mod:`aicd.engine.hold`);
 * :mod:`aicd.engine.commands` -- one handler per command (:mod:`aicd.engine.api`).
 
 Every exit path zeroes the output (``finally`` + SIGTERM handler).
@@ -149,6 +150,7 @@ class Engine(Commands, Motion, Loops):
         self._last_p_us = 0.0
         #: the operator disabled the actuator (driver INACTIVE); survives a fault and reset
         self._disabled = False
+        self._hold_method: str | None = None
 
     # ---- life cycle ------------------------------------------------------------------
     def start(self) -> None:
@@ -169,6 +171,7 @@ class Engine(Commands, Motion, Loops):
         si[K.I_LATE_BOUND_NS] = round(e.late_pulse_bound_us * 1000)
         si[K.I_PID_MAX_NS] = round(e.pid_max_s * 1e9)
         si[K.I_GUARD_NS] = self._guard_ns
+        sf[K.F_HOLD_MAX] = e.hold_max
         self._publish_info()
         warm_up()
         self.driver.configure()
@@ -202,6 +205,11 @@ class Engine(Commands, Motion, Loops):
         try:
             self.sf[K.F_OUT] = 0.0
             self.si[K.I_EDGE_T] = K.NEVER
+            self.si[K.I_BRAKE_STAGE] = K.BS_NONE
+            self.sf[K.F_EDGE_OUT] = 0.0
+            self.sf[K.F_HOLD_EFFORT] = 0.0
+            self.sf[K.F_HOLD_ASKED] = 0.0
+            self._hold_method = None
         except Exception:
             pass
         self.driver.safe_stop()

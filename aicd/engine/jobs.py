@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, NamedTuple
 
-from aicd.control.protocols import LawContext
+from aicd.control.protocols import LawContext, PulsePlan
 from aicd.control.training_plan import TrainingPlan
 
 
@@ -63,7 +63,8 @@ class Phase(Enum):
 
 @dataclass
 class PulseRecord:
-    """The pulse in flight: where it was decided and what was applied."""
+    """The pulse (or a plan's move and brake) in flight: where it was decided and what was
+    applied."""
 
     y_i: int = 0
     e_i: float = 0.0
@@ -71,6 +72,9 @@ class PulseRecord:
     clamped: bool = False
     start_delay_samples: int = 0
     ctx: LawContext | None = None  # closed loop: what the law decided it on
+    plan: PulsePlan | None = None  # a PlanningLaw's event: the plan as the law gave it
+    brake_us: float = 0.0  # the plan's brake as applied (capped); 0 = none
+    brake_clamped: bool = False
 
 
 @dataclass

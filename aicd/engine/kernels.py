@@ -98,7 +98,7 @@ from aicd.engine.layout import *  # noqa: F403  (re-exported: K.I_*, K.F_*, K.M_
 from aicd.engine.registers import Fault, Mode
 from aicd.jit import kernel
 
-# register layout: 764d7bd1d0f1
+# kernel cache stamp: e2a6679144e8
 
 IArray = npt.NDArray[np.int64]
 FArray = npt.NDArray[np.float64]
@@ -179,7 +179,11 @@ def trip(si: IArray, sf: FArray, code: int, value: int) -> None:
     si[I_FAULT] = code
     si[I_FAULT_VALUE] = value
     si[I_EDGE_T] = NEVER
+    si[I_BRAKE_STAGE] = BS_NONE
     sf[F_OUT] = 0.0
+    sf[F_EDGE_OUT] = 0.0
+    sf[F_HOLD_EFFORT] = 0.0
+    sf[F_HOLD_ASKED] = 0.0
 
 
 @kernel()
@@ -288,10 +292,20 @@ def tick(
             mode == M_PULSE
             and si[I_PULSE_START] >= 0
             and si[I_EDGE_ACT] < 0
-            and t_s - si[I_PULSE_START] > si[I_MAX_PULSE_NS] + period
+            and si[I_BRAKE_STAGE] != BS_GAP
+            and t_s - si[I_ON_T] > si[I_MAX_PULSE_NS] + period
         ):
             fault = F_MAX_PULSE
-            value = (t_s - si[I_PULSE_START]) // 1000
+            value = (t_s - si[I_ON_T]) // 1000
+        if si[I_PLAN_DIR] != 0 and M_ARMED <= mode <= M_SETTLE:  # (ARMED, PULSE, SETTLE)
+            # a plan's outcome: the furthest excursion in the move's direction, and the
+            # least one since (reversal = peak - trough)
+            d = (y - si[I_PLAN_Y0]) * si[I_PLAN_DIR]
+            if d > si[I_PLAN_PEAK]:
+                si[I_PLAN_PEAK] = d
+                si[I_PLAN_TROUGH] = d
+            elif d < si[I_PLAN_TROUGH]:
+                si[I_PLAN_TROUGH] = d
 
         if fault != F_NONE:
             trip(si, sf, fault, value)
@@ -318,6 +332,7 @@ def tick(
             if (
                 cut > 0
                 and si[I_EDGE_ACT] < 0
+                and si[I_BRAKE_STAGE] != BS_GAP
                 and si[I_EDGE_T] > t_r
                 and abs(y - si[I_CUT_Y0]) >= cut
             ):
@@ -326,8 +341,10 @@ def tick(
                 si[I_EDGE_T] = t_r
                 si[I_EDGE_NOM] = t_r
                 si[I_PULSE_CUT] = 1
-            if si[I_EDGE_ACT] >= 0:
+            if si[I_EDGE_ACT] >= 0:  # the last edge (a plan's: the brake's end) is written
                 err = si[I_EDGE_ACT] - si[I_EDGE_NOM]
+                if si[I_BRAKE_NS] > 0 and si[I_BRAKE_EDGE_ERR] > err:
+                    err = si[I_BRAKE_EDGE_ERR]
                 si[I_PULSE_ERR] = err
                 si[I_PULSE_LATE] = 1 if err > si[I_LATE_BOUND_NS] else 0
                 si[I_LATE_PULSES] += si[I_PULSE_LATE]

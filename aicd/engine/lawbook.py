@@ -13,7 +13,14 @@ from what it is:
 * :class:`ImpulseLaw` -- one pulse per decision (figure 17); a :class:`TrainableLaw` can
   also be trained open loop;
 * :class:`StatefulLaw` (any of the above as well) -- its learned state is published
-  (``law_state`` events) and can be set (``law.set_state``).
+  (``law_state`` events) and can be set (``law.set_state``);
+* an impulse law (or a hybrid's impulse phase) that is a :class:`PlanningLaw` runs each
+  event as a plan (a move, then a brake), one that is a :class:`HoldingLaw` holds an
+  effort between its pulses.
+
+What a law is, is found once, when it is put, into one :class:`LawEntry` per method (a
+runtime-checkable protocol's ``isinstance`` walks its attributes: too slow for every
+pulse).
 
 "The map" is AIC's learned state under its older names (``map``, ``map.set``,
 ``map.train``): :class:`AICMapLaw` is what those aliases need of the law named ``aic``.
@@ -23,13 +30,16 @@ from what it is:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from aicd.control import registry
 from aicd.control.protocols import (
     HandOver,
+    HoldingLaw,
     HybridLaw,
     ImpulseLaw,
+    PlanningLaw,
     SampleLaw,
     StatefulLaw,
     TrainableLaw,
@@ -65,6 +75,34 @@ def law_kind(law: object) -> str:
     )
 
 
+@dataclass(frozen=True, slots=True)
+class LawEntry:
+    """One method's law and what it is (None: it is not that)."""
+
+    law: Law
+    kind: str  # law_kind: "hybrid", "sample" or "impulse"
+    impulse: ImpulseLaw | None  # the law, or a hybrid's impulse phase
+    trainable: TrainableLaw | None
+    stateful: StatefulLaw | None
+    planning: PlanningLaw | None  # the impulse law, when its events are plans
+    holding: HoldingLaw | None  # the impulse law, when it holds an effort between pulses
+
+    @classmethod
+    def of(cls, law: Any) -> LawEntry:
+        kind = law_kind(law)
+        phase = law.impulse_phase() if isinstance(law, HybridLaw) else law
+        impulse = phase if isinstance(phase, ImpulseLaw) else None
+        return cls(
+            law=law,
+            kind=kind,
+            impulse=impulse,
+            trainable=impulse if isinstance(impulse, TrainableLaw) else None,
+            stateful=law if isinstance(law, StatefulLaw) else None,
+            planning=impulse if isinstance(impulse, PlanningLaw) else None,
+            holding=impulse if isinstance(impulse, HoldingLaw) else None,
+        )
+
+
 class LawBook:
     """Laws by method name; see the module docstring."""
 
@@ -76,23 +114,17 @@ class LawBook:
     ) -> None:
         self._controller = controller
         self._build = factory or (lambda name: registry.build_law(name, controller))
-        self._laws: dict[str, Law] = {}
-        self._kinds: dict[str, str] = {}
-        # what each law is, found once when it is put: a runtime-checkable protocol's
-        # isinstance walks its attributes, too slow for every pulse
-        self._impulse: dict[str, ImpulseLaw | None] = {}
-        self._trainable: dict[str, TrainableLaw | None] = {}
-        self._stateful: dict[str, StatefulLaw | None] = {}
+        self._entries: dict[str, LawEntry] = {}
         for name, law in (laws or {}).items():
             self.put(name, law)
 
     def names(self) -> tuple[str, ...]:
         """Every method name this engine can run: the registry's, then those given."""
         known = registry.law_names()
-        return known + tuple(n for n in self._laws if n not in known)
+        return known + tuple(n for n in self._entries if n not in known)
 
     def known(self, name: str) -> bool:
-        return name in self._laws or name in registry.law_names()
+        return name in self._entries or name in registry.law_names()
 
     def unknown_message(self, name: object) -> str:
         return f"unknown method {name!r}; expected one of {', '.join(self.names())}"
@@ -101,43 +133,39 @@ class LawBook:
         """Use ``law`` (already built) for ``name``; TypeError if it is not a law."""
         if not isinstance(name, str) or not name:
             raise ValueError(f"a law's method name must be a non-empty string, got {name!r}")
-        kind = law_kind(law)
-        self._laws[name] = law
-        self._kinds[name] = kind
-        impulse = law.impulse_phase() if isinstance(law, HybridLaw) else law
-        self._impulse[name] = impulse if isinstance(impulse, ImpulseLaw) else None
-        self._trainable[name] = impulse if isinstance(impulse, TrainableLaw) else None
-        self._stateful[name] = law if isinstance(law, StatefulLaw) else None
+        self._entries[name] = LawEntry.of(law)
 
     def _forget(self, name: str) -> None:
-        for table in (self._laws, self._kinds, self._impulse, self._trainable, self._stateful):
-            table.pop(name, None)
+        self._entries.pop(name, None)
 
-    def get(self, name: str) -> Law:
-        """The law for ``name``, built now if it was not yet (raises what the build
-        raises: UnknownLawError, ValueError naming the parameter)."""
-        if name not in self._laws:
+    def entry(self, name: str) -> LawEntry:
+        """The law for ``name`` and what it is, built now if it was not yet (raises what
+        the build raises: UnknownLawError, ValueError naming the parameter)."""
+        if name not in self._entries:
             if name == FIXED and self._controller.fixed.b is None:
                 self.put(name, self._fixed_from_map())
             else:
                 self.put(name, self._build(name))
-        return self._laws[name]
+        return self._entries[name]
+
+    def get(self, name: str) -> Law:
+        """The law for ``name`` (see :meth:`entry`)."""
+        return self.entry(name).law
 
     def kind(self, name: str) -> str:
-        self.get(name)
-        return self._kinds[name]
+        return self.entry(name).kind
 
     def built(self, name: str) -> Law | None:
         """The law for ``name`` if it was built, else None (builds nothing)."""
-        return self._laws.get(name)
+        entry = self._entries.get(name)
+        return None if entry is None else entry.law
 
     def impulse(self, name: str) -> ImpulseLaw:
         """The impulse law of ``name`` (a hybrid's impulse phase)."""
-        law = self.get(name)
-        impulse = self._impulse[name]
-        if impulse is None:
-            raise TypeError(f"method {name} ({type(law).__name__}) decides no pulses")
-        return impulse
+        entry = self.entry(name)
+        if entry.impulse is None:
+            raise TypeError(f"method {name} ({type(entry.law).__name__}) decides no pulses")
+        return entry.impulse
 
     def sample(self, name: str) -> SampleLaw:
         """The sample-rate law of ``name`` (a hybrid's sample phase)."""
@@ -156,18 +184,19 @@ class LawBook:
 
     def trainable(self, name: str) -> TrainableLaw | None:
         self.impulse(name)
-        return self._trainable[name]
+        return self._entries[name].trainable
 
     def stateful(self, name: str) -> StatefulLaw | None:
         """The law of ``name`` if it is built and a StatefulLaw, else None."""
-        return self._stateful.get(name)
+        entry = self._entries.get(name)
+        return None if entry is None else entry.stateful
 
     def stateful_names(self) -> list[str]:
-        return [n for n, law in self._stateful.items() if law is not None]
+        return [n for n, entry in self._entries.items() if entry.stateful is not None]
 
     # ---- AIC's map (the older names of AIC's state) ---------------------------------
     def aic_map(self) -> AICMap | None:
-        law = self._laws.get(AIC)
+        law = self.built(AIC)
         return law.map if isinstance(law, AICMapLaw) else None
 
     def set_aic_map(self, data: dict[str, Any] | None, current_method: str) -> None:
@@ -182,7 +211,7 @@ class LawBook:
         if data is not None and not isinstance(data, dict):
             raise ValueError("map must be an AICMap dict or null")
         law.map = None if data is None else AICMap.from_dict(data)
-        fixed = self._laws.get(FIXED)
+        fixed = self.built(FIXED)
         if isinstance(fixed, FixedLaw) and fixed.b_source == "aic map" and current_method != FIXED:
             self._forget(FIXED)
 

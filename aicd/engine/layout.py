@@ -3,7 +3,7 @@ aicd.engine.registers rewrites it). Indices of the kernel's register file."""
 
 from typing import Final
 
-LAYOUT_HASH: Final = "764d7bd1d0f1"
+LAYOUT_HASH: Final = "0b270efbf64b"
 
 M_STARTING: Final = 0
 M_IDLE: Final = 1
@@ -33,6 +33,11 @@ EV_FAULT: Final = 4
 EV_TIME: Final = 5
 EV_SAMPLES: Final = 6
 EV_HANDOVER: Final = 7
+
+BS_NONE: Final = 0
+BS_MOVE: Final = 1
+BS_GAP: Final = 2
+BS_BRAKE: Final = 3
 
 I_MODE: Final = 0  # [Mode] the engine's mode
 I_PERIOD: Final = 1  # [ns] sample period T
@@ -113,7 +118,19 @@ I_HO_ACTIVE: Final = 75  # [flag] 1: the PID phase is a hybrid's sample phase (h
 I_HO_STALL_N: Final = 76  # [samples] hand-over: still samples needed in the band; 0 = off
 I_HO_MAX_NS: Final = 77  # [ns] hand-over: the sample phase ends after this
 I_HO_STILL: Final = 78  # [samples] hand-over: identical load readings in a row
-SI_SCALARS: Final = 79
+I_ON_T: Final = 79  # [ns (engine clock)] when the output last went on (a move or a brake): the har
+I_BRAKE_STAGE: Final = 80  # [BrakeStage] which edge of a plan is due at EDGE_T
+I_BRAKE_NS: Final = 81  # [ns] length of the plan's braking pulse; 0 = no brake
+I_BRAKE_GAP_NS: Final = 82  # [ns] from the move's end write to the brake's start
+I_BRAKE_LEVEL: Final = 83  # [sign] +1 or -1: the brake's effort (opposite to the move's)
+I_BRAKE_START: Final = 84  # [ns (engine clock)] when the brake's first write happened (-1: not yet
+I_MOVE_END: Final = 85  # [ns (engine clock)] when a plan's move-end write happened (-1: not yet)
+I_BRAKE_EDGE_ERR: Final = 86  # [ns] largest edge error of a plan's move end and brake start
+I_PLAN_DIR: Final = 87  # [sign] +1 or -1: the plan's move direction, outcome measured; 0 = off
+I_PLAN_Y0: Final = 88  # [counts] the plan's y_i: excursions are measured from here
+I_PLAN_PEAK: Final = 89  # [counts] furthest excursion past PLAN_Y0 in PLAN_DIR (>= 0)
+I_PLAN_TROUGH: Final = 90  # [counts] least excursion since PLAN_PEAK was reached
+SI_SCALARS: Final = 91
 
 F_OUT: Final = 0  # [effort] effort the engine commands now (-1..1)
 F_OUT_W: Final = 1  # [effort] effort last written to the driver
@@ -123,6 +140,10 @@ F_TOL: Final = 4  # [counts] tolerance of the active move
 F_ERR: Final = 5  # [counts] last error r - y
 F_PID_EFFORT: Final = 6  # [effort] last effort of the sample-rate law
 F_HO_BAND: Final = 7  # [counts] hand-over: |r - y| at or below this may hand over; 0 = off
+F_EDGE_OUT: Final = 8  # [effort] what the edge due at EDGE_T writes (the hold, or a brake)
+F_HOLD_EFFORT: Final = 9  # [effort] effort held while no pulse is on (clamped); 0 = none
+F_HOLD_ASKED: Final = 10  # [effort] the hold the law asked for, before the clamp
+F_HOLD_MAX: Final = 11  # [effort] engine.hold_max: |hold| clamp; 0 = holding off
 SF_SIZE: Final = 16
 I_LAT_HIST: Final = 128
 
@@ -206,6 +227,18 @@ SI_NAMES: Final = (
     "HO_STALL_N",
     "HO_MAX_NS",
     "HO_STILL",
+    "ON_T",
+    "BRAKE_STAGE",
+    "BRAKE_NS",
+    "BRAKE_GAP_NS",
+    "BRAKE_LEVEL",
+    "BRAKE_START",
+    "MOVE_END",
+    "BRAKE_EDGE_ERR",
+    "PLAN_DIR",
+    "PLAN_Y0",
+    "PLAN_PEAK",
+    "PLAN_TROUGH",
 )
 SF_NAMES: Final = (
     "OUT",
@@ -216,4 +249,8 @@ SF_NAMES: Final = (
     "ERR",
     "PID_EFFORT",
     "HO_BAND",
+    "EDGE_OUT",
+    "HOLD_EFFORT",
+    "HOLD_ASKED",
+    "HOLD_MAX",
 )

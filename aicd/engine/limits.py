@@ -1,5 +1,6 @@
-"""The engine's safe states outside the kernel: zero the output now, and the soft limits
-a move is checked against (widened for a recovery move that starts outside them)."""
+"""The engine's safe states outside the kernel: zero the output now (the hold and a
+pending brake with it), and the soft limits a move is checked against (widened for a
+recovery move that starts outside them)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,16 @@ from drivers.base import DriverError
 
 class SoftLimits(EngineState):
     def _zero_now(self) -> None:
-        """Output to zero at once (between samples); cancel a pulse in progress."""
+        """Output to zero at once (between samples); cancel a pulse in progress, a plan's
+        brake that has not fired and the hold."""
         si, sf = self.si, self.sf
         sf[K.F_OUT] = 0.0
         si[K.I_EDGE_T] = K.NEVER
+        si[K.I_BRAKE_STAGE] = K.BS_NONE
+        sf[K.F_EDGE_OUT] = 0.0
+        sf[K.F_HOLD_EFFORT] = 0.0
+        sf[K.F_HOLD_ASKED] = 0.0
+        self._hold_method = None
         mode = int(si[K.I_MODE])
         if mode in (K.M_ARMED, K.M_PULSE, K.M_SETTLE, K.M_PID):
             K.enter_idle(si, int(si[K.I_T_SAMPLE]), False)

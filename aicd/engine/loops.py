@@ -6,10 +6,11 @@ sample::
     commands pending: handle them (a deadline passed meanwhile: OVERRUN_FLAG)
     t_s = si[I_T_NEXT]; stop at t_stop, when idle (until_idle), on shutdown, or when
     the supervisor died (real time: re-parented)
-    a pulse end due by t_s + guard: spin to it, write 0, mark_edge
+    each edge due by t_s + guard: spin to it, write EDGE_OUT (the hold: 0 without one;
+    a plan's brake start: the brake's level), mark_edge
     wait (spin if a pulse ends this period) until t_s; read; ev = tick(...)
     the output changed: write it; mark_write
-    a pulse ends before t_s + T: spin to it, write 0, mark_edge
+    each edge due before t_s + T: spin to it, write EDGE_OUT, mark_edge
     schedule_next; then one of: the event's Python (motion.py); a decision that waited
     for spare time (Pacing.SPARE_TIME); one deferred event pushed if 40 us remain
 
@@ -168,13 +169,15 @@ class Loops(EngineState):
             if t_s >= t_stop or (until_idle and self.idle()):
                 break
             te = int(si[K.I_EDGE_T])
-            if te <= t_s + guard:
+            near = te < t_s + period
+            while te <= t_s + guard:  # (a plan's edges may follow each other closely)
                 spin(te)
                 tw = now()
-                write(0.0)
+                write(float(sf[K.F_EDGE_OUT]))
                 mark_edge(si, sf, tw)
-            if te < t_s + period:
-                spin(t_s)  # a pulse ends in this period: no sleep, no wake-up latency
+                te = int(si[K.I_EDGE_T])
+            if near or te < t_s + period:
+                spin(t_s)  # an edge falls in this period: no sleep, no wake-up latency
             else:
                 wait(t_s)
             t_r = now()
@@ -185,11 +188,12 @@ class Loops(EngineState):
                 write(float(sf[K.F_OUT]))
                 mark_write(si, sf, tw)
             te = int(si[K.I_EDGE_T])
-            if te < t_s + period:
+            while te < t_s + period:
                 spin(te)
                 tw = now()
-                write(0.0)
+                write(float(sf[K.F_EDGE_OUT]))
                 mark_edge(si, sf, tw)
+                te = int(si[K.I_EDGE_T])
             schedule_next(si, t_s, now())
             if ev:
                 self._on_event(ev)

@@ -11,8 +11,11 @@ as plain constants: :func:`render_layout` writes them, with the modes, faults an
 into :mod:`aicd.engine.layout` (checked in, ``python -m aicd.engine.registers`` rewrites
 it). Why a generated module, not names made at import: mypy and ruff see every ``I_*``
 name, and numba's on-disk cache (keyed on each kernel file, blind to the globals it
-froze) is kept honest by a stamp: every module with compiled code that reads the layout
-carries ``# register layout: <hash>``, rewritten with it, so a changed table changes
+froze, and blind to the compiled callees it linked in from other files) is kept honest
+by a stamp: every module with compiled code that reads the layout carries
+``# kernel cache stamp: <hash>`` of the layout and of the files of its cached code's
+callees (:data:`STAMPED`: ``tick`` links in ``hist_add`` from edges.py and ``pid_step``
+from aicd/control/pid.py), rewritten with them, so a changed table or callee changes
 those files and their cached kernels are compiled again.
 ``tests/engine/test_registers.py`` fails when the generated module or a stamp is stale.
 """
@@ -73,11 +76,23 @@ class KernelEvent(IntEnum):
     HANDOVER = 7  # a hybrid's sample phase gave the reference to pulses (output now 0)
 
 
+class BrakeStage(IntEnum):
+    """Where a plan's braking pulse is (``si[I_BRAKE_STAGE]``): the edge due at
+    ``EDGE_T`` is the move's end (MOVE), the brake's start (GAP) or the brake's end
+    (BRAKE); NONE: no brake, the edge due is an ordinary pulse end."""
+
+    NONE = 0
+    MOVE = 1  # the move pulse is armed or on; its end starts the gap
+    GAP = 2  # between the move's end and the brake's start (the output holds)
+    BRAKE = 3  # the brake pulse is on; its end is the event's last edge
+
+
 #: the layout's constant prefixes per enum (the names the kernels have always used)
 ENUM_PREFIXES: tuple[tuple[str, type[IntEnum], dict[str, str]], ...] = (
     ("M_", Mode, {}),
     ("F_", Fault, {"ENCODER_JUMP": "JUMP"}),
     ("EV_", KernelEvent, {}),
+    ("BS_", BrakeStage, {}),
 )
 
 N = "ns (engine clock)"
@@ -163,6 +178,18 @@ SI_REGISTERS: tuple[Register, ...] = (
     Register("HO_STALL_N", "samples", "hand-over: still samples needed in the band; 0 = off"),
     Register("HO_MAX_NS", "ns", "hand-over: the sample phase ends after this"),
     Register("HO_STILL", "samples", "hand-over: identical load readings in a row"),
+    Register("ON_T", N, "when the output last went on (a move or a brake): the hard cap's clock"),
+    Register("BRAKE_STAGE", "BrakeStage", "which edge of a plan is due at EDGE_T"),
+    Register("BRAKE_NS", "ns", "length of the plan's braking pulse; 0 = no brake"),
+    Register("BRAKE_GAP_NS", "ns", "from the move's end write to the brake's start"),
+    Register("BRAKE_LEVEL", "sign", "+1 or -1: the brake's effort (opposite to the move's)"),
+    Register("BRAKE_START", N, "when the brake's first write happened (-1: not yet)"),
+    Register("MOVE_END", N, "when a plan's move-end write happened (-1: not yet)"),
+    Register("BRAKE_EDGE_ERR", "ns", "largest edge error of a plan's move end and brake start"),
+    Register("PLAN_DIR", "sign", "+1 or -1: the plan's move direction, outcome measured; 0 = off"),
+    Register("PLAN_Y0", C, "the plan's y_i: excursions are measured from here"),
+    Register("PLAN_PEAK", C, "furthest excursion past PLAN_Y0 in PLAN_DIR (>= 0)"),
+    Register("PLAN_TROUGH", C, "least excursion since PLAN_PEAK was reached"),
 )
 
 SF_REGISTERS: tuple[Register, ...] = (
@@ -174,22 +201,48 @@ SF_REGISTERS: tuple[Register, ...] = (
     Register("ERR", C, "last error r - y"),
     Register("PID_EFFORT", "effort", "last effort of the sample-rate law"),
     Register("HO_BAND", C, "hand-over: |r - y| at or below this may hand over; 0 = off"),
+    Register("EDGE_OUT", "effort", "what the edge due at EDGE_T writes (the hold, or a brake)"),
+    Register("HOLD_EFFORT", "effort", "effort held while no pulse is on (clamped); 0 = none"),
+    Register("HOLD_ASKED", "effort", "the hold the law asked for, before the clamp"),
+    Register("HOLD_MAX", "effort", "engine.hold_max: |hold| clamp; 0 = holding off"),
 )
 
 #: the first histogram cell of ``si`` (the scalar cells must fit below it)
 I_LAT_HIST = 128
 SF_SIZE = 16
 
-_STAMP_PREFIX = "# register layout: "
-#: modules with compiled code that read the layout (they carry the stamp)
-STAMPED = ("kernels.py", "edges.py", "vloop.py")
+_STAMP_PREFIX = "# kernel cache stamp: "
 _HERE = Path(__file__).resolve().parent
+#: modules with disk-cached compiled code that read the layout (they carry the stamp), and
+#: the files of the compiled callees each one's cached code takes in (numba links a
+#: callee's machine code into its caller's cache entry, keyed on the caller's file
+#: only): tick calls hist_add (edges.py) and pid_step (aicd/control/pid.py)
+STAMPED: dict[str, tuple[str, ...]] = {
+    "kernels.py": ("edges.py", "../control/pid.py"),
+    "edges.py": (),
+    "vloop.py": (),
+}
+
+
+def _source(name: str) -> str:
+    """A stamped module's dependency text, without any stamp line (no circularity)."""
+    text = (_HERE / name).read_text()
+    return "".join(ln for ln in text.splitlines(True) if not ln.startswith(_STAMP_PREFIX))
 
 
 def layout_hash() -> str:
     """A short hash of everything the generated layout contains."""
     text = render_layout(stamp=False)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def module_stamp(name: str) -> str:
+    """The stamp of a stamped module: its layout and its compiled callees' sources."""
+    h = hashlib.sha256(render_layout(stamp=False).encode())
+    for dep in STAMPED[name]:
+        h.update(dep.encode())
+        h.update(_source(dep).encode())
+    return h.hexdigest()[:12]
 
 
 def render_layout(stamp: bool = True) -> str:
@@ -223,20 +276,21 @@ def render_layout(stamp: bool = True) -> str:
     return "\n".join(lines)
 
 
-def stamp_line() -> str:
-    return f"{_STAMP_PREFIX}{layout_hash()}"
+def stamp_line(name: str) -> str:
+    return f"{_STAMP_PREFIX}{module_stamp(name)}"
 
 
 def stale_stamps() -> list[str]:
-    """The stamped modules whose stamp is not the current layout's."""
-    want = stamp_line()
-    return [name for name in STAMPED if want not in (_HERE / name).read_text().splitlines()]
+    """The stamped modules whose stamp is not the current layout's and callees'."""
+    return [
+        name for name in STAMPED if stamp_line(name) not in (_HERE / name).read_text().splitlines()
+    ]
 
 
 def write_layout() -> None:
     (_HERE / "layout.py").write_text(render_layout())
-    want = stamp_line()
     for name in STAMPED:
+        want = stamp_line(name)
         path = _HERE / name
         lines = path.read_text().splitlines(keepends=True)
         for k, line in enumerate(lines):

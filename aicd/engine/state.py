@@ -100,6 +100,8 @@ class EngineState:
     _disabled: bool
     _last_pulse_arm_ns: int
     _last_p_us: float
+    #: the method whose law holds an effort now (None: no hold)
+    _hold_method: str | None
 
     # ---- engine.py ----------------------------------------------------------------------
     def _emit(self, ev: dict[str, Any]) -> None:
@@ -133,7 +135,7 @@ class EngineState:
     def _poll_commands(self) -> None:
         raise NotImplementedError
 
-    # ---- motion.py ----------------------------------------------------------------------
+    # ---- motion.py, references.py, openloop.py --------------------------------------------
     def _on_event(self, ev: int) -> None:
         raise NotImplementedError
 
@@ -147,6 +149,9 @@ class EngineState:
         raise NotImplementedError
 
     def _zero_now(self) -> None:
+        raise NotImplementedError
+
+    def _finish(self, met: bool, reason: str) -> None:
         raise NotImplementedError
 
     def _check_ref(self, v: int) -> int | str:

@@ -63,6 +63,8 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
             "p99": K.percentile_from_hist(edge, 0.99),
             "max": int(si[K.I_EDGE_MAX_ERR]) / 1000.0,
         },
+        "hold_effort": float(sf[K.F_HOLD_EFFORT]),
+        "hold": _hold_status(sf),
         "fault": K.FAULT_NAMES[fault] if fault else None,
         "sample_drops": sample_drops,
         "sched": rt.get("sched", "SCHED_OTHER"),
@@ -79,5 +81,24 @@ def status_from(si: Any, sf: Any, info: dict[str, Any] | None, sample_drops: int
             "tolerance": float(sf[K.F_TOL]),
             "error": float(sf[K.F_ERR]),
             "pid_effort": float(sf[K.F_PID_EFFORT]),
+            "edge_out": float(sf[K.F_EDGE_OUT]),
         },
     }
+
+
+def _hold_status(sf: Any) -> dict[str, Any]:
+    """The hold (hold.py): what is held, what the law asked, the clamp, and why not."""
+    effort, asked, limit = (
+        float(sf[K.F_HOLD_EFFORT]),
+        float(sf[K.F_HOLD_ASKED]),
+        float(sf[K.F_HOLD_MAX]),
+    )
+    if limit == 0.0:
+        state = "off (engine.hold_max = 0): a law's hold is ignored"
+    elif asked == 0.0:
+        state = "none"
+    elif effort != asked:
+        state = f"clamped to +/- hold_max {limit:g}"
+    else:
+        state = "on"
+    return {"effort": effort, "asked": asked, "hold_max": limit, "state": state}

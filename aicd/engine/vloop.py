@@ -6,11 +6,13 @@ One sample of the loop (the same order as the real-time loop, with no waiting: t
 plant is integrated to each write's time instead)::
 
     t_s = si[I_T_NEXT]; stop (TIME) at t_stop, (SAMPLES) after max_samples
-    if a pulse end is due at or before t_s: plant to t_edge; effort 0; mark_edge
+    while an edge is due at or before t_s: plant to t_edge; effort EDGE_OUT; mark_edge
     plant to t_s; read (raw 24-bit load, motor counters, current code); unwrap
     ev = tick(t_s, y, y_m, i)
     if the output changed: the plant's effort = the output; mark_write(t_s)
-    if a pulse ends before t_s + T: plant to t_edge; effort 0; mark_edge
+    while an edge is due before t_s + T: plant to t_edge; effort EDGE_OUT; mark_edge
+                                        (EDGE_OUT: the hold, 0 without one; a plan's
+                                         brake start writes the brake's level)
     next deadline t_s + T; return ev if ev != NONE
 """
 
@@ -34,7 +36,7 @@ from aicd.engine.kernels import (
 from aicd.engine.layout import *  # noqa: F403
 from aicd.jit import NO_RUNTIME
 
-# register layout: 764d7bd1d0f1
+# kernel cache stamp: 0b270efbf64b
 
 _RUNNERS: dict[tuple[int, int, float, float], Callable[..., int]] = {}
 
@@ -91,10 +93,11 @@ def make_virtual_runner(
                 return EV_SAMPLES
             n += 1
             te = si[I_EDGE_T]
-            if te <= t_s:
+            while te <= t_s:  # (a plan's move end, brake start and brake end may all be due)
                 plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
+                sf[F_PLANT_EFFORT] = sf[F_EDGE_OUT]
                 mark_edge(si, sf, te)
+                te = si[I_EDGE_T]
             plant_to(si, sf, pstate, pparams, t_s)
             read(pstate, pparams, rbuf)
             raw_l = np.int64(rbuf[0])
@@ -110,10 +113,11 @@ def make_virtual_runner(
                 sf[F_PLANT_EFFORT] = sf[F_OUT]
                 mark_write(si, sf, t_s)
             te = si[I_EDGE_T]
-            if te < t_s + period:
+            while te < t_s + period:
                 plant_to(si, sf, pstate, pparams, te)
-                sf[F_PLANT_EFFORT] = 0.0
+                sf[F_PLANT_EFFORT] = sf[F_EDGE_OUT]
                 mark_edge(si, sf, te)
+                te = si[I_EDGE_T]
             schedule_next(si, t_s, t_s)
             if ev != EV_NONE:
                 return ev

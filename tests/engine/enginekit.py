@@ -55,6 +55,23 @@ def toy_link(
     return link, drv
 
 
+def sim_link(laws: dict[str, Any], fast: bool, seed: int = 5, **engine: Any) -> LocalEngineLink:
+    """A started engine on the simulated ECP 220 in virtual time, with ``laws`` given by
+    method name; the watchdog is on only when ``watchdog_ms`` is given."""
+    cfg = AicdConfig.model_validate(
+        {
+            "driver": {
+                "name": "sim",
+                "params": {"preset": "ecp220", "seed": seed, "clock": "virtual"},
+            },
+            "engine": engine,
+        }
+    )
+    link = LocalEngineLink(cfg, fast=fast, laws=laws, watchdog="watchdog_ms" in engine)
+    link.start()
+    return link
+
+
 def _driver(cls: type[ToyDriver], params: dict[str, Any] | None) -> ToyDriver:
     from aicd.engine.clock import VirtualClock
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from enginekit import sim_link
 
-from aicd.config import AicdConfig
 from aicd.control.fixed_law import FixedLaw
 from aicd.control.pid import PID
 from aicd.control.protocols import HandOver, HybridLaw, ImpulseLaw, SampleLaw
@@ -46,18 +46,7 @@ class PidThenFixed:
 
 
 def _link(law: PidThenFixed, fast: bool, **engine: Any) -> LocalEngineLink:
-    cfg = AicdConfig.model_validate(
-        {
-            "driver": {
-                "name": "sim",
-                "params": {"preset": "ecp220", "seed": 5, "clock": "virtual"},
-            },
-            "engine": engine,
-        }
-    )
-    link = LocalEngineLink(cfg, fast=fast, laws={"hybrid": law}, watchdog="watchdog_ms" in engine)
-    link.start()
-    return link
+    return sim_link({"hybrid": law}, fast, **engine)
 
 
 def _expected_switch(samples: np.ndarray, r: int, rule: HandOver) -> tuple[int, int]:
