@@ -135,20 +135,55 @@ class Commands(EngineState):
 
     # ---- the actuator -----------------------------------------------------------------
     def _cmd_reset(self, cmd: api.PlainCommand) -> None:
+        """Leave FAULT: the driver's own way out first (``driver.reset()``: FAULT →
+        INACTIVE → configure; nothing to do when it is INACTIVE), then activate, re-seed
+        the position from a fresh reading, IDLE. A driver that does not come back leaves
+        the engine in FAULT, unchanged, with an error naming the driver's. Outside FAULT
+        it only drops the hold."""
         si = self.si
         if not self._in_fault():
+            self._drop_hold()
             self._ack(cmd, was_fault=False)
+            return
+        try:
+            self.driver.reset()
+            if not self._disabled:
+                self.driver.activate()
+            y_old = self._reseed_position()
+        except DriverError as exc:
+            with contextlib.suppress(DriverError):
+                self.driver.deactivate()
+            self._error(cmd, f"reset: the driver did not come back ({exc}); still in fault")
             return
         si[K.I_FAULT] = K.F_NONE
         si[K.I_HB_T] = si[K.I_T_SAMPLE]
         if self._disabled:
             si[K.I_MODE] = K.M_DISABLED
         else:
-            self.driver.activate()
             K.enter_idle(si, int(si[K.I_T_SAMPLE]), False)
-        self._ack(cmd, was_fault=True)
+        self._ack(cmd, was_fault=True, position_counts=int(si[K.I_Y]), was_counts=y_old)
         self._emit({"ev": "state", "state": self.mode_name()})
         self._publish_info()
+
+    def _reseed_position(self) -> int:
+        """Take the position from a fresh driver reading (a re-configured device may have
+        restarted its counters): no encoder-jump check against the old one. Returns the
+        old position [counts]."""
+        si, sf = self.si, self.sf
+        rd = self.driver.read()
+        y_old = int(si[K.I_Y])
+        y = int(rd[0]) + int(si[K.I_POS_OFFSET])
+        for cell in (K.I_Y, K.I_Y_PREV, K.I_HOLD_Y, K.I_SETTLE_Y):
+            si[cell] = y
+        si[K.I_YM] = int(rd[1])
+        sf[K.F_CUR] = float(rd[2])
+        if self._plant is not None:  # the compiled loop unwraps the plant's raw counters
+            _adv, read, pstate, pparams = self._plant
+            read(pstate, pparams, self._rbuf)
+            si[K.I_RAW_L] = int(self._rbuf[0])
+            si[K.I_RAW_M] = int(self._rbuf[1])
+        si[K.I_FIRST] = 1  # the next sample is a first one: no jump check
+        return y_old
 
     def _cmd_disable(self, cmd: api.PlainCommand) -> None:
         si = self.si

@@ -151,6 +151,9 @@ class EngineState:
     def _zero_now(self) -> None:
         raise NotImplementedError
 
+    def _drop_hold(self) -> None:
+        raise NotImplementedError
+
     def _finish(self, met: bool, reason: str) -> None:
         raise NotImplementedError
 

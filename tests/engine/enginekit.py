@@ -76,3 +76,19 @@ def _driver(cls: type[ToyDriver], params: dict[str, Any] | None) -> ToyDriver:
     from aicd.engine.clock import VirtualClock
 
     return cls(params or {}, VirtualClock())
+
+
+class HoldLaw(FixedLaw):
+    """A test HoldingLaw: FixedLaw's queued pulses, and a fixed hold asked of it at
+    every decision (each call's context recorded)."""
+
+    name = "hold-test"
+
+    def __init__(self, pulses: list[float], hold: float) -> None:
+        super().__init__(pulses)
+        self.hold = hold
+        self.asked: list[LawContext] = []
+
+    def hold_effort(self, ctx: LawContext) -> float:
+        self.asked.append(ctx)
+        return self.hold
