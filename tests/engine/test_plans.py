@@ -243,3 +243,20 @@ def test_a_bad_plan_is_refused_with_nothing_armed(fast: bool, plan: Any, message
     assert (link.read_samples(10_000_000)[:, 4] == 0.0).all()
     assert st["kernel"]["brake_stage"] == BrakeStage.NONE
     link.stop()
+
+
+def test_the_soft_limits_hold_through_the_brake(fast: bool) -> None:
+    """A brake that drives the load back past the soft limit behind it trips, and the
+    output is zero from that sample on."""
+    law = PlanLaw([PulsePlan(5000.0, -60_000.0, 0.0)])
+    link = _link(law, fast, soft_limit_min_counts=-40)
+    link.post({"cmd": "move", "id": "m", "reference": 30, "tolerance": 0, "method": "plan"})
+    link.run()
+    evs = link.poll_events(100_000)
+    (fault,) = [e for e in evs if e["ev"] == "fault"]
+    assert fault["reason"] == "soft_limit" and fault["y"] < -40
+    samples = link.read_samples(10_000_000)
+    tripped = int(np.argmax(samples[:, 5] == Mode.FAULT))
+    assert samples[tripped - 1, 4] == -1.0, "it tripped during the brake"
+    assert (samples[tripped:, 4] == 0.0).all() and link.status()["effort"] == 0.0
+    link.stop()

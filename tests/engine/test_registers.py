@@ -3,7 +3,9 @@ layout the kernels compile against is that table, index for index."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -60,3 +62,47 @@ def test_a_changed_table_makes_the_stamps_stale(monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(registers, "SI_REGISTERS", (*SI_REGISTERS, extra))
     assert registers.layout_hash() != before
     assert set(registers.stale_stamps()) == set(registers.STAMPED)
+
+
+def test_a_changed_compiled_callee_makes_its_callers_stamp_stale(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """numba links pid_step's and hist_add's machine code into tick's cache entry, which
+    is keyed on kernels.py alone: kernels.py's stamp covers their files."""
+    real = registers._source
+
+    def edited(name: str) -> str:
+        text = real(name)
+        return text + "\n# an edit\n" if name in ("../control/pid.py", "edges.py") else text
+
+    assert registers.STAMPED["kernels.py"] == ("edges.py", "../control/pid.py")
+    monkeypatch.setattr(registers, "_source", edited)
+    assert registers.stale_stamps() == ["kernels.py"]
+
+
+def _compiled_callees(fn: Any, seen: set[Any]) -> set[Any]:
+    """Every numba dispatcher ``fn``'s Python code names, recursively."""
+    from numba.core.registry import CPUDispatcher
+
+    py = fn.py_func
+    for name in py.__code__.co_names:
+        obj = py.__globals__.get(name)
+        if isinstance(obj, CPUDispatcher) and obj not in seen:
+            seen.add(obj)
+            _compiled_callees(obj, seen)
+    return seen
+
+
+def test_every_compiled_callee_of_a_stamped_kernel_is_covered_by_its_stamp() -> None:
+    """The files of every compiled function a cached kernel calls (found by walking the
+    names its code uses) are the module itself or in its stamp's list."""
+    import inspect
+
+    engine_dir = Path(registers.__file__).resolve().parent
+    for module, kernels in (("kernels.py", (K.tick, K.trip)), ("edges.py", (K.mark_edge,))):
+        covered = {module, *registers.STAMPED[module]}
+        for root in kernels:
+            for callee in _compiled_callees(root, set()):
+                path = Path(inspect.getfile(callee.py_func)).resolve()
+                rel = Path(os.path.relpath(path, engine_dir)).as_posix()
+                assert rel in covered, f"{module}: {callee.__name__} ({rel}) is not in its stamp"
