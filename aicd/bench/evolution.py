@@ -95,7 +95,15 @@ def _law(method: str, preset: str, seed: int) -> Any:
     return registry.build_law(method, study_config(preset, method, seed).controller)
 
 
-def run_method(method: str, preset: str, seed: int, training: str = "source") -> dict[str, Any]:
+def run_method(
+    method: str,
+    preset: str,
+    seed: int,
+    training: str = "source",
+    trajectory: list[int] | None = None,
+) -> dict[str, Any]:
+    """One cold start and one pass over ``trajectory`` (default :data:`TRAJECTORY`)."""
+    refs = TRAJECTORY if trajectory is None else trajectory
     rec = _Recorder(_law(method, preset, seed), method)
     link = LocalEngineLink(study_config(preset, method, seed), laws={method: rec}, samples=False)
     link.start()
@@ -107,7 +115,7 @@ def run_method(method: str, preset: str, seed: int, training: str = "source") ->
             rec.history.clear()
         out["initial"] = rec.snapshot()
         per_ref = []
-        for r in TRAJECTORY:
+        for r in refs:
             done = link.move(r, 1)  # the configured method: this one
             link.poll_events(1_000_000)
             per_ref.append(
@@ -116,6 +124,7 @@ def run_method(method: str, preset: str, seed: int, training: str = "source") ->
                     "met": bool(done["met"]),
                     "pulses": int(done["pulses"]),
                     "settling_s": done["settling_s"],
+                    "y": int(done["y"]),
                 }
             )
     finally:
@@ -166,6 +175,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--seeds", type=int, default=1, help="plant seeds from --seed on")
     parser.add_argument("--training", default="source", choices=sorted(TRAININGS))
+    parser.add_argument(
+        "--trajectory",
+        type=trajectory_arg,
+        default=None,
+        help="comma-separated references in counts (default: 2000,0 six times, the source's)",
+    )
+
+
+def trajectory_arg(text: str) -> list[int]:
+    """``"2000,0,-500"`` -> [2000, 0, -500]; anything else is a usage error."""
+    try:
+        refs = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        refs = []
+    if not refs or any(abs(r) > 2**22 for r in refs):
+        raise argparse.ArgumentTypeError(
+            f"trajectory {text!r}: expected comma-separated integer counts within +-2^22"
+        )
+    return refs
 
 
 def spread(values: list[float]) -> dict[str, float]:
@@ -186,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise SystemExit("aicbench evolution: --seeds must be >= 1")
     seeds = list(range(args.seed, args.seed + args.seeds))
-    runs = {m: [run_method(m, args.preset, s, args.training) for s in seeds] for m in methods}
+    refs = TRAJECTORY if args.trajectory is None else args.trajectory
+    runs = {m: [run_method(m, args.preset, s, args.training, refs) for s in seeds] for m in methods}
     results = {m: r[0] for m, r in runs.items()}
     plot(results, Path(args.out))
     stats: dict[str, dict[str, Any]] = {}
@@ -196,7 +225,11 @@ def run(args: argparse.Namespace) -> int:
         if "training_pulses" in rs[0]:
             stats[m]["training_pulses"] = spread([r["training_pulses"] for r in rs])
     if args.json:
-        print(json.dumps({"training": args.training, "per_seed": runs, "stats": stats}))
+        print(
+            json.dumps(
+                {"training": args.training, "trajectory": refs, "per_seed": runs, "stats": stats}
+            )
+        )
     else:
         for m, st in stats.items():
             p, met = st["pulses"], st["met"]
@@ -205,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
                 extra = f" (+{st['training_pulses']['mean']:.1f} training)"
             print(
                 f"{m:>10}: {p['mean']:.1f} ± {p['sd']:.1f} pulses{extra}, met "
-                f"{met['mean']:.2f} ± {met['sd']:.2f} of {len(TRAJECTORY)} "
+                f"{met['mean']:.2f} ± {met['sd']:.2f} of {len(refs)} "
                 f"({len(seeds)} plant seeds, training {args.training})"
             )
         print(f"figures in {args.out}")

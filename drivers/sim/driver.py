@@ -39,7 +39,7 @@ from drivers.base import (
 )
 from drivers.latch import OutputLatch
 from drivers.sim.layout import P_ADC_HALF, P_ADC_LSB, P_COUNTER_MOD, P_RSENSE
-from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
+from drivers.sim.plant import Ecp220Plant, advance_kernel_for, plant_read
 from drivers.sim.presets import load_preset
 
 
@@ -104,7 +104,8 @@ class SimDriver(Driver[SimParams]):
         if now < last:
             raise DriverError(f"{self.name}: clock went backwards ({now} ns < {last} ns)")
         if now > last:
-            plant_advance(self.plant.state, self.plant.params, (now - last) * 1e-9, self._effort)
+            advance = advance_kernel_for(self.plant.params)
+            advance(self.plant.state, self.plant.params, (now - last) * 1e-9, self._effort)
             self._last_ns = now
 
     @property
@@ -226,7 +227,7 @@ class _SimCompiledPlant:
 
     def __init__(self, driver: SimDriver) -> None:
         self._driver = driver
-        self.advance = plant_advance
+        self.advance = advance_kernel_for(driver.plant.params)
         self.read = plant_read
         self.state = driver.plant.state
         self.params = driver.plant.params

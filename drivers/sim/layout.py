@@ -64,7 +64,9 @@ P_NOISE_RHO = 37
 P_HMAX = 38
 P_TAB_N = 39
 P_AMP_K0 = 40  # V/A, the amplifier's current feedback at DAC code 0 (0 = holds 0 V)
-P_TAB0 = 41  # first of TAB_N + 1 table entries (the last repeats the first)
+P_SPRING_K = 41  # N·m/rad on the load, the return spring's rate (0 = no spring)
+P_SPRING_TH0 = 42  # rad, the load angle at which the spring is relaxed
+P_TAB0 = 43  # first of TAB_N + 1 table entries (the last repeats the first)
 TAB_N = 1024  # a power of two (see _position_factor)
 TAB_OFFSET = float(2**20)
 N_PARAMS = P_TAB0 + TAB_N + 1

@@ -15,7 +15,9 @@ Continuous model (SI; motor frame m, load/wheel frame w; n = rw/rm = 4)::
              tau_a = Kt i                                    (eq. 17)
     belt     s = rw th_w - rm th_m,  T = T1 - T2 = 2 kb s + 2 cb ds/dt   (eq. 12-13)
     motor    Jm dw_m/dt = tau_a - tau_mf + rm T              (eq. 10)
-    load     Jw dw_w/dt = -tau_wf - rw T                     (eq. 11)
+    load     Jw dw_w/dt = -tau_wf - rw T - k_s (th_w - th_s)  (eq. 11, plus a return spring)
+             k_s = load_spring.k_nm_per_rad (0 = no spring, the source's rig), relaxed at
+             th_s = load_spring.rest_counts * 2pi / 16000: a steady load (issue 14)
     friction tau_mf, tau_wf: LuGre (eq. 14-16, drivers.sim.lugre) with
              g_w(v, th_w) = f(th_w) (1 + n(t)) s(v) [x negative_scale if v < 0]
              f: position factor over one load revolution (two peaks + seeded texture),
@@ -35,6 +37,10 @@ k0 > 0 the winding sees v = -k0 i: while |k0 i| < Vsat, exactly
 i' = i_ss + (i - i_ss) exp(-h (R + k0)/L), i_ss = -Ke w_m/(R + k0); beyond, v = -sgn(i) Vsat
 frozen over the substep (the step above).
 Dynamic braking after a pulse is just v = 0 across the winding (the amplifier holds 0 V).
+The spring's torque -k_s (th_w - th_s) joins the load's update in (3), at the substep's start
+position. Two compiled integrators (:func:`advance_kernel_for` picks one per parameter
+array): :data:`plant_advance` without the spring (the source's rig, the fitted presets) and
+:data:`plant_advance_sprung` with it.
 Kernels allocate nothing and are compiled without numba's runtime (:func:`aicd.jit.kernel`: no
 reference counting at calls with array arguments). ``plant_advance`` allows the compiler
 to reassociate sums and ignore the sign of zero (``reassoc``, ``nsz``; 13 % faster): the
@@ -44,6 +50,8 @@ model is the same, results differ from strict IEEE order in the last bits.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 from numba import njit
@@ -85,6 +93,8 @@ from drivers.sim.layout import (
     P_RM,
     P_RSENSE,
     P_RW,
+    P_SPRING_K,
+    P_SPRING_TH0,
     P_TAB0,
     P_VSAT,
     P_W_NEG,
@@ -153,114 +163,153 @@ def effort_to_motor_volts(params: np.ndarray, effort: float) -> float:
     return float(v)
 
 
-@kernel(fastmath={"arcp", "contract", "nsz", "reassoc"})
-def plant_advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
-    """Advance ``state`` by ``duration_s`` s with constant ``effort`` (-1..1). No allocation."""
-    if not duration_s > 0.0:
-        return
-    v = effort_to_motor_volts(params, effort)
-    state[S_V] = v
-    hmax = params[P_HMAX]
-    nsteps = math.ceil(duration_s / hmax - 1e-9)
-    if nsteps < 1:
-        nsteps = 1
-    h = duration_s / nsteps
+#: ``advance(state, params, duration_s, effort)``
+Advance = Callable[[np.ndarray, np.ndarray, float, float], None]
+#: the integrator's fastmath flags (module doc)
+FASTMATH = {"arcp", "contract", "nsz", "reassoc"}
 
-    kt = params[P_KT]
-    ke = params[P_KE]
-    r = params[P_R]
-    e_i = math.exp(-h * r / params[P_L])
-    inv_r = 1.0 / r
-    k0 = params[P_AMP_K0]
-    regulate = k0 > 0.0 and v == 0.0  # code 0: the amplifier drives i to zero
-    e_i0 = math.exp(-h * (r + k0) / params[P_L])
-    inv_rk = 1.0 / (r + k0)
-    vsat = params[P_VSAT]
-    inv_h = 1.0 / h
-    inv_jm = 1.0 / params[P_JM]
-    inv_jw = 1.0 / params[P_JW]
-    rm = params[P_RM]
-    rw = params[P_RW]
-    kb2 = 2.0 * params[P_KB]
-    cb2 = 2.0 * params[P_CB]
-    m_tc = params[P_M_TC]
-    m_ts = params[P_M_TS]
-    m_ws = params[P_M_WS]
-    m_s0 = params[P_M_S0]
-    m_s1 = params[P_M_S1]
-    m_s2 = params[P_M_S2]
-    m_neg = params[P_M_NEG]
-    w_tc = params[P_W_TC]
-    w_ts = params[P_W_TS]
-    w_ws = params[P_W_WS]
-    w_s0 = params[P_W_S0]
-    w_s1 = params[P_W_S1]
-    w_s2 = params[P_W_S2]
-    w_neg = params[P_W_NEG]
-    noise_std = params[P_NOISE_STD]
-    noise_dt = params[P_NOISE_DT]
-    rho = params[P_NOISE_RHO]
-    noise_gain = math.sqrt(max(0.0, 1.0 - rho * rho)) * noise_std * math.sqrt(12.0)
 
-    thm = state[S_THM]
-    wm = state[S_WM]
-    thw = state[S_THW]
-    ww = state[S_WW]
-    cur = state[S_I]
-    zm = state[S_ZM]
-    zw = state[S_ZW]
-    t = state[S_T]
-    noise = state[S_NOISE]
-    noise_t = state[S_NOISE_T]
+def _advance_kernel(with_spring: bool) -> Advance:
+    """The integrator, compiled with or without the load's return spring.
 
-    fac = _position_factor(params, thw)
-    for _ in range(nsteps):
-        if noise_std > 0.0 and t >= noise_t:
-            while t >= noise_t:
-                noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
-                noise_t += noise_dt
-        # (1) R-L winding, exact for frozen back-EMF
-        if regulate and abs(k0 * cur) < vsat:
-            i_ss = -ke * wm * inv_rk
-            cur = i_ss + (cur - i_ss) * e_i0
-        else:
-            vv = v if not regulate else (-vsat if cur > 0.0 else vsat)
-            i_ss = (vv - ke * wm) * inv_r
-            cur = i_ss + (cur - i_ss) * e_i
-        tau_a = kt * cur
-        # belt differential tension
-        stretch = rw * thw - rm * thm
-        stretch_rate = rw * ww - rm * wm
-        tension = kb2 * stretch + cb2 * stretch_rate
-        # (2) friction, bristles exact
-        gm = stribeck(wm, m_tc, m_ts, m_ws)
-        if wm < 0.0:
-            gm *= m_neg
-        zm, fm = lugre_update(zm, wm, h, inv_h, gm, m_s0, m_s1, m_s2)
-        gw = stribeck(ww, w_tc, w_ts, w_ws) * fac * (1.0 + noise)
-        if ww < 0.0:
-            gw *= w_neg
-        zw, fw = lugre_update(zw, ww, h, inv_h, gw, w_s0, w_s1, w_s2)
-        # (3) semi-implicit Euler
-        wm = wm + h * (tau_a - fm + rm * tension) * inv_jm
-        ww = ww + h * (-fw - rw * tension) * inv_jw
-        thm = thm + h * wm
-        # the factor for the next substep, from this substep's start position: off the
-        # critical path (it changes by < 1e-3 of a table bin per substep)
+    ``with_spring`` is a closure constant, so numba prunes the spring's line from the rig's
+    variant: under fastmath any extra term in the loop (even one that adds an exact zero)
+    changes how LLVM contracts the load's update, and the spring-free presets must keep
+    their numerics bit for bit.
+    """
+
+    def advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
+        """Advance ``state`` by ``duration_s`` s with constant ``effort`` (-1..1). No allocation."""
+        if not duration_s > 0.0:
+            return
+        v = effort_to_motor_volts(params, effort)
+        state[S_V] = v
+        hmax = params[P_HMAX]
+        nsteps = math.ceil(duration_s / hmax - 1e-9)
+        if nsteps < 1:
+            nsteps = 1
+        h = duration_s / nsteps
+
+        kt = params[P_KT]
+        ke = params[P_KE]
+        r = params[P_R]
+        e_i = math.exp(-h * r / params[P_L])
+        inv_r = 1.0 / r
+        k0 = params[P_AMP_K0]
+        regulate = k0 > 0.0 and v == 0.0  # code 0: the amplifier drives i to zero
+        e_i0 = math.exp(-h * (r + k0) / params[P_L])
+        inv_rk = 1.0 / (r + k0)
+        vsat = params[P_VSAT]
+        inv_h = 1.0 / h
+        inv_jm = 1.0 / params[P_JM]
+        inv_jw = 1.0 / params[P_JW]
+        rm = params[P_RM]
+        rw = params[P_RW]
+        kb2 = 2.0 * params[P_KB]
+        cb2 = 2.0 * params[P_CB]
+        m_tc = params[P_M_TC]
+        m_ts = params[P_M_TS]
+        m_ws = params[P_M_WS]
+        m_s0 = params[P_M_S0]
+        m_s1 = params[P_M_S1]
+        m_s2 = params[P_M_S2]
+        m_neg = params[P_M_NEG]
+        w_tc = params[P_W_TC]
+        w_ts = params[P_W_TS]
+        w_ws = params[P_W_WS]
+        w_s0 = params[P_W_S0]
+        w_s1 = params[P_W_S1]
+        w_s2 = params[P_W_S2]
+        w_neg = params[P_W_NEG]
+        spring_dw = h * params[P_SPRING_K] / params[P_JW]  # rad/s per rad of spring, per substep
+        spring_th0 = params[P_SPRING_TH0]
+        noise_std = params[P_NOISE_STD]
+        noise_dt = params[P_NOISE_DT]
+        rho = params[P_NOISE_RHO]
+        noise_gain = math.sqrt(max(0.0, 1.0 - rho * rho)) * noise_std * math.sqrt(12.0)
+
+        thm = state[S_THM]
+        wm = state[S_WM]
+        thw = state[S_THW]
+        ww = state[S_WW]
+        cur = state[S_I]
+        zm = state[S_ZM]
+        zw = state[S_ZW]
+        t = state[S_T]
+        noise = state[S_NOISE]
+        noise_t = state[S_NOISE_T]
+
         fac = _position_factor(params, thw)
-        thw = thw + h * ww
-        t += h
+        for _ in range(nsteps):
+            if noise_std > 0.0 and t >= noise_t:
+                while t >= noise_t:
+                    noise = rho * noise + noise_gain * (_lcg_uniform(state) - 0.5)
+                    noise_t += noise_dt
+            # (1) R-L winding, exact for frozen back-EMF
+            if regulate and abs(k0 * cur) < vsat:
+                i_ss = -ke * wm * inv_rk
+                cur = i_ss + (cur - i_ss) * e_i0
+            else:
+                vv = v if not regulate else (-vsat if cur > 0.0 else vsat)
+                i_ss = (vv - ke * wm) * inv_r
+                cur = i_ss + (cur - i_ss) * e_i
+            tau_a = kt * cur
+            # belt differential tension
+            stretch = rw * thw - rm * thm
+            stretch_rate = rw * ww - rm * wm
+            tension = kb2 * stretch + cb2 * stretch_rate
+            # (2) friction, bristles exact
+            gm = stribeck(wm, m_tc, m_ts, m_ws)
+            if wm < 0.0:
+                gm *= m_neg
+            zm, fm = lugre_update(zm, wm, h, inv_h, gm, m_s0, m_s1, m_s2)
+            gw = stribeck(ww, w_tc, w_ts, w_ws) * fac * (1.0 + noise)
+            if ww < 0.0:
+                gw *= w_neg
+            zw, fw = lugre_update(zw, ww, h, inv_h, gw, w_s0, w_s1, w_s2)
+            # (3) semi-implicit Euler
+            wm = wm + h * (tau_a - fm + rm * tension) * inv_jm
+            ww = ww + h * (-fw - rw * tension) * inv_jw
+            if with_spring:  # a compile-time constant: the rig's variant has no such line
+                ww = ww - spring_dw * (thw - spring_th0)
+            thm = thm + h * wm
+            # the factor for the next substep, from this substep's start position: off the
+            # critical path (it changes by < 1e-3 of a table bin per substep)
+            fac = _position_factor(params, thw)
+            thw = thw + h * ww
+            t += h
 
-    state[S_THM] = thm
-    state[S_WM] = wm
-    state[S_THW] = thw
-    state[S_WW] = ww
-    state[S_I] = cur
-    state[S_ZM] = zm
-    state[S_ZW] = zw
-    state[S_T] = t
-    state[S_NOISE] = noise
-    state[S_NOISE_T] = noise_t
+        state[S_THM] = thm
+        state[S_WM] = wm
+        state[S_THW] = thw
+        state[S_WW] = ww
+        state[S_I] = cur
+        state[S_ZM] = zm
+        state[S_ZW] = zw
+        state[S_T] = t
+        state[S_NOISE] = noise
+        state[S_NOISE_T] = noise_t
+
+    # a name of its own per variant (numba names its cache files by the qualified name)
+    name = "plant_advance_sprung" if with_spring else "plant_advance"
+    advance.__name__ = advance.__qualname__ = name
+    return cast(Advance, kernel(fastmath=FASTMATH)(advance))
+
+
+#: the integrator of the source's rig (no spring); bit-identical to the kernel before the
+#: spring existed
+plant_advance = _advance_kernel(False)
+#: the same integrator with the load's return spring (``load_spring.k_nm_per_rad > 0``)
+plant_advance_sprung = _advance_kernel(True)
+
+
+def advance_kernel_for(params: np.ndarray) -> Advance:
+    """The integrator for ``params``: :data:`plant_advance_sprung` if it has a spring.
+
+    Two kernels, not one with a branch or a dispatcher: either changed how LLVM optimised
+    the rig's loop (last-bit changes; a cached dispatcher even differed from a fresh one).
+    """
+    return plant_advance_sprung if params[P_SPRING_K] > 0.0 else plant_advance
 
 
 @njit(cache=True, inline="always")
@@ -340,7 +389,7 @@ class Ecp220Plant:
             raise ValueError(f"advance: effort {effort!r} outside [-1, 1]")
         if not (duration_s >= 0.0 and math.isfinite(duration_s)):
             raise ValueError(f"advance: duration_s must be finite and >= 0 (got {duration_s!r})")
-        plant_advance(self.state, self.params, float(duration_s), float(effort))
+        advance_kernel_for(self.params)(self.state, self.params, float(duration_s), float(effort))
 
     def read(self) -> tuple[int, int, int]:
         """(load 24-bit counter, motor 24-bit counter, ADC code)."""
@@ -360,9 +409,10 @@ class Ecp220Plant:
         return float(self.state[S_THM] * self.params[P_MOTOR_CPR] / TWO_PI)
 
     def energy_j(self) -> float:
-        """Stored energy: kinetic + belt + bristles + winding (J)."""
+        """Stored energy: kinetic + belt + bristles + winding + return spring (J)."""
         s, p = self.state, self.params
         stretch = p[P_RW] * s[S_THW] - p[P_RM] * s[S_THM]
+        spring = s[S_THW] - p[P_SPRING_TH0]
         return float(
             0.5 * p[P_JM] * s[S_WM] ** 2
             + 0.5 * p[P_JW] * s[S_WW] ** 2
@@ -370,6 +420,7 @@ class Ecp220Plant:
             + 0.5 * p[P_M_S0] * s[S_ZM] ** 2
             + 0.5 * p[P_W_S0] * s[S_ZW] ** 2
             + 0.5 * p[P_L] * s[S_I] ** 2
+            + 0.5 * p[P_SPRING_K] * spring**2
         )
 
     def status(self) -> dict[str, float]:
@@ -385,4 +436,5 @@ class Ecp220Plant:
             "load_bristle_rad": float(s[S_ZW]),
             "friction_noise": float(s[S_NOISE]),
             "motor_volts": float(s[S_V]),
+            "spring_nm": float(-self.params[P_SPRING_K] * (s[S_THW] - self.params[P_SPRING_TH0])),
         }

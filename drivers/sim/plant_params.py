@@ -52,6 +52,8 @@ from drivers.sim.layout import (
     P_RM,
     P_RSENSE,
     P_RW,
+    P_SPRING_K,
+    P_SPRING_TH0,
     P_TAB0,
     P_TAB_N,
     P_VSAT,
@@ -139,6 +141,8 @@ def build_params(preset: Preset, seed: int) -> np.ndarray:
     noise_dt = min(1e-3, lf.noise_tau_s / 4.0)
     p[P_NOISE_DT] = noise_dt
     p[P_NOISE_RHO] = math.exp(-noise_dt / lf.noise_tau_s)
+    p[P_SPRING_K] = preset.load_spring.k_nm_per_rad
+    p[P_SPRING_TH0] = preset.load_spring.rest_counts * TWO_PI / en.load_counts_per_rev
     p[P_HMAX] = preset.integrator.max_step_s
     p[P_TAB_N] = TAB_N
     th = np.arange(TAB_N) * (TWO_PI / TAB_N)

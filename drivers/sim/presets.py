@@ -120,6 +120,18 @@ class LoadFrictionParams(FrictionParams):
         return self
 
 
+class LoadSpringParams(_Strict):
+    """A return spring on the load wheel: torque -k (th_w - th_rest) in the load frame.
+
+    A steady load (issue 14): where k |th_w - th_rest| exceeds the brake's static torque the
+    load cannot rest without a holding effort. ``rest_counts`` is the load position (counts)
+    at which the spring is relaxed. k = 0 (the default) is no spring.
+    """
+
+    k_nm_per_rad: float = Field(0.0, ge=0.0, le=100.0, description="spring rate (0 = off)")
+    rest_counts: float = Field(0.0, ge=-1e7, le=1e7, description="relaxed at this load count")
+
+
 class IntegratorParams(_Strict):
     max_step_s: float = Field(1e-5, gt=0, le=1e-4)
 
@@ -137,6 +149,7 @@ class Preset(_Strict):
     jw_kgm2: float = Field(gt=0, description="load wheel inertia (load frame)")
     motor_friction: FrictionParams
     load_friction: LoadFrictionParams
+    load_spring: LoadSpringParams = LoadSpringParams()
     integrator: IntegratorParams = IntegratorParams()
 
     @model_validator(mode="after")

@@ -203,3 +203,14 @@ def test_status_shows_plant_state() -> None:
     st = drv.status()
     assert st["preset"] == "ecp220"
     assert {"current_a", "load_bristle_rad", "motor_volts"} <= set(st["plant"])
+
+
+@pytest.mark.parametrize("preset", ["ecp220", "ecp220-spring"])
+def test_compiled_plant_runs_the_presets_kernel(preset: str) -> None:
+    """The engine's compiled loop gets the integrator with the spring only if the preset
+    has one (drivers.sim.plant.advance_kernel_for)."""
+    from drivers.sim import plant as pl
+
+    drv, _clock = make(preset=preset)
+    expected = pl.plant_advance_sprung if preset == "ecp220-spring" else pl.plant_advance
+    assert drv.compiled_plant().advance is expected

@@ -36,7 +36,7 @@ def pulse_move(plant: Ecp220Plant, pulse_s: float, effort: float = 1.0) -> float
     return plant.load_counts() - x0
 
 
-@pytest.mark.parametrize("name", ["ecp220", "ecp220-light"])
+@pytest.mark.parametrize("name", ["ecp220", "ecp220-light", "ecp220-spring"])
 def test_presets_load(name: str) -> None:
     p = load_preset(name)
     assert p.name == name
