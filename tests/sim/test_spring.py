@@ -127,3 +127,16 @@ def test_a_bad_spring_is_refused_by_file_line_and_key(
     bad.write_text(yaml.safe_dump(d, sort_keys=False))
     with pytest.raises(ConfigError, match=rf"bad.yaml:\d+: load_spring.{key}.*{expected}"):
         load_preset(bad)
+
+
+def test_calibrate_refuses_a_preset_with_a_spring() -> None:
+    """The fingerprints are the source's spring-free rig, and the calibration's kernels run
+    the spring-free integrator: a sprung preset is refused by name, not measured wrong."""
+    import argparse
+
+    from aicd.bench import calibrate as cal
+
+    parser = argparse.ArgumentParser()
+    cal.add_arguments(parser)
+    with pytest.raises(SystemExit, match=r"'ecp220-spring' has a load spring.*expected a preset"):
+        cal.run(parser.parse_args(["--preset", "ecp220-spring", "--reduced"]))
