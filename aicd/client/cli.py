@@ -18,7 +18,16 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from aicd.client import AicdClient, ConnectionFailed, NoAnswer, RemoteError
-from aicd.client.fmt import fmt_done, fmt_event, fmt_map, fmt_run, fmt_status, num, one_prefix
+from aicd.client.fmt import (
+    fmt_done,
+    fmt_event,
+    fmt_law,
+    fmt_map,
+    fmt_run,
+    fmt_status,
+    num,
+    one_prefix,
+)
 from aicd.client.motion import (
     Interrupted,
     Motion,
@@ -134,6 +143,9 @@ def run_command(args: argparse.Namespace, out: Output) -> int:
                 r,
                 lambda v: f"method {v['method']}" + ("" if v["confirmed"] else " (not confirmed)"),
             )
+            return EXIT_OK
+        if cmd == "law":
+            out.result(c.call("law.get", {"method": args.name}), fmt_law)
             return EXIT_OK
         if cmd == "record":
             return _record(c, args, out)

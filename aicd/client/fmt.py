@@ -241,6 +241,16 @@ def fmt_map(r: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def fmt_law(r: dict[str, Any]) -> str:
+    head = f"{r.get('method')}: source {r.get('source')}"
+    if r.get("path"):
+        head += f", file {r['path']}" + (" (save pending)" if r.get("dirty") else "")
+    state = r.get("state")
+    if state is None:
+        return f"{head}\nno state learned"
+    return f"{head}\nfingerprint {r.get('fingerprint')}\n{json.dumps(state, sort_keys=True)}"
+
+
 # --- events (aicctl watch) -----------------------------------------------------------
 
 

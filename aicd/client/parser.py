@@ -114,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[_common(top=True)],
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    methods = law_names()  # now, not at import: a law installed since is a choice
 
     def add(container: Any, name: str, help_text: str) -> argparse.ArgumentParser:
         p: argparse.ArgumentParser = container.add_parser(name, help=help_text, parents=[common])
@@ -122,11 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     add(sub, "status", "show the daemon's status")
     p = add(sub, "move", "move to a reference with a tolerance (waits its turn)")
     p.add_argument("reference", type=int, help="reference, load encoder counts")
-    p.add_argument("--method", choices=METHODS, default=None, help="method for this move")
+    p.add_argument("--method", choices=methods, default=None, help="method for this move")
     _motion_options(p)
     p = add(sub, "run", "run a trajectory file (one reference per line) or stdin")
     p.add_argument("file", help="trajectory file, or - for stdin")
-    p.add_argument("--method", choices=METHODS, default=None)
+    p.add_argument("--method", choices=methods, default=None)
     _motion_options(p)
     p = add(sub, "jog", "move by N counts (small pulses or PID at reduced effort)")
     p.add_argument("counts", type=_nonzero_int, metavar="N", help="signed counts to move by")
@@ -153,7 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("file")
     q.add_argument("--force", action="store_true", help="accept a map of another config")
     p = add(sub, "method", "show or switch the control method")
-    p.add_argument("name", nargs="?", choices=METHODS)
+    p.add_argument("name", nargs="?", choices=methods)
+    p = add(sub, "law", "show a law's learned state (default: the current method's)")
+    p.add_argument("name", nargs="?", choices=methods)
     p = add(sub, "record", "start or stop recording")
     rsub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     q = add(rsub, "start", "start a recording")

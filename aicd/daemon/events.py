@@ -13,7 +13,8 @@ In this order, for every event the pump polls:
    * ``fault``: kept (``fault``), every waiting op fails with ENGINE_FAULT;
    * ``error``: the op fails with ENGINE_REFUSED (nothing changed in the engine);
 
-3. the law state (:meth:`aicd.daemon.lawstate.LawState.on_event`: the state event);
+3. the law states: AIC's (:meth:`aicd.daemon.lawstate.LawState.on_event`), every
+   other law's (:meth:`aicd.daemon.lawstates.LawStates.on_event`);
 4. ``state``: the engine's state;
 5. every subscriber of that kind (``other`` for kinds not in :data:`EVENT_KINDS`).
 """
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
 log = structlog.get_logger("aicd.supervisor")
 
 EVENT_KINDS: tuple[str, ...] = (
-    "pulse", "done", "fault", "error", "map", "state", "ack", "status",
+    "pulse", "done", "fault", "error", "map", "law_state", "state", "ack", "status",
 )  # fmt: skip
 #: engine commands answered by an ``ack`` event (a request waits for it: ops.acked)
 ACKED_COMMANDS = ("map.set", "method.set", "reset", "enable", "disable", "position.set")
@@ -88,4 +89,5 @@ def route_event(sup: Supervisor, ev: Event) -> None:
     elif kind == "state":
         sup.engine_state = str(ev.get("state"))
     sup.law_state.on_event(ev)
+    sup.law_states.on_event(ev)
     sup.server.broadcast(kind if kind in EVENT_KINDS else "other", dict(ev))

@@ -1,4 +1,4 @@
-"""The law state's life cycle in the supervisor (today: AIC's map).
+"""One law's state life cycle in the supervisor (AIC's map; aicd.daemon.lawstates: the others).
 
 ::
 
@@ -13,8 +13,9 @@
                save makes the exit status 1
 
 How the engine carries the state is :class:`StateChannel`'s business alone (which event
-brings it, which commands set it and train it): switching from AIC's ``map`` event to
-the engine's ``law_state`` event is a change of channel, nothing else here.
+brings it, which commands set it and train it): :class:`LawStateChannel`, the engine's
+``law_state`` events, ``law.set_state`` and ``law.train`` (AIC's older ``map`` event and
+``map.*`` commands are not used by the supervisor any more).
 """
 
 from __future__ import annotations
@@ -55,37 +56,13 @@ class StateChannel(Protocol):
         ...
 
 
-class AicMapChannel:
-    """AIC's map: the ``map`` event, ``map.set`` and ``map.train`` (aicd.engine.api)."""
-
-    def state_in(self, ev: Event) -> tuple[bool, dict[str, Any] | None]:
-        if ev.get("ev") != "map":
-            return False, None
-        m = ev.get("map")
-        if isinstance(m, dict):
-            return True, m
-        return (True, None) if m is None else (False, None)
-
-    def set_command(self, state: dict[str, Any] | None) -> Command:
-        return commands.map_set(state)
-
-    def train_command(self) -> Command:
-        return commands.map_train()
-
-    def current(self, link: EngineLink) -> dict[str, Any] | None:
-        return link.current_map()
-
-
 class LawStateChannel:
     """The engine's generic law state (the engine branch's api): ``law_state`` events
     ``{method, fingerprint, state}``, ``law.set_state`` and ``law.train``, for the law
     of ``key``. The store keeps what the record's schema says: for AIC (schema 1) the
     map itself, so the state is wrapped as the law's ``state_dict`` on the way in and
     unwrapped on the way out; any other law's state is stored as the law gives it. A
-    ``law_state`` event of another fingerprint is not taken (logged, never saved).
-
-    Not in use until the engine emits ``law_state`` (then the supervisor constructs
-    its LawState with this channel instead of :class:`AicMapChannel`)."""
+    ``law_state`` event of another fingerprint is not taken (logged, never saved)."""
 
     def __init__(self, key: LawKey) -> None:
         self.key = key
@@ -129,7 +106,7 @@ class LawState:
 
     def __init__(self, store: MapStore, channel: StateChannel | None = None) -> None:
         self.store = store
-        self.channel: StateChannel = channel if channel is not None else AicMapChannel()
+        self.channel: StateChannel = channel if channel is not None else LawStateChannel(store.key)
         self.info: dict[str, Any] = {"source": "none", "problems": [], "set_aside": []}
         #: why motion is refused until a state is imported or trained (None: it is not)
         self.refused: str | None = None
@@ -137,6 +114,8 @@ class LawState:
         #: the engine's state as last reported (what a save writes)
         self.engine_state: dict[str, Any] | None = None
         self.saving = False
+        #: the engine sent a state event (then engine_state is what it holds)
+        self.reported = False
         self.last_save_s = -float("inf")
         self.loaded = LoadResult(status="missing")
 
@@ -205,6 +184,8 @@ class LawState:
             log.error("map refused by the engine", problem=problem)
             self.info["problems"].append(problem)
             self.info["source"] = "none"
+            if not self.reported:
+                self.engine_state = None  # the engine does not hold it
 
     # --- running ---------------------------------------------------------------------------
 
@@ -213,6 +194,7 @@ class LawState:
         carries, state = self.channel.state_in(ev)
         if not carries:
             return
+        self.reported = True
         if state is not None:
             self.engine_state = state
             if self.refused is None:
@@ -222,13 +204,17 @@ class LawState:
             self.dirty = False
 
     def current(self, link: EngineLink | None) -> dict[str, Any] | None:
+        """The state the engine holds: as its last state event said (the engine sends
+        one with every change, law.set_state's included), or before any event, as the
+        link reads it."""
+        if self.reported:
+            return self.engine_state
         return None if link is None else self.channel.current(link)
 
     def current_json(self, link: EngineLink | None) -> str:
         m = self.engine_state
-        if link is not None:
-            with contextlib.suppress(Exception):
-                m = self.channel.current(link) or m
+        with contextlib.suppress(Exception):
+            m = self.current(link) or m
         return json.dumps(rpc.to_jsonable(m))
 
     def training_started(self) -> None:

@@ -17,7 +17,7 @@ Shut-down (:func:`shutdown_sequence`), in this order::
     read the engine's law state once more; stop the pump
     stop the engine (it zeroes the output; if it ended without, safe stop) -> exit 1 if not zero
     stop the heartbeat helper; fail every op still waiting (STOPPED)
-    save the law state if dirty (exit 1 if that fails); close the recording
+    save each law's state if dirty (exit 1 if that fails); close the recording
     release the device and state-dir locks; sd_notify closes
 """
 
@@ -191,6 +191,10 @@ async def shutdown_sequence(sup: Supervisor, pump: asyncio.Task[None] | None) ->
     law = sup.law_state
     if law.final(final_state) and not await asyncio.to_thread(law.save_now):
         log.error("the final map save failed: exit status 1", error=law.store.last_error)
+        sup.exit_code = 1
+    failed = await asyncio.to_thread(sup.law_states.save_all_dirty)
+    if failed:
+        log.error("the final law state save failed: exit status 1", methods=failed)
         sup.exit_code = 1
     if sup.recorder.active:
         with contextlib.suppress(Exception):

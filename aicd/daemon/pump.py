@@ -69,6 +69,8 @@ class Pump:
                     log.exception("pump error", error=str(exc), count=self.errors)
             if sup.law_state.save_due(now, sup.dcfg.map_save_interval_s):
                 sup.background(sup.law_state.save_async())
+            for state in sup.law_states.save_due(now, sup.dcfg.map_save_interval_s):
+                sup.background(state.save_async())
             self.status_notifications(now)
             sup.queue.note_stale()
             await asyncio.sleep(sup.dcfg.poll_interval_ms / 1000)

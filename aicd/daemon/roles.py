@@ -45,7 +45,7 @@ CONTROL: Final[Role] = "control"
 #: the only methods an observer may call; everything else needs control. ``stop`` is here
 #: on purpose: it is always safe (output zero, motion ended), never a way to move
 OBSERVE_METHODS: Final = frozenset(
-    {"status", "subscribe", "unsubscribe", "map.get", "map.export", "stop"}
+    {"status", "subscribe", "unsubscribe", "map.get", "map.export", "law.get", "stop"}
 )
 
 _RANK: Final = {OBSERVE: 0, CONTROL: 1}

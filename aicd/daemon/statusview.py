@@ -105,6 +105,7 @@ class StatusView:
         if not sup.enabled:
             out.append("the actuator is disabled (aicctl enable)")
         out.extend(sup.law_state.warnings(self.method()))
+        out.extend(sup.law_states.warnings())
         rec_err = sup.recorder.status().get("error")
         if rec_err:
             out.append(f"recording error: {rec_err}")
@@ -129,6 +130,7 @@ class StatusView:
             "last_done": sup.last_done,
             "last_pulse": sup.last_pulse,
             "map": sup.law_state.status(time.monotonic()),
+            "laws": sup.law_states.status(time.monotonic()),
             "recording": sup.recorder.status(),
             "server": sup.server.status(),
             "watchdog": None

@@ -5,7 +5,7 @@ It owns one :class:`aicd.engine.api.EngineLink` and never touches the driver. Li
 
     lock <state_dir>/aicd.lock (one daemon per state dir)       aicd.daemon.lifecycle
     refuse a served socket, take the device locks                aicd.daemon.lifecycle
-    load the law state from disk (set aside a bad file)          aicd.daemon.lawstate
+    load the law states from disk (set aside a bad file)         aicd.daemon.lawstate(s)
     EngineLink.start()          -> driver ACTIVE and a first good cycle, or exit 1
     start the heartbeat helper and the pump                      aicd.daemon.pump
     serve the socket; restore the position offset; post the state from disk, or queue
@@ -42,7 +42,8 @@ from aicd.daemon.devicelock import DeviceLock
 from aicd.daemon.handlers import handler_table
 from aicd.daemon.handlers.lawmap import queue_training
 from aicd.daemon.heartbeat import Heartbeat
-from aicd.daemon.lawstate import LawState
+from aicd.daemon.lawstate import LawState, LawStateChannel
+from aicd.daemon.lawstates import LawStates
 from aicd.daemon.lifecycle import (
     StateDirLock,
     avoid_engine_cpu,
@@ -121,10 +122,12 @@ class Supervisor:
             backups=self.dcfg.map_backups,
             backup_interval_s=self.dcfg.map_backup_interval_s,
         )
-        # the engine carries AIC's map as the ``map`` event today; once it emits
-        # ``law_state``, this is the one line to change:
-        # LawState(self.store, LawStateChannel(self.store.key))
-        self.law_state = LawState(self.store)
+        #: AIC's map (map.json, the map.* requests); every other law's state: law_states
+        self.law_state = LawState(self.store, LawStateChannel(self.store.key))
+        self.law_states = LawStates(
+            self.dcfg.state_dir, self.store.belongs,
+            self.dcfg.map_backups, self.dcfg.map_backup_interval_s,
+        )  # fmt: skip
         self.recorder = Recorder(self._record_dir(), self.dcfg.record_queue_chunks)
         self.server = RpcServer(
             self.dispatch,
@@ -265,6 +268,7 @@ class Supervisor:
             self.state_dir_lock.acquire()
             self.device_lock = claim_socket_and_device(self.dcfg, self.loaded)
             self.law_state.load()
+            self.law_states.load()
             self.set_status("starting engine")
             self.link = self.link_factory(self.loaded)
             await asyncio.to_thread(self.link.start, self.dcfg.engine_start_timeout_s)
@@ -288,6 +292,7 @@ class Supervisor:
             # posted before "ready": no request runs before them (a move queues behind
             # the cold-start training)
             self._restore_position_offset()
+            self.law_states.restore(self.ops.post)  # before any motion (the engine is idle)
             self.law_state.apply_initial(
                 self.ops.post,
                 self._cold_start_training,

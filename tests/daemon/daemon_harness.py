@@ -7,9 +7,10 @@ import asyncio
 import contextlib
 import os
 import socket
+import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,38 @@ from aicd.config import AicdConfig, LoadedConfig
 from aicd.daemon.notify import Notifier
 from aicd.daemon.supervisor import Supervisor
 from drivers.base import DriverParams
+
+_PLUGIN_MODULE = """
+from aicd.control.registry import LawPlugin
+
+def _build(cfg):
+    raise ValueError("a test law: the daemon never builds it, the engine does")
+
+PLUGIN = LawPlugin(name={name!r}, summary={summary!r}, build=_build)
+"""
+
+
+@contextlib.contextmanager
+def plugin_law(root: Path, name: str, summary: str) -> Iterator[str]:
+    """A law ``name`` installed as an ``aicd.laws`` entry point of a real dist-info in
+    ``root`` (on sys.path while the context lasts); only the engine could build it."""
+    from aicd.control import registry
+
+    module = "aicd_" + name.replace("-", "_")
+    (root / module).mkdir(parents=True)
+    (root / module / "__init__.py").write_text(_PLUGIN_MODULE.format(name=name, summary=summary))
+    dist = root / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    dist_name = module.replace("_", "-")
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist_name}\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(f"[aicd.laws]\n{name} = {module}:PLUGIN\n")
+    sys.path.insert(0, str(root))
+    registry._entry_points.cache_clear()  # the registry reads entry points once
+    try:
+        yield name
+    finally:
+        sys.path.remove(str(root))
+        registry._entry_points.cache_clear()
 
 
 def make_loaded(daemon: dict[str, Any], extra: dict[str, Any] | None = None) -> LoadedConfig:

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from aicd.control.aicmap import AICMap
+from aicd.control.config import ControllerConfig
+from aicd.daemon.lawdoc import aic_key
 from aicd.engine.api import SAMPLE_COLUMNS, Command, Event
 
 
@@ -65,9 +67,16 @@ class FakeEngineLink:
         #: set: the active move's first pulse stays on (effort +-1) until stop, disable,
         #: a fault or a dead engine, so a safety test can see the output go to zero
         self.hold_pulse = False
-        #: set (a fingerprint): the engine of the law-state api: every ``map`` event is
-        #: followed by a ``law_state`` event of AIC, and law.set_state / law.train work
-        self.law_fingerprint: str | None = None
+        #: AIC's law fingerprint (that of the default config's grid): every ``map``
+        #: event is followed by a ``law_state`` event of AIC, as the engine does
+        self.law_fingerprint: str = aic_key(
+            {"controller.aic.d_grid": ControllerConfig().aic.d_grid}
+        ).fingerprint
+        #: the stateful laws this engine knows besides AIC, method -> fingerprint; each
+        #: keeps ``{"pulses": n}`` (pulses it decided), published after every pulse
+        self.stateful_laws: dict[str, str] = {}
+        self.law_states: dict[str, dict[str, Any] | None] = {}
+        self._move_method: dict[int, str] = {}  # cmd_id -> the method it runs
         self._hb_mem = mmap.mmap(-1, mmap.PAGESIZE)  # shared: the helper process beats
         self._hb_cells = np.frombuffer(self._hb_mem, dtype=np.int64, count=1)
         self._hb = 0
@@ -97,6 +106,7 @@ class FakeEngineLink:
             if cmd in ("move", "run", "jog") and self.refuse_moves is not None:
                 self.events.append({"ev": "error", "cmd_id": cid, "message": self.refuse_moves})
             elif cmd == "move":
+                self._move_method[cid] = command.get("method") or self.method
                 self.queue.append((cid, command["reference"], command["tolerance"]))
             elif cmd == "jog":
                 self.queue.append((cid, self.position + command["counts"], command["tolerance"]))
@@ -149,29 +159,16 @@ class FakeEngineLink:
                 else:
                     self.map = None if m is None else dict(m)
                     self._ack(cid, cmd)
-                    self.events.append({"ev": "map", "map": self.map})
-            elif cmd == "law.set_state" and self.law_fingerprint is not None:
-                state = command["state"]
-                if command["fingerprint"] != self.law_fingerprint:
-                    self.events.append({"ev": "error", "cmd_id": cid, "message": "fingerprint"})
-                else:
-                    self.map = None if state is None else dict(state["map"])
-                    self._ack(cid, cmd)
-                    self._map_event()
-            elif cmd == "law.train" and self.law_fingerprint is not None:
-                self.trainings += 1
-                self.map = default_map()
-                self._map_event()
-                self.events.append(
-                    {"ev": "done", "cmd_id": cid, "met": True, "reason": "trained", "pulses": 10}
-                )
-            elif cmd == "map.train" and self.train_hook is not None:
+                    self.publish_map()
+            elif cmd == "law.set_state":
+                self._set_law_state(command)
+            elif cmd in ("map.train", "law.train") and self.train_hook is not None:
                 self.trainings += 1
                 self.train_hook(command)
-            elif cmd == "map.train":
+            elif cmd in ("map.train", "law.train"):
                 self.trainings += 1
                 self.map = default_map()
-                self.events.append({"ev": "map", "map": dict(self.map)})
+                self.publish_map()
                 self.events.append(
                     {
                         "ev": "done",
@@ -185,14 +182,37 @@ class FakeEngineLink:
             elif cmd == "shutdown":
                 self.stop()
 
-    def _map_event(self) -> None:
+    def publish_map(self) -> None:
         self.events.append({"ev": "map", "map": None if self.map is None else dict(self.map)})
-        if self.law_fingerprint is not None:
-            state = None if self.map is None else {"law": "aic", "version": 1, "map": self.map}
-            self.events.append(
-                {"ev": "law_state", "method": "aic", "fingerprint": self.law_fingerprint,
-                 "state": state}
-            )  # fmt: skip
+        state = None if self.map is None else {"law": "aic", "version": 1, "map": self.map}
+        self.events.append(
+            {"ev": "law_state", "method": "aic", "fingerprint": self.law_fingerprint,
+             "state": state}
+        )  # fmt: skip
+
+    def _law_state_event(self, method: str) -> None:
+        self.events.append(
+            {"ev": "law_state", "method": method, "fingerprint": self.stateful_laws[method],
+             "state": self.law_states.get(method)}
+        )  # fmt: skip
+
+    def _set_law_state(self, command: Command) -> None:
+        """law.set_state as the engine answers it: an unknown or stateless law, or
+        another fingerprint, is an error event; else ack and the law's law_state event."""
+        cid, method, state = command["id"], command["method"], command["state"]
+        own = self.law_fingerprint if method == "aic" else self.stateful_laws.get(method)
+        if own is None:
+            self.events.append({"ev": "error", "cmd_id": cid, "message": f"{method}: no state"})
+        elif command["fingerprint"] != own:
+            self.events.append({"ev": "error", "cmd_id": cid, "message": "fingerprint"})
+        elif method == "aic":
+            self.map = None if state is None else dict(state["map"])
+            self._ack(cid, "law.set_state")
+            self.publish_map()
+        else:
+            self.law_states[method] = None if state is None else dict(state)
+            self._ack(cid, "law.set_state")
+            self._law_state_event(method)
 
     def _ack(self, cid: int, cmd: str) -> None:
         self.events.append({"ev": "ack", "cmd_id": cid, "cmd": cmd})
@@ -252,6 +272,11 @@ class FakeEngineLink:
         )
         self.effort = 0.0
         self.active[3] = n + 1
+        method = self._move_method.get(cid, self.method)
+        if method in self.stateful_laws:
+            learned = self.law_states.get(method) or {"pulses": 0}
+            self.law_states[method] = {"pulses": int(learned["pulses"]) + 1}
+            self._law_state_event(method)
         if n + 1 >= self.pulses_per_move:
             self.events.append(
                 {

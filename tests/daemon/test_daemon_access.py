@@ -201,9 +201,9 @@ def test_everything_but_the_observe_methods_needs_control(method: str) -> None:
 
 
 def test_observe_methods() -> None:
-    assert {"status", "subscribe", "unsubscribe", "map.get", "map.export", "stop"} == (
-        OBSERVE_METHODS
-    )
+    assert {
+        "status", "subscribe", "unsubscribe", "map.get", "map.export", "law.get", "stop",
+    } == OBSERVE_METHODS  # fmt: skip
     assert all(may_call("observe", m) for m in OBSERVE_METHODS)
 
 

@@ -51,8 +51,8 @@ def test_default_requests_work_with_the_daemon_in_this_tree(daemon: Harness) -> 
     assert ctl(daemon, "move", "20")[0] == 0
     assert ctl(daemon, "run", str(f))[0] == 0
     assert ctl(daemon, "map", "train")[0] == 0  # stdin is no terminal here: no question
-    posted = [c for c in daemon.link.posted if c["cmd"] in ("move", "run", "map.train")]
-    assert [c["cmd"] for c in posted[-3:]] == ["move", "run", "map.train"]
+    posted = [c for c in daemon.link.posted if c["cmd"] in ("move", "run", "law.train")]
+    assert [c["cmd"] for c in posted[-3:]] == ["move", "run", "law.train"]
 
 
 def test_detach_and_no_wait(harness: Harness) -> None:

@@ -41,7 +41,7 @@ def test_run_then_move_at_once_waits_for_the_training_and_meets(short_dir: Path)
         events = [x.get("event") for x in lines]
         # the move was posted only after the training that the cold start queued first
         posted = [x.get("cmd") for x in lines if x.get("event") == "posted"]
-        assert posted[:2] == ["map.train", "move"], posted
+        assert posted[:2] == ["law.train", "move"], posted
         assert "cold start: training" in events
     finally:
         os.kill(daemon.pid, signal.SIGTERM)

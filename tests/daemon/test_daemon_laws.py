@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
+import daemon_harness
 import pytest
 from daemon_harness import Harness
 
@@ -14,36 +15,11 @@ from aicd.client import RemoteError
 from aicd.control import registry
 from aicd.daemon import rpc
 
-PLUGIN_MODULE = """
-from aicd.control.registry import LawPlugin
-
-def _build(cfg):
-    raise ValueError("a test law: the daemon never builds it, the engine does")
-
-PLUGIN = LawPlugin(name="test-plugin-law", summary="a law from a test dist-info", build=_build)
-"""
-
 
 @pytest.fixture
-def plugin_law(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
-    site = tmp_path / "site"
-    (site / "aicd_test_plugin_law").mkdir(parents=True)
-    (site / "aicd_test_plugin_law" / "__init__.py").write_text(PLUGIN_MODULE)
-    dist = site / "aicd_test_plugin_law-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text(
-        "Metadata-Version: 2.1\nName: aicd-test-plugin-law\nVersion: 0.1\n"
-    )
-    (dist / "entry_points.txt").write_text(
-        "[aicd.laws]\ntest-plugin-law = aicd_test_plugin_law:PLUGIN\n"
-    )
-    monkeypatch.syspath_prepend(str(site))
-    registry._entry_points.cache_clear()  # the registry reads entry points once
-    try:
-        yield "test-plugin-law"
-    finally:
-        monkeypatch.undo()
-        registry._entry_points.cache_clear()
+def plugin_law(tmp_path: Path) -> Iterator[str]:
+    with daemon_harness.plugin_law(tmp_path / "site", "test-plugin-law", "a test law") as name:
+        yield name
 
 
 def test_a_plugin_law_is_accepted_by_move_and_method_set(plugin_law: str, daemon: Harness) -> None:

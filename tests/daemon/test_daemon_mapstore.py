@@ -230,8 +230,8 @@ def test_restart_loads_the_map_without_training(harness: Harness) -> None:
     _store_for(harness).save(a_map(1.5))
     harness.start()
     assert harness.link.trainings == 0
-    sets = [c for c in harness.link.posted if c["cmd"] == "map.set"]
-    assert sets and sets[0]["map"] == a_map(1.5)
+    sets = [c for c in harness.link.posted if c["cmd"] == "law.set_state"]
+    assert sets and sets[0]["state"] == {"law": "aic", "version": 1, "map": a_map(1.5)}
     assert harness.call("status")["map"]["source"] == "disk"
 
 
@@ -243,8 +243,9 @@ def test_map_updates_are_saved_throttled_and_on_shutdown(harness: Harness) -> No
     while harness.call("status")["map"]["saves"] < 1:  # the save after map.set, first
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    harness.link.map = a_map(2.0)
-    harness.link.events.append({"ev": "map", "map": a_map(2.0)})
+    with harness.link.lock:
+        harness.link.map = a_map(2.0)
+        harness.link.publish_map()
     deadline = time.monotonic() + 5
     while not harness.call("status")["map"]["dirty"]:
         assert time.monotonic() < deadline
@@ -446,24 +447,18 @@ def test_the_daemon_migrates_an_old_map_file_and_logs_it(harness: Harness) -> No
     assert harness.link.trainings == 0 and harness.link.map == a_map(1.2)
 
 
-def test_the_law_state_channel_is_the_one_place_to_switch(harness: Harness) -> None:
-    """With the engine's ``law_state`` api (law_state events, law.set_state, law.train),
-    only the channel changes: the cold start trains through law.train, the state is saved
-    from law_state events, a restart gives it back through law.set_state with the
-    fingerprint, and the file is the same aicd-law-state document."""
-    from aicd.daemon.lawstate import LawStateChannel
-
-    def use_law_state(sup: Any) -> None:
-        sup.law_state.channel = LawStateChannel(sup.store.key)
-        harness.link.law_fingerprint = sup.store.key.fingerprint
-
-    harness.start(before_run=use_law_state)
+def test_aic_map_goes_through_the_law_state_channel(harness: Harness) -> None:
+    """The supervisor keeps AIC's map through the engine's ``law_state`` api: the cold
+    start trains through law.train, the state is saved from law_state events, a restart
+    gives it back through law.set_state with the fingerprint, and the file is the same
+    aicd-law-state document."""
+    harness.start()
     assert [c["cmd"] for c in harness.link.posted] == ["law.train"]
     store = _store_for(harness)
     wait_for(lambda: _saved(store) == default_map())
     harness.stop()
     harness.link = FakeEngineLink()
-    harness.start(before_run=use_law_state)
+    harness.start()
     (sets,) = [c for c in harness.link.posted if c["cmd"] == "law.set_state"]
     assert sets["method"] == "aic" and sets["fingerprint"] == store.key.fingerprint
     assert sets["state"] == {"law": "aic", "version": 1, "map": default_map()}

@@ -36,7 +36,7 @@ def _finish_training(harness: Harness, cmd: dict[str, Any]) -> None:
 
     with harness.link.lock:
         harness.link.map = default_map()
-        harness.link.events.append({"ev": "map", "map": dict(harness.link.map)})
+        harness.link.publish_map()
         for _ in range(3):
             harness.link.events.append({"ev": "pulse", "cmd_id": cmd["id"], "training": True})
         harness.link.events.append(

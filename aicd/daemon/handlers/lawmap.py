@@ -1,5 +1,9 @@
-"""RPC handlers of the law's learned state (AIC's map): ``map.get``, ``map.export``,
-``map.import``, ``map.train``, ``map.reset``.
+"""RPC handlers of the laws' learned states: AIC's map (``map.get``, ``map.export``,
+``map.import``, ``map.train``, ``map.reset``) and any law's (``law.get``).
+
+* ``law.get``: ``method`` (a registry law; default: the engine's method): the state the
+  engine last published for it (AIC: its map), its source (disk, learned, trained,
+  imported, none), its file, its law fingerprint and whether it waits for a save;
 
 * ``map.get``: the state the engine holds, its source and why motion is refused (if so);
 * ``map.export``: the state as a document of the store's format (aicd.daemon.mapstore),
@@ -19,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import structlog
 
+from aicd.control.registry import law_names
 from aicd.daemon import rpc
 from aicd.daemon.handlers.motion import await_ticket, queue_params
 from aicd.daemon.mapstore import MapFileError, check_map, make_document, parse_document
@@ -76,7 +81,7 @@ async def map_import(sup: Supervisor, client: Client, p: Params) -> dict[str, An
     op = sup.ops.post(law.channel.set_command(m), "map.set")
     if not await acked(op):
         return {"cmd_id": op.cmd_id, "confirmed": False, "saved": None}
-    law.imported(law.current(sup.engine()) or m)
+    law.imported(m)  # acknowledged: the engine holds m
     await asyncio.to_thread(law.save_now)
     return {"cmd_id": op.cmd_id, "confirmed": True, "saved": str(sup.store.path)}
 
@@ -114,7 +119,26 @@ def queue_training(sup: Supervisor, client: Client | None, why: str) -> Ticket:
     return t
 
 
+async def law_get(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    named = p.get_str("method", None, choices=law_names(), nullable=True)
+    p.finish()
+    method = named or sup.view.method()
+    law = sup.law_state if method == "aic" else sup.law_states.get(method)
+    if law is None:
+        return {"method": method, "state": None, "source": "none", "path": None,
+                "fingerprint": None, "dirty": False}  # fmt: skip
+    return {
+        "method": method,
+        "state": law.current(sup.engine()),
+        "source": law.source,
+        "path": str(law.store.path),
+        "fingerprint": law.store.key.fingerprint,
+        "dirty": law.dirty,
+    }
+
+
 HANDLERS = {
+    "law.get": law_get,
     "map.get": map_get,
     "map.export": map_export,
     "map.import": map_import,

@@ -1,0 +1,153 @@
+"""Every StatefulLaw's state in the daemon (aicd.daemon.lawstates): a law other than AIC,
+installed as an ``aicd.laws`` entry point (a real dist-info), selected with ``aicctl
+method``, moved, keeps its state across a restart in ``law-<method>.json``; a state the
+engine refuses is set aside and the law starts cold; every registry law can be selected.
+
+The engine here is the test double (fake_engine.py): it keeps ``{"pulses": n}`` for each
+of its ``stateful_laws`` and answers law.set_state as the engine does (fingerprint
+checked); tests/laws run a plug-in law in the real engine."""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from daemon_harness import Harness, plugin_law, wait_for
+from fake_engine import FakeEngineLink
+
+from aicd.client import RemoteError
+from aicd.client.cli import main
+from aicd.control import registry
+from aicd.daemon import rpc
+
+LAW = "test-stateful-law"
+FINGERPRINT = f"{LAW}/state-v2/bins=4"
+
+
+@pytest.fixture
+def stateful_law(tmp_path: Path) -> Iterator[str]:
+    with plugin_law(tmp_path / "site", LAW, "a stateful test law") as name:
+        yield name
+
+
+def _engine() -> FakeEngineLink:
+    link = FakeEngineLink()
+    link.stateful_laws = {LAW: FINGERPRINT}
+    return link
+
+
+def ctl(h: Harness, *args: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    rc = main(["--socket", h.socket, *args], out=out, err=err)
+    return rc, out.getvalue(), err.getvalue()
+
+
+def _file(h: Harness) -> Path:
+    return h.state_dir / f"law-{LAW}.json"
+
+
+def _stored(h: Harness) -> dict[str, object] | None:
+    try:
+        record = json.loads(_file(h).read_text())["record"]
+    except (OSError, ValueError):
+        return None
+    assert record["method"] == LAW and record["fingerprint"] == FINGERPRINT
+    assert record["schema"] == 2  # from the fingerprint's state-v2
+    state: dict[str, object] = record["state"]
+    return state
+
+
+def test_a_stateful_law_keeps_its_state_across_a_restart(
+    stateful_law: str, harness: Harness
+) -> None:
+    harness.link = _engine()
+    harness.link.pulses_per_move = 3
+    harness.start()
+    rc, out, err = ctl(harness, "method", LAW)
+    assert rc == 0 and f"method {LAW}" in out, err
+    assert ctl(harness, "move", "500")[0] == 0
+    assert harness.link.law_states[LAW] == {"pulses": 3}
+    wait_for(lambda: _stored(harness) == {"pulses": 3})  # saved while it runs
+    rc, out, _ = ctl(harness, "--json", "law")  # the current method's
+    shown = json.loads(out)
+    assert rc == 0 and shown["method"] == LAW and shown["state"] == {"pulses": 3}
+    assert shown["source"] == "learned" and shown["fingerprint"] == FINGERPRINT
+    assert harness.stop() == 0
+
+    harness.link = _engine()  # a fresh engine: it knows nothing
+    harness.link.pulses_per_move = 3
+    harness.start()
+    sets = [c for c in harness.link.posted if c["cmd"] == "law.set_state"]
+    assert sorted(c["method"] for c in sets) == ["aic", LAW]  # each from its own file
+    (restored,) = [c for c in sets if c["method"] == LAW]
+    assert restored["fingerprint"] == FINGERPRINT
+    assert harness.link.law_states[LAW] == {"pulses": 3}  # the engine has it back
+    assert harness.call("law.get", {"method": LAW})["source"] == "disk"
+    assert harness.call("status")["laws"][LAW]["source"] == "disk"
+    assert ctl(harness, "method", LAW)[0] == 0
+    assert ctl(harness, "move", "-500")[0] == 0
+    assert harness.link.law_states[LAW] == {"pulses": 6}  # it learned on from there
+    assert harness.stop() == 0
+    assert _stored(harness) == {"pulses": 6}  # the final save
+    # AIC's map is kept as before, in its own file
+    assert json.loads((harness.state_dir / "map.json").read_text())["record"]["method"] == "aic"
+
+
+def test_a_state_the_engine_refuses_is_set_aside_and_the_law_starts_cold(
+    stateful_law: str, harness: Harness
+) -> None:
+    harness.link = _engine()
+    harness.start()
+    assert ctl(harness, "move", "500", "--method", LAW)[0] == 0
+    harness.stop()
+    harness.link = _engine()
+    harness.link.stateful_laws = {LAW: f"{LAW}/state-v3/bins=8"}  # the law's shape changed
+    harness.start()
+    wait_for(lambda: not _file(harness).exists())
+    (aside,) = list(harness.state_dir.glob(f"law-{LAW}.json.refused-*"))
+    assert json.loads(aside.read_text())["record"]["state"] == {"pulses": 2}
+    warnings = harness.call("status")["warnings"]
+    assert any(f"the engine refused the {LAW} state" in w for w in warnings), warnings
+    assert LAW not in harness.link.law_states  # cold
+    assert harness.call("law.get", {"method": LAW})["state"] is None
+    assert ctl(harness, "move", "300", "--method", LAW)[0] == 0
+    harness.stop()
+    record = json.loads(_file(harness).read_text())["record"]
+    assert record["fingerprint"] == f"{LAW}/state-v3/bins=8" and record["schema"] == 3
+    assert record["state"] == {"pulses": 2}
+
+
+def test_a_corrupt_law_file_is_set_aside_at_start_up(stateful_law: str, harness: Harness) -> None:
+    harness.state_dir.mkdir(parents=True)
+    _file(harness).write_text('{"schema": "aicd-law-state", "version": 2, "record": 7}')
+    harness.link = _engine()
+    harness.start()
+    assert not _file(harness).exists()
+    assert len(list(harness.state_dir.glob(f"law-{LAW}.json.bad-*"))) == 1
+    assert not [c for c in harness.link.posted if c.get("method") == LAW]
+    assert ctl(harness, "move", "100", "--method", LAW)[0] == 0  # it runs, cold
+
+
+def test_aicctl_method_selects_every_registry_law(stateful_law: str, daemon: Harness) -> None:
+    names = registry.law_names()
+    assert LAW in names and "aic" in names and "pid" in names
+    for name in names:
+        rc, out, err = ctl(daemon, "method", name)
+        assert rc == 0 and f"method {name}" in out, (name, err)
+        assert daemon.link.method == name
+
+
+def test_law_get_refuses_an_unknown_law_and_changes_nothing(daemon: Harness) -> None:
+    posted = len(daemon.link.posted)
+    with pytest.raises(RemoteError) as exc:
+        daemon.call("law.get", {"method": "no-such-law"})
+    assert exc.value.code == rpc.INVALID_PARAMS and "'no-such-law'" in exc.value.message
+    with pytest.raises(RemoteError) as exc:
+        daemon.call("law.get", {"method": "aic", "extra": 1})
+    assert exc.value.code == rpc.INVALID_PARAMS
+    assert len(daemon.link.posted) == posted
+    got = daemon.call("law.get", {"method": "aic"})
+    assert got["state"] is not None and got["state"]["d_counts"]  # AIC's map, trained
