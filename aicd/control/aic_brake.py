@@ -75,7 +75,7 @@ class BrakeParams(BaseModel):
     k_down: float = Field(0.3, ge=0.0, lt=1.0, description="beta step down after a reversal")
     k_gap: float = Field(0.1, ge=0.0, lt=1.0, description="gamma step once beta is clamped")
     reversal_tol_counts: float = Field(
-        0.0, ge=0.0, description="a reversal up to this [counts] does not count; 0 = any"
+        2.0, ge=0.0, description="a reversal up to this [counts] does not count; 0 = any"
     )
     aic: AICConfig = Field(default_factory=AICConfig)
 

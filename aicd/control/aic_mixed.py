@@ -5,31 +5,43 @@ A steady load pulls the resting load away from the target (it creeps back betwee
 pulses, or rests off target where the load beats the static friction); AIC's map, which
 learns a displacement per pulse, cannot hold against it. The engine holds an effort
 between this law's pulses (:class:`~aicd.control.protocols.HoldingLaw`; pulses stay full
-voltage of their sign). Per positioning event (errors in counts, pulses in signed µs,
-efforts signed fractions of full scale)::
+voltage of their sign). The hold is an integral of the resting errors, kept per position
+because a steady load depends on where the load rests (a spring's torque grows with the
+distance from its rest, gravity's with the angle). Errors in counts, pulses in signed µs,
+efforts signed fractions of full scale, ``B`` = ``hold_bin_counts``::
 
-    decision at rest:  p = map.lookup(e_i)            AIC's map (aicd.control.aic)
-                       hold_effort(ctx) = h            the engine applies h between pulses
-    after the settle:  map.update(e_i, e_f, lam)      the map learns with the hold on
-                       h = h + k_i·e_f                 [k_i: effort per count]
-                       if hold_limit > 0: h = clamp(h, ±hold_limit)     (0 = off: ±1)
+    h(x) = (1-f)·H[k] + f·H[k+1]         k = floor(x/B), f = x/B - k; a knot never
+                                          learned holds 0 (B = 0 = off: one knot, H[0])
+    decision at rest:  p = map.lookup(e_i)              AIC's map (aicd.control.aic)
+                       hold_effort(ctx) = h(r)          r = ctx.r_counts: the hold for
+                                                        where the pulse will leave it
+    after the settle:  map.update(e_i, e_f, lam)        the map learns with the hold on
+                       c = clamp(e_f, ±error_clamp)     (0 = off: c = e_f) [counts]
+                       H[k]   += k_i·(1-f)·c            (k, f of r; k_i: effort/count)
+                       H[k+1] += k_i·f·c
+                       if hold_limit > 0: each H clamped to ±hold_limit  (0 = off: ±1)
 
-The hold is the integral of the resting errors: a steady load shows as errors of one
-sign at rest, and the hold grows until it cancels the part the static friction does not;
-AIC's scatter (errors of both signs) averages out when k_i is small. The hold is kept
-across references (a steady load stays) and in the state; the engine drops its output to
-0 on stop, disable, fault, watchdog, a change of method and every exit, and clamps it to
-its own ``engine.hold_max`` (0 there = holding off: then this law is plain AIC).
+A steady load shows as resting errors of one sign near one place; that place's knots
+grow until they cancel the part the static friction does not, and AIC's two-signed
+scatter averages out. The error clamp (20 counts) keeps a landing error of a long move
+(hundreds of counts, AIC's, not the load's) from winding the hold up in one step: a
+lesson moves a knot by at most k_i·20 = 0.04. One hold for every position (B = 0) winds up
+where the load is strong and then pushes the load off a target where it is weak (measured:
+docs/laws.md). The table is kept across references and in the state; the engine drops its
+output to 0 on stop, disable, fault, watchdog, a change of method and every exit, and
+clamps it to its own ``engine.hold_max`` (0 there = holding off: then this law is AIC).
 
-Cold start: AIC's open-loop training (the hold is 0 while it runs); ``h = 0``. State:
-``{"law": "aic-mixed", "version": 1, "map": AICMap.to_dict(), "hold_effort": h,
-"hold_updates": n}``; fingerprint ``aic-mixed/state-v1/d_grid=...``. Memory: AIC's map
-and two numbers; cost: AIC's plus one multiply-add. ``status()``: the settings, the hold,
-its updates, the last lesson and AIC's status.
+Cold start: AIC's open-loop training (the hold is 0 while it runs), every knot 0. State:
+``{"law": "aic-mixed", "version": 1, "map": AICMap.to_dict(), "holds": [[k, H[k]], ...]
+(learned knots, by k), "hold_updates": n}``; fingerprint
+``aic-mixed/state-v1/d_grid=.../hold_bin_counts=B``. Memory: AIC's map and one number per
+learned knot (17 over ±8000 counts at B = 1000); cost: AIC's plus a few operations.
+``status()``: the settings, the knots, the updates, the last lesson and AIC's status.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -48,8 +60,14 @@ class MixedParams(BaseModel):
     """``controller.laws.aic-mixed``: the integral hold and AIC's settings."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    k_i: float = Field(5e-4, ge=0.0, le=1.0, description="hold per count of resting error")
+    k_i: float = Field(2e-3, ge=0.0, le=1.0, description="hold per count of resting error")
     hold_limit: float = Field(0.6, ge=0.0, le=1.0, description="|hold| clamp; 0 = off (1)")
+    error_clamp_counts: float = Field(
+        20.0, ge=0.0, description="|e_f| integrated at most [counts]; 0 = off"
+    )
+    hold_bin_counts: float = Field(
+        1000.0, ge=0.0, description="knot spacing of the hold over position; 0 = one hold"
+    )
     aic: AICConfig = Field(default_factory=AICConfig)
 
 
@@ -62,7 +80,7 @@ class AICMixed:
     def __init__(self, params: MixedParams | None = None) -> None:
         self.params = params if params is not None else MixedParams()
         self.aic = AICController(**self.params.aic.model_dump())
-        self.hold = 0.0
+        self.holds: dict[int, float] = {}
         self.hold_updates = 0
         self.last: dict[str, float] = {}
 
@@ -74,9 +92,24 @@ class AICMixed:
         lim = self.params.hold_limit if self.params.hold_limit > 0.0 else 1.0
         return min(max(h, -lim), lim)
 
+    def knots(self, x_counts: float) -> tuple[int, float]:
+        """``(k, f)`` of a position: the knot below and the fraction towards the next."""
+        b = self.params.hold_bin_counts
+        if b <= 0.0:
+            return 0, 0.0
+        u = x_counts / b
+        k = math.floor(u)
+        return k, u - k
+
+    def hold_at(self, x_counts: float) -> float:
+        """``h(x)``, the learned hold at position ``x`` [counts] (module doc)."""
+        k, f = self.knots(x_counts)
+        h = self.holds
+        return (1.0 - f) * h.get(k, 0.0) + f * h.get(k + 1, 0.0)
+
     # ---- HoldingLaw ---------------------------------------------------------------------
     def hold_effort(self, ctx: LawContext) -> float:
-        return self.hold
+        return self.hold_at(ctx.r_counts)
 
     # ---- TrainableLaw -------------------------------------------------------------------
     def needs_training(self) -> bool:
@@ -86,7 +119,7 @@ class AICMixed:
         return self.aic.training_pulses()
 
     def train(self, pulses: Sequence[float], displacements: Sequence[float]) -> AICMap:
-        self.hold, self.hold_updates = 0.0, 0
+        self.holds, self.hold_updates = {}, 0
         return self.aic.train(pulses, displacements)
 
     # ---- ImpulseLaw ---------------------------------------------------------------------
@@ -96,10 +129,15 @@ class AICMixed:
     def observe(self, ctx: LawContext, p_us: float, e_f: float) -> None:
         ef = check_finite("e_f", e_f)
         self.aic.observe(ctx, p_us, ef)  # checks e_i and p_us before anything changes
-        before = self.hold
-        self.hold = self._clamp(self.hold + self.params.k_i * ef)
+        k, f = self.knots(ctx.r_counts)
+        c = self.params.error_clamp_counts
+        step = self.params.k_i * (min(max(ef, -c), c) if c > 0.0 else ef)
+        for knot, w in ((k, 1.0 - f), (k + 1, f)):
+            if w > 0.0:
+                self.holds[knot] = self._clamp(self.holds.get(knot, 0.0) + step * w)
         self.hold_updates += 1
-        self.last = {"e_f": ef, "hold_before": before, "hold": self.hold}
+        self.last = {"e_f": ef, "r": float(ctx.r_counts), "knot": k, "fraction": f,
+                     "hold_now": self.hold_at(ctx.r_counts)}  # fmt: skip
 
     # ---- StatefulLaw --------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any] | None:
@@ -107,35 +145,53 @@ class AICMixed:
         if m is None:
             return None
         return lawstate.make_state(
-            self.name, self.STATE_VERSION, map=m.to_dict(), hold_effort=self.hold,
+            self.name, self.STATE_VERSION, map=m.to_dict(),
+            holds=[[k, self.holds[k]] for k in sorted(self.holds)],
             hold_updates=self.hold_updates,
         )  # fmt: skip
 
     def load_state(self, state: dict[str, Any] | None) -> None:
         if state is None:
             self.aic.load_state(None)
-            self.hold, self.hold_updates = 0.0, 0
+            self.holds, self.hold_updates = {}, 0
             return
 
-        def a_hold(name: str, v: Any) -> float:
-            h = lawstate.finite(name, v)
-            if self._clamp(h) != h:
-                raise ValueError(f"state field {name!r}: {h!r} is beyond the hold limit")
-            return h
+        def a_table(name: str, v: Any) -> dict[int, float]:
+            if not isinstance(v, list):
+                raise ValueError(f"state field {name!r}: expected a list of [knot, effort]")
+            out: dict[int, float] = {}
+            for i, pair in enumerate(v):
+                where = f"{name}[{i}]"
+                if not isinstance(pair, list) or len(pair) != 2:
+                    raise ValueError(f"state field {where!r}: expected [knot, effort]")
+                k = pair[0]
+                if isinstance(k, bool) or not isinstance(k, int) or k in out:
+                    raise ValueError(f"state field {where!r}: knot {k!r} is not a new integer")
+                if self.params.hold_bin_counts <= 0.0 and k != 0:
+                    raise ValueError(f"state field {where!r}: one hold (bin 0 = off) has knot 0")
+                h = lawstate.finite(where, pair[1])
+                if self._clamp(h) != h:
+                    raise ValueError(f"state field {where!r}: {h!r} is beyond the hold limit")
+                out[k] = h
+            return out
 
-        rules = {"map": map_field, "hold_effort": a_hold, "hold_updates": lawstate.count}
+        rules = {"map": map_field, "holds": a_table, "hold_updates": lawstate.count}
         f = lawstate.read_state(state, self.name, self.STATE_VERSION, rules)
-        self.aic.map, self.hold, self.hold_updates = f["map"], f["hold_effort"], f["hold_updates"]
+        self.aic.map, self.holds, self.hold_updates = f["map"], f["holds"], f["hold_updates"]
 
     def state_fingerprint(self) -> str:
-        return lawstate.fingerprint(self.name, self.STATE_VERSION, d_grid=self.aic.d_grid)
+        return lawstate.fingerprint(
+            self.name, self.STATE_VERSION, d_grid=self.aic.d_grid,
+            hold_bin_counts=f"{self.params.hold_bin_counts:g}",
+        )  # fmt: skip
 
     def status(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "k_i": self.params.k_i,
             "hold_limit": self.params.hold_limit,
-            "hold_effort": self.hold,
+            "hold_bin_counts": self.params.hold_bin_counts,
+            "holds": {str(k): self.holds[k] for k in sorted(self.holds)},
             "hold_updates": self.hold_updates,
             "last": dict(self.last),
             "aic": self.aic.status(),

@@ -60,13 +60,16 @@ def test_the_tables_learn_from_reversals() -> None:
     plan = law.next_plan(ctx)
     law.observe_plan(ctx, plan, _outcome(plan))  # no reversal: a longer brake
     assert law.beta[1][3] == pytest.approx(0.105) and law.gamma[1][3] == 0.2
-    law.observe_plan(ctx, plan, _outcome(plan, reversal=2.0))  # reversal: shorter
+    law.observe_plan(ctx, plan, _outcome(plan, reversal=2.5))  # reversal: shorter
     assert law.beta[1][3] == pytest.approx(0.0735)
     assert (law.events[1][3], law.reversals[1][3]) == (2, 1)
+    assert law.status()["reversal_tol_counts"] == 2.0
     assert law.beta[0][3] == 0.1 and law.beta[1][2] == 0.1  # other cells untouched
-    tol = _trained(reversal_tol_counts=2.0)
-    tol.observe_plan(ctx, plan, _outcome(plan, reversal=2.0))  # within the tolerance
-    assert tol.beta[1][3] == pytest.approx(0.105)
+    law.observe_plan(ctx, plan, _outcome(plan, reversal=2.0))  # the belt's spring-back
+    assert law.beta[1][3] == pytest.approx(0.0735 * 1.05)  # within the 2-count tolerance
+    strict = _trained(reversal_tol_counts=0.0)  # 0 = any reversal counts
+    strict.observe_plan(ctx, plan, _outcome(plan, reversal=1.0))
+    assert strict.beta[1][3] == pytest.approx(0.07)
 
 
 def test_at_its_clamps_the_gap_moves_instead() -> None:
@@ -77,7 +80,7 @@ def test_at_its_clamps_the_gap_moves_instead() -> None:
     assert (top.beta[0][3], top.gamma[0][3]) == (0.5, pytest.approx(0.18))  # earlier
     low = _trained(beta0=0.05, beta_min=0.05)
     plan = low.next_plan(ctx)
-    low.observe_plan(ctx, plan, _outcome(plan, reversal=1.0))
+    low.observe_plan(ctx, plan, _outcome(plan, reversal=3.0))
     assert (low.beta[0][3], low.gamma[0][3]) == (0.05, pytest.approx(0.23))  # later
 
 

@@ -1,10 +1,11 @@
-"""aic-mixed: the integral hold (hand-computed steps and clamps), the map learning as
-AIC's, the state and its refusals."""
+"""aic-mixed: the hold table over position (hand-computed knots, steps and clamps), the
+map learning as AIC's, the state and its refusals."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -22,36 +23,58 @@ def _trained(**kw: object) -> AICMixed:
     return law
 
 
-def test_the_hold_integrates_the_resting_errors_and_is_clamped() -> None:
-    law = _trained(k_i=0.001, hold_limit=0.05)
-    ctx = LawContext.at_error(200)
-    assert law.hold_effort(ctx) == 0.0
-    law.observe(ctx, law.next_pulse(ctx), 30.0)
-    assert law.hold_effort(ctx) == pytest.approx(0.03)
-    law.observe(ctx, 500.0, -12.0)
-    assert law.hold_effort(ctx) == pytest.approx(0.018)
-    law.observe(ctx, 500.0, 100.0)
-    assert law.hold_effort(ctx) == 0.05  # clamped at hold_limit
-    law.observe(ctx, 500.0, -1000.0)
-    assert law.hold_effort(ctx) == -0.05
+def _at(r: int, y: int) -> LawContext:
+    """A decision at rest at ``y`` for the reference ``r``."""
+    return LawContext(float(r - y), y, r, 0, math.inf, 0, 0.0)
+
+
+def test_the_hold_is_interpolated_between_knots_of_the_reference() -> None:
+    law = _trained(hold_bin_counts=1000)
+    law.holds = {2: 0.2, 3: 0.4, -1: -0.1}
+    assert law.knots(2250) == (2, 0.25) and law.knots(-500) == (-1, 0.5)
+    assert law.hold_at(2250) == pytest.approx(0.75 * 0.2 + 0.25 * 0.4)
+    assert law.hold_at(-500) == pytest.approx(0.5 * -0.1)  # knot 0 not learned: 0
+    assert law.hold_effort(_at(2250, 0)) == law.hold_at(2250)  # the reference's, not y's
+    assert law.hold_at(7000) == 0.0
+
+
+def test_a_lesson_moves_the_two_knots_by_their_weights_clamped() -> None:
+    law = _trained(k_i=0.001, error_clamp_counts=20, hold_limit=0.05, hold_bin_counts=1000)
+    ctx = _at(2250, 2000)
+    law.observe(ctx, law.next_pulse(ctx), 12.0)  # 12 counts short of 2250
+    assert law.holds == {2: pytest.approx(0.009), 3: pytest.approx(0.003)}
+    law.observe(ctx, 500.0, -300.0)  # clamped to -20 counts
+    assert law.holds == {2: pytest.approx(0.009 - 0.015), 3: pytest.approx(0.003 - 0.005)}
+    for _ in range(10):
+        law.observe(ctx, 500.0, 100.0)
+    assert law.holds[2] == 0.05  # hold_limit (0.009 - 0.015 + 10 x 0.015, clamped)
+    assert law.holds[3] == pytest.approx(-0.002 + 10 * 0.005)
     st = law.status()
-    assert st["hold_updates"] == 4 and st["last"] == {"e_f": -1000.0, "hold_before": 0.05,
-                                                      "hold": -0.05}  # fmt: skip
-    off = _trained(k_i=0.01, hold_limit=0.0)  # 0 = off: the full scale
-    off.observe(ctx, 500.0, 150.0)
-    assert off.hold_effort(ctx) == 1.0
+    assert st["hold_updates"] == 12 and st["last"]["knot"] == 2 and st["holds"]["2"] == 0.05
+    on_knot = _trained(k_i=0.001, hold_bin_counts=1000)
+    on_knot.observe(_at(3000, 2990), 100.0, 5.0)
+    assert on_knot.holds == {3: pytest.approx(0.005)}  # f = 0: the next knot is not touched
+
+
+def test_one_hold_when_the_bins_are_off_and_no_clamps() -> None:
+    law = _trained(k_i=0.01, error_clamp_counts=0, hold_limit=0, hold_bin_counts=0)
+    law.observe(_at(-4321, -4300), 100.0, 30.0)
+    assert law.holds == {0: 0.3} and law.hold_at(8000) == 0.3
+    law.observe(_at(10, 0), 100.0, 150.0)  # no error clamp; the hold clamp 0 = off: ±1
+    assert law.holds == {0: 1.0}
 
 
 def test_the_map_learns_as_aics_with_the_hold_on() -> None:
     law, ref = _trained(), _trained()
-    ctx = LawContext.at_error(-700)
+    ctx = _at(-700, 0)
     p = law.next_pulse(ctx)
     assert p == ref.aic.next_pulse(ctx)
     law.observe(ctx, p, 25.0)
     ref.aic.observe(ctx, p, 25.0)
     assert law.map is not None and ref.map is not None
     assert law.map.p.tolist() == ref.map.p.tolist()
-    assert law.hold_effort(ctx) == pytest.approx(5e-4 * 25.0)  # the default k_i
+    # defaults: k_i 2e-3, error clamp 20 counts, knots every 1000 counts (-700: k -1, f 0.3)
+    assert law.holds == {-1: pytest.approx(0.002 * 20 * 0.7), 0: pytest.approx(0.002 * 20 * 0.3)}
 
 
 def test_bad_lessons_change_nothing() -> None:
@@ -59,33 +82,41 @@ def test_bad_lessons_change_nothing() -> None:
     before = law.state_dict()
     for args in ((100.0, math.nan), (math.inf, 1.0)):
         with pytest.raises(ValueError, match=r"e_f|p_us"):
-            law.observe(LawContext.at_error(50), *args)
+            law.observe(_at(50, 0), *args)
         assert law.state_dict() == before
 
 
 def test_state_round_trip_and_refusals() -> None:
-    law = _trained(k_i=0.002)
-    law.observe(LawContext.at_error(50), 900.0, 40.0)
+    law = _trained()
+    law.observe(_at(1500, 1450), 900.0, 10.0)
     state = json.loads(json.dumps(law.state_dict()))
-    assert state["hold_effort"] == pytest.approx(0.08) and state["hold_updates"] == 1
-    fresh = AICMixed(MixedParams(k_i=0.002))
+    assert state["holds"] == [[1, pytest.approx(0.01)], [2, pytest.approx(0.01)]]
+    fresh = AICMixed()
     assert fresh.state_dict() is None and fresh.needs_training()
     fresh.load_state(state)
-    assert fresh.state_dict() == law.state_dict() and fresh.hold == pytest.approx(0.08)
-    assert law.state_fingerprint().startswith("aic-mixed/state-v1/d_grid=-100000,")
+    assert fresh.state_dict() == law.state_dict() and fresh.hold_at(1500) == law.hold_at(1500)
+    fp = law.state_fingerprint()
+    assert fp.startswith("aic-mixed/state-v1/d_grid=-100000,")
+    assert fp.endswith("/hold_bin_counts=1000")
     before = law.state_dict()
     for bad, field in [
-        ({**state, "hold_effort": 0.9}, "hold_effort"),  # beyond the 0.6 limit
-        ({**state, "hold_effort": "x"}, "hold_effort"),
+        ({**state, "holds": [[1, 0.9]]}, "holds[0]"),  # beyond the 0.6 limit
+        ({**state, "holds": [[1, 0.1], [1, 0.2]]}, "holds[1]"),  # a knot twice
+        ({**state, "holds": [[1.5, 0.1]]}, "holds[0]"),
+        ({**state, "holds": [[1, "x"]]}, "holds[0]"),
+        ({**state, "holds": {}}, "holds"),
         ({**state, "hold_updates": -1}, "hold_updates"),
         ({**state, "map": None}, "map"),
-        ({k: v for k, v in state.items() if k != "hold_effort"}, "hold_effort"),
+        ({k: v for k, v in state.items() if k != "holds"}, "holds"),
     ]:
-        with pytest.raises(ValueError, match=f"state field '{field}'"):
+        with pytest.raises(ValueError, match=re.escape(f"state field '{field}'")):
             law.load_state(bad)
         assert law.state_dict() == before
+    one = _trained(hold_bin_counts=0)
+    with pytest.raises(ValueError, match="one hold"):
+        one.load_state({**json.loads(json.dumps(one.state_dict())), "holds": [[2, 0.1]]})
     law.load_state(None)
-    assert law.needs_training() and law.hold == 0.0
+    assert law.needs_training() and law.holds == {}
 
 
 def test_registry_protocols_and_params() -> None:

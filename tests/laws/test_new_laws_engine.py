@@ -20,7 +20,7 @@ def _link(method: str) -> LocalEngineLink:
                 "name": "sim",
                 "params": {"preset": "ecp220", "seed": 3, "clock": "virtual"},
             },
-            "engine": {"watchdog_ms": 0},
+            "engine": {"watchdog_ms": 0, "hold_max": 0.6},
             "controller": {"method": method, "n_max": 200},
         }
     )
@@ -36,7 +36,10 @@ def _run(link: LocalEngineLink, cmd: dict[str, Any]) -> list[dict[str, Any]]:
             e.get("ev") == "law_state"]  # fmt: skip
 
 
-@pytest.mark.parametrize(("method", "field"), [("hybrid", "map"), ("aic-pos", "maps")])
+@pytest.mark.parametrize(
+    ("method", "field"),
+    [("hybrid", "map"), ("aic-pos", "maps"), ("aic-brake", "beta"), ("aic-mixed", "holds")],
+)
 def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: str) -> None:
     link = _link(method)
     try:
@@ -57,6 +60,14 @@ def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: s
             assert done["met"] and done["y"] == r, done
             assert [e["ev"] for e in evs].count("handover") == (method == "hybrid")
         learned = [e for e in moves[-1] if e["ev"] == "law_state"][-1]["state"]
+        pulses = [e for evs in moves for e in evs if e["ev"] == "pulse"]
+        if method == "aic-brake":  # the long moves ran as plans: a brake, and what it did
+            plans = [e for e in pulses if "brake" in e]
+            assert plans and all("reversal_counts" in e["outcome"] for e in plans)
+            assert any(e["brake"]["brake_us"] != 0.0 for e in plans)
+            assert sum(map(sum, learned["events"])) >= 1
+        if method == "aic-mixed":  # the hold learned from the rests
+            assert learned["holds"] and learned["hold_updates"] == len(pulses)
     finally:
         link.stop()
     fresh = _link(method)
