@@ -96,13 +96,20 @@ def zn_gains(preset: str) -> tuple[float, float, float]:
 
 
 def laws_for(spec: JobSpec) -> dict[str, Any]:
-    if spec.method == "pid":
-        from aicd.control.pid import PID
+    from aicd.control.pid import PID
 
+    if spec.method == "pid":
         ku, pu, vfs = zn_gains(spec.preset)
         return {"pid": PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)}
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
+    if spec.method == "hybrid":  # the study's ZN PID for the approach, AIC's defaults after
+        from aicd.control.hybrid import Hybrid, HybridParams
+
+        ku, pu, vfs = zn_gains(spec.preset)
+        law = Hybrid.from_params(HybridParams())
+        law.pid = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
+        return {"hybrid": law}
     if spec.method in AIC_VARIANTS:
         return {spec.method: make_controller("aic", **AIC_VARIANTS[spec.method])}
     if spec.method not in registry.BUILTIN:  # a plug-in law, with its defaults
@@ -203,7 +210,7 @@ def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord
     link = LocalEngineLink(cfg, laws=laws_for(spec), samples=False)
     link.start()
     try:
-        if registry.plugin(base).kind == "trainable":
+        if registry.plugin(base).kind in ("trainable", "hybrid"):  # a hybrid's AIC part too
             train_cold(link, law)
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
         return measure(link, spec.method, spec.tol, refs, progress, None if law == base else law)
