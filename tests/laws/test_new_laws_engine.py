@@ -105,3 +105,24 @@ def test_the_sweep_prints_one_row_per_band_and_the_two_references() -> None:
     assert rows[3]["vs_best_of_pid_aic"] == rows[3]["mean_s"] / best
     lines = hybrid_sweep.table(rows).splitlines()
     assert len(lines) == 6 and lines[5].startswith("| 10 | hybrid | 10 | 20 |")
+
+
+def test_aicd_laws_lists_the_four_with_kind_section_and_params() -> None:
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "aicd.cli.aicd_main", "laws", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
+    laws = {law["name"]: law for law in json.loads(proc.stdout)["laws"]}
+    expect = {"hybrid": "hybrid", "aic-pos": "trainable", "aic-brake": "trainable",
+              "aic-mixed": "trainable"}  # fmt: skip
+    for name, kind in expect.items():
+        law = laws[name]
+        assert (law["kind"], law["section"], law["distribution"]) == (
+            kind, f"controller.laws.{name}", "aicd",
+        )  # fmt: skip
+    assert laws["hybrid"]["params"]["band_counts"]["default"] == 10.0
+    assert laws["aic-pos"]["params"]["n_bins"]["default"] == 16
+    assert laws["aic-brake"]["params"]["reversal_tol_counts"]["default"] == 2.0
+    assert laws["aic-mixed"]["params"]["hold_bin_counts"]["default"] == 1000.0
