@@ -7,22 +7,27 @@ reversed the load was too strong) and ``e_f_counts`` (the map's lesson, as AIC's
 
 Per positioning event (errors in counts, pulses in signed µs)::
 
-    m = map.lookup(e_i)                              the move (AIC's map, aicd.control.aic)
     c = (sgn(e_i), k)   k = clamp(floor(log10|e_i|), 0, DECADES-1)      the table cell
     if |e_i| >= brake_from_counts (0 = every event) and beta[c] > 0:
+        m     = brake_map.lookup(e_i)                the move of a braked event
         brake = -sgn(m)·beta[c]·|m|                  beta: brake length / move length
         gap   = gamma[c]·|m|                         gamma: gap after the move / move
-    else: brake = 0, gap = 0                         (a plain AIC pulse)
+    else: m = map.lookup(e_i), brake = 0, gap = 0    (a plain AIC pulse)
 
     learn, from the outcome of an event with a brake:
-        map.update(e_i, e_f, lam)                    the map learns with the brake on
+        brake_map.update(e_i, e_f, lam)              it learns the move with the brake on
         if reversal_counts > reversal_tol_counts:    too strong
             if beta[c] > beta_min: beta[c] = max(beta_min, beta[c]·(1 - k_down))
             else:                  gamma[c] = min(gamma_max, gamma[c]·(1 + k_gap) + 0.01)
         else:                                        no reversal: brake a little harder
             if beta[c] < beta_max: beta[c] = min(beta_max, beta[c]·(1 + k_up))
             else:                  gamma[c] = gamma[c]·(1 - k_gap)
-    an event without a brake: the map only (beta, gamma unchanged)
+    an event without a brake: map.update(e_i, e_f, lam) only (beta, gamma unchanged)
+
+Two AIC maps (aicd.control.aic), because a brake takes back part of its move: with one
+map shared by braked and unbraked events, the grid point between them (d = 100) learned
+the braked moves' longer pulses and the unbraked moves just below it overshot (a limit
+cycle of ±70-85 counts at tol 5, 240 of 1000 references unmet in the study).
 
 So (beta, gamma) move along one axis of braking strength: a longer brake first, and
 only once it is at its clamp an earlier one (or, at beta_min, a later one). In log terms
@@ -32,11 +37,11 @@ k_up/(k_up + k_down) of the events (defaults 0.05 and 0.3: 1 in 7), i.e. at the 
 reversal, where the coast is shortest. Clamps: beta in [beta_min, beta_max] (beta_min
 may be 0: a cell that always reverses stops braking), gamma in [0, gamma_max].
 
-Cold start: the map from AIC's open-loop training; beta = beta0, gamma = gamma0 in every
-cell. State: ``{"law": "aic-brake", "version": 1, "map": AICMap.to_dict(), "beta":
+Cold start: both maps from AIC's open-loop training; beta = beta0, gamma = gamma0 in every
+cell. State: ``{"law": "aic-brake", "version": 2, "map": ..., "brake_map": ..., "beta":
 [[...]*DECADES]*2, "gamma": [...], "events": [...], "reversals": [...]}`` (row 0 for
-e_i < 0, row 1 for e_i > 0); fingerprint ``aic-brake/state-v1/d_grid=.../decades=6``.
-Memory: the AIC map plus 4·2·DECADES numbers (48 floats). ``status()``: the settings,
+e_i < 0, row 1 for e_i > 0); fingerprint ``aic-brake/state-v2/d_grid=.../decades=6``.
+Memory: two AIC maps plus 4·2·DECADES numbers (48 floats). ``status()``: the settings,
 the tables, the counters, the last plan and outcome.
 """
 
@@ -99,11 +104,14 @@ class AICBrake:
     """A move pulse from AIC's map and a learned braking pulse (module doc)."""
 
     name = "aic-brake"
-    STATE_VERSION = 1
+    STATE_VERSION = 2
 
     def __init__(self, params: BrakeParams | None = None) -> None:
         self.params = params if params is not None else BrakeParams()
         self.aic = AICController(**self.params.aic.model_dump())
+        # the moves of braked events have their own map: a brake takes back part of the
+        # move, so one shared map drifts long where braked and unbraked events meet
+        self.braked = AICController(**self.params.aic.model_dump())
         self._reset_tables()
         self.last_plan: dict[str, float] = {}
         self.last_outcome: dict[str, float] = {}
@@ -128,7 +136,9 @@ class AICBrake:
 
     def train(self, pulses: Sequence[float], displacements: Sequence[float]) -> AICMap:
         self._reset_tables()
-        return self.aic.train(pulses, displacements)
+        one = self.aic.train(pulses, displacements)
+        self.braked.map = one.copy()
+        return one
 
     # ---- ImpulseLaw and PlanningLaw ----------------------------------------------------
     def next_pulse(self, ctx: LawContext) -> float:
@@ -138,13 +148,13 @@ class AICBrake:
         self.aic.observe(ctx, p_us, e_f)
 
     def next_plan(self, ctx: LawContext) -> PulsePlan:
-        m = self.aic.next_pulse(ctx)
         e = float(ctx.e_i_counts)
         row, k = cell(e)
         beta = self.beta[row][k]
-        if m == 0.0 or beta <= 0.0 or abs(e) < self.params.brake_from_counts:
-            plan = PulsePlan(m)
+        if e == 0.0 or beta <= 0.0 or abs(e) < self.params.brake_from_counts:
+            plan = PulsePlan(self.aic.next_pulse(ctx))
         else:
+            m = self.braked.next_pulse(ctx)
             plan = PulsePlan(m, -math.copysign(beta * abs(m), m), self.gamma[row][k] * abs(m))
         self.last_plan = {"e_i": e, "move_us": plan.move_us, "brake_us": plan.brake_us,
                           "brake_gap_us": plan.brake_gap_us, "row": row, "decade": k}  # fmt: skip
@@ -157,7 +167,8 @@ class AICBrake:
                 raise ValueError(f"{key} must be >= 0, got {getattr(outcome, key)!r}")
         move = check_finite("move_us", outcome.move_us)
         brake = check_finite("brake_us", outcome.brake_us)
-        self.aic.observe(ctx, move, ef)  # checks e_i; raises before any table changes
+        # the map of the event's kind learns (AIC's checks of e_i: before anything changes)
+        (self.braked if brake != 0.0 else self.aic).observe(ctx, move, ef)
         self.last_outcome = {"e_f": ef, "peak_counts": outcome.peak_counts,
                              "reversal_counts": outcome.reversal_counts, "move_us": move,
                              "brake_us": brake, "rest_s": outcome.rest_s}  # fmt: skip
@@ -180,13 +191,18 @@ class AICBrake:
         self.events[row][k] += 1
         self.reversals[row][k] += int(reversed_)
 
+    def _brake_map(self) -> AICMap:
+        m = self.braked.map
+        assert m is not None  # trained and loaded with the unbraked map
+        return m
+
     # ---- StatefulLaw ---------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any] | None:
         m = self.aic.map
         if m is None:
             return None
         return lawstate.make_state(
-            self.name, self.STATE_VERSION, map=m.to_dict(),
+            self.name, self.STATE_VERSION, map=m.to_dict(), brake_map=self._brake_map().to_dict(),
             beta=[list(r) for r in self.beta], gamma=[list(r) for r in self.gamma],
             events=[list(r) for r in self.events], reversals=[list(r) for r in self.reversals],
         )  # fmt: skip
@@ -194,6 +210,7 @@ class AICBrake:
     def load_state(self, state: dict[str, Any] | None) -> None:
         if state is None:
             self.aic.load_state(None)
+            self.braked.load_state(None)
             self._reset_tables()
             return
         p = self.params
@@ -219,13 +236,14 @@ class AICBrake:
 
         rules = {
             "map": map_field,
+            "brake_map": map_field,
             "beta": table(lawstate.finite, p.beta_min, p.beta_max),
             "gamma": table(lawstate.finite, 0.0, p.gamma_max),
             "events": table(lawstate.count),
             "reversals": table(lawstate.count),
         }
         f = lawstate.read_state(state, self.name, self.STATE_VERSION, rules)
-        self.aic.map = f["map"]
+        self.aic.map, self.braked.map = f["map"], f["brake_map"]
         self.beta, self.gamma = f["beta"], f["gamma"]
         self.events, self.reversals = f["events"], f["reversals"]
 
@@ -245,6 +263,7 @@ class AICBrake:
             "last_plan": dict(self.last_plan),
             "last_outcome": dict(self.last_outcome),
             "aic": self.aic.status(),
+            "braked": self.braked.status(),
         }
 
 

@@ -84,19 +84,27 @@ def test_at_its_clamps_the_gap_moves_instead() -> None:
     assert (low.beta[0][3], low.gamma[0][3]) == (0.05, pytest.approx(0.23))  # later
 
 
-def test_the_map_learns_the_applied_move_like_aic() -> None:
+def test_each_kind_of_event_teaches_its_own_map_like_aic() -> None:
     law, ref = _trained(), _trained()
     ctx = LawContext.at_error(1000)
     plan = law.next_plan(ctx)
     capped = PulseOutcome(-40.0, 1040.0, 0.0, 11000.0, plan.brake_us, 0.3)
-    law.observe_plan(ctx, plan, capped)
+    law.observe_plan(ctx, plan, capped)  # a braked event: the brake map learns
     ref.aic.observe(ctx, 11000.0, -40.0)
-    assert law.map is not None and ref.map is not None
-    assert law.map.p.tolist() == ref.map.p.tolist()
+    assert law.map is not None and ref.map is not None and law.braked.map is not None
+    assert law.braked.map.p.tolist() == ref.map.p.tolist()
+    trained = _trained().map
+    assert trained is not None and law.map.p.tolist() == trained.p.tolist()  # untouched
+    assert law.next_plan(ctx).move_us == law.braked.map.lookup(1000)
     no_brake = PulseOutcome(1.0, 999.0, 0.0, plan.move_us, 0.0, 0.2)
     beta = [list(r) for r in law.beta]
-    law.observe_plan(ctx, plan, no_brake)
-    assert law.beta == beta  # an event without a brake teaches the map only
+    law.observe_plan(ctx, no_brake_plan := PulsePlan(plan.move_us), no_brake)
+    assert no_brake_plan.brake_us == 0.0 and law.beta == beta  # the tables do not learn
+    ref2 = _trained()
+    ref2.aic.observe(ctx, plan.move_us, 1.0)
+    assert ref2.map is not None and law.map.p.tolist() == ref2.map.p.tolist()  # the plain map
+    small = LawContext.at_error(50)
+    assert law.next_plan(small).move_us == law.map.lookup(50) == law.next_pulse(small)
 
 
 def test_bad_outcomes_are_refused_naming_the_field_and_change_nothing() -> None:
@@ -126,7 +134,7 @@ def test_state_round_trip_and_refusals() -> None:
     fresh.load_state(state)
     assert fresh.state_dict() == law.state_dict()
     assert law.state_fingerprint().endswith("/decades=6")
-    assert law.state_fingerprint().startswith("aic-brake/state-v1/d_grid=-100000,")
+    assert law.state_fingerprint().startswith("aic-brake/state-v2/d_grid=-100000,")
     before = law.state_dict()
     beta_high = json.loads(json.dumps(state))
     beta_high["beta"][1][3] = 0.9
@@ -135,6 +143,7 @@ def test_state_round_trip_and_refusals() -> None:
         (beta_high, "beta[1][3]"),
         ({**state, "events": [[0] * 6, [0] * 5]}, "events[1]"),
         ({**state, "map": {"format": "x"}}, "map"),
+        ({**state, "brake_map": None}, "brake_map"),
         ({**state, "gamma": [[0.2] * 6, [0.2] * 5 + ["x"]]}, "gamma[1][5]"),
     ]:
         with pytest.raises(ValueError, match=re.escape(f"state field '{field}'")):
