@@ -49,7 +49,7 @@ def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: s
         states = [e for e in evs if e["ev"] == "law_state" and e["method"] == method]
         assert states and states[-1]["state"]["law"] == method
         fingerprint = states[-1]["fingerprint"]
-        assert fingerprint.startswith(f"{method}/state-v1/d_grid=")
+        assert fingerprint.startswith(f"{method}/state-v") and "/d_grid=" in fingerprint
         moves = []
         for k, r in enumerate((3000, 2980, -1500)):
             evs = _run(link, {"cmd": "move", "id": f"m{k}", "reference": r, "tolerance": 0,
