@@ -46,7 +46,8 @@ class Holding(SoftLimits):
             self._drop_hold()
             return
         limit = float(self.ecfg.hold_max)
-        self._set_hold(max(-limit, min(limit, asked)), asked, method)
+        held = max(-limit, min(limit, asked)) + 0.0  # (+ 0.0: no -0.0 in the status)
+        self._set_hold(held, asked, method)
 
     def _set_hold(self, effort: float, asked: float, method: str | None) -> None:
         si, sf = self.si, self.sf
