@@ -20,7 +20,7 @@ def _link(method: str) -> LocalEngineLink:
                 "name": "sim",
                 "params": {"preset": "ecp220", "seed": 3, "clock": "virtual"},
             },
-            "engine": {"watchdog_ms": 0},
+            "engine": {"watchdog_ms": 0, "hold_max": 0.6},
             "controller": {"method": method, "n_max": 200},
         }
     )
@@ -36,7 +36,10 @@ def _run(link: LocalEngineLink, cmd: dict[str, Any]) -> list[dict[str, Any]]:
             e.get("ev") == "law_state"]  # fmt: skip
 
 
-@pytest.mark.parametrize(("method", "field"), [("hybrid", "map"), ("aic-pos", "maps")])
+@pytest.mark.parametrize(
+    ("method", "field"),
+    [("hybrid", "map"), ("aic-pos", "maps"), ("aic-brake", "beta"), ("aic-mixed", "holds")],
+)
 def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: str) -> None:
     link = _link(method)
     try:
@@ -57,6 +60,14 @@ def test_trained_moved_and_the_state_survives_a_new_engine(method: str, field: s
             assert done["met"] and done["y"] == r, done
             assert [e["ev"] for e in evs].count("handover") == (method == "hybrid")
         learned = [e for e in moves[-1] if e["ev"] == "law_state"][-1]["state"]
+        pulses = [e for evs in moves for e in evs if e["ev"] == "pulse"]
+        if method == "aic-brake":  # the long moves ran as plans: a brake, and what it did
+            plans = [e for e in pulses if "brake" in e]
+            assert plans and all("reversal_counts" in e["outcome"] for e in plans)
+            assert any(e["brake"]["brake_us"] != 0.0 for e in plans)
+            assert sum(map(sum, learned["events"])) >= 1
+        if method == "aic-mixed":  # the hold learned from the rests
+            assert learned["holds"] and learned["hold_updates"] == len(pulses)
     finally:
         link.stop()
     fresh = _link(method)
@@ -94,3 +105,24 @@ def test_the_sweep_prints_one_row_per_band_and_the_two_references() -> None:
     assert rows[3]["vs_best_of_pid_aic"] == rows[3]["mean_s"] / best
     lines = hybrid_sweep.table(rows).splitlines()
     assert len(lines) == 6 and lines[5].startswith("| 10 | hybrid | 10 | 20 |")
+
+
+def test_aicd_laws_lists_the_four_with_kind_section_and_params() -> None:
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "aicd.cli.aicd_main", "laws", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=True)
+    laws = {law["name"]: law for law in json.loads(proc.stdout)["laws"]}
+    expect = {"hybrid": "hybrid", "aic-pos": "trainable", "aic-brake": "trainable",
+              "aic-mixed": "trainable"}  # fmt: skip
+    for name, kind in expect.items():
+        law = laws[name]
+        assert (law["kind"], law["section"], law["distribution"]) == (
+            kind, f"controller.laws.{name}", "aicd",
+        )  # fmt: skip
+    assert laws["hybrid"]["params"]["band_counts"]["default"] == 10.0
+    assert laws["aic-pos"]["params"]["n_bins"]["default"] == 16
+    assert laws["aic-brake"]["params"]["reversal_tol_counts"]["default"] == 2.0
+    assert laws["aic-mixed"]["params"]["hold_bin_counts"]["default"] == 1000.0
