@@ -204,6 +204,8 @@ def run(args: argparse.Namespace) -> int:
             doc["pid_hunts"] = bool(model["pid_hunts"] == 1.0)
         if "breakaway" in parts:
             doc["breakaway_peaks_per_rev"] = int(model["breakaway_peaks"])
+        if "small" in parts:
+            doc["declared_s"] = {k: model[k] for k in small.DECLARED_NAMES}
         if args.units_evidence:
             doc["source_gains"] = source_gains_evidence(preset, args.seed)
     hunts = light or "closed" not in parts or doc["pid_hunts"]
@@ -217,6 +219,8 @@ def run(args: argparse.Namespace) -> int:
                 f"{flag} {r['name']:28s} model {r['model']:<12.5g} source {r['source']:<12.5g}"
                 f" ratio {r['ratio']:.3f}  band {r.get('band', '0.75-1.33')}"
             )
+        for key, value in doc.get("declared_s", {}).items():
+            print(f"    {key:32s} {value:.4f} s (declared met: the settle window's end)")
         if "pid_hunts" in doc:
             print(f"ZN PID hunts: {doc['pid_hunts']}  (volts at the {args.volts})")
             for volts, ev in doc.get("source_gains", {}).items():

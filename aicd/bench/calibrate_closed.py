@@ -30,14 +30,15 @@ from numba import njit
 from aicd.bench import small_steps as small
 from aicd.bench.calibrate_open import SAMPLE_S, Array, Resolution, _load_counts, _motor_counts
 from aicd.control.pid import PID, pid_step
-from drivers.sim.plant import Ecp220Plant, plant_advance
+from drivers.sim.plant import Advance, Ecp220Plant, advance_kernel_for
 from drivers.sim.presets import Preset, load_preset
 
 VOLTS_FULL_SCALE = {"dac": 10.0 / 5.08, "motor": 10.0}
 
 
-@njit(cache=False)  # callers of plant_advance: numba would not see its changes
+@njit(cache=False)  # callers of the plant kernels: numba would not see their changes
 def k_closed_loop(
+    advance: Advance,
     state: Array,
     params: Array,
     pid_state: Array,
@@ -53,7 +54,7 @@ def k_closed_loop(
         y_out[k] = y
         m_out[k] = _motor_counts(state, params)
         u = pid_step(pid_state, pid_params, r - y, dt)
-        plant_advance(state, params, dt, u)
+        advance(state, params, dt, u)
 
 
 def _oscillation(y: Array) -> tuple[float, float, int]:
@@ -77,7 +78,15 @@ def closed_loop(
     y = np.zeros(n)
     m = np.zeros(n)
     k_closed_loop(
-        plant.state, plant.params, pid.kernel_state(), pid.kernel_params(), r, SAMPLE_S, y, m
+        advance_kernel_for(plant.params),
+        plant.state,
+        plant.params,
+        pid.kernel_state(),
+        pid.kernel_params(),
+        r,
+        SAMPLE_S,
+        y,
+        m,
     )
     return y, m
 

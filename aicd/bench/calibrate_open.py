@@ -53,7 +53,7 @@ from drivers.sim.layout import (
     S_WM,
     S_WW,
 )
-from drivers.sim.plant import Ecp220Plant, plant_advance, plant_read
+from drivers.sim.plant import Advance, Ecp220Plant, advance_kernel_for, plant_read
 from drivers.sim.presets import Preset
 
 Array = npt.NDArray[np.float64]
@@ -79,9 +79,15 @@ def _motor_counts(state: Array, params: Array) -> float:
     return float(math.floor(state[S_THM] * params[P_MOTOR_CPR] / TWO_PI))
 
 
-@njit(cache=False)  # callers of plant_advance: numba would not see its changes
+@njit(cache=False)  # callers of the plant kernels: numba would not see their changes
 def k_breakaway(
-    state: Array, params: Array, rate_per_s: float, dt: float, thresh: float, t_max: float
+    advance: Advance,
+    state: Array,
+    params: Array,
+    rate_per_s: float,
+    dt: float,
+    thresh: float,
+    t_max: float,
 ) -> float:
     """Ramp effort at ``rate_per_s``; Kt x ADC current when the load has moved ``thresh``."""
     out = np.zeros(3)
@@ -93,7 +99,7 @@ def k_breakaway(
         effort = rate_per_s * t
         if effort > 1.0:
             effort = 1.0
-        plant_advance(state, params, dt, effort)
+        advance(state, params, dt, effort)
         t += dt
         if abs(_load_counts(state, params) - y0) >= thresh:
             plant_read(state, params, out)
@@ -101,9 +107,9 @@ def k_breakaway(
     return math.nan
 
 
-@njit(cache=False)  # callers of plant_advance: numba would not see its changes
+@njit(cache=False)  # callers of the plant kernels: numba would not see their changes
 def k_pulse(
-    state: Array, params: Array, pulse_s: float, effort: float, t_max: float
+    advance: Advance, state: Array, params: Array, pulse_s: float, effort: float, t_max: float
 ) -> tuple[float, float]:
     """Pulse of ``pulse_s`` s at ``effort``, then 0 until at rest (20 ms quiet) or t_max.
 
@@ -116,7 +122,7 @@ def k_pulse(
     dt = 1e-4
     while t < pulse_s - 1e-12:
         h = min(dt, pulse_s - t)
-        plant_advance(state, params, h, effort)
+        advance(state, params, h, effort)
         t += h
         d = abs(_motor_counts(state, params) - _load_counts(state, params))
         if d > peak:
@@ -124,7 +130,7 @@ def k_pulse(
     quiet = 0
     t = 0.0
     while t < t_max:
-        plant_advance(state, params, dt, 0.0)
+        advance(state, params, dt, 0.0)
         t += dt
         d = abs(_motor_counts(state, params) - _load_counts(state, params))
         if d > peak:
@@ -162,7 +168,15 @@ class Resolution:
 def breakaway_torque(plant: Ecp220Plant, y: float) -> float:
     plant.reset(y)
     return float(
-        k_breakaway(plant.state, plant.params, RAMP_PER_S, SAMPLE_S, BREAKAWAY_COUNTS, 8.0)
+        k_breakaway(
+            advance_kernel_for(plant.params),
+            plant.state,
+            plant.params,
+            RAMP_PER_S,
+            SAMPLE_S,
+            BREAKAWAY_COUNTS,
+            8.0,
+        )
     )
 
 
@@ -194,7 +208,14 @@ def mean_displacement(
     ds, peaks = [], []
     for y in starts:
         plant.reset(y)
-        d, pk = k_pulse(plant.state, plant.params, abs(pulse_us) * 1e-6, effort, 2.0)
+        d, pk = k_pulse(
+            advance_kernel_for(plant.params),
+            plant.state,
+            plant.params,
+            abs(pulse_us) * 1e-6,
+            effort,
+            2.0,
+        )
         ds.append(d)
         peaks.append(pk)
     return float(np.mean(ds)), float(np.mean(peaks))
@@ -247,7 +268,14 @@ def b_single(plant: Ecp220Plant, res: Resolution, tol: float = 1.0) -> float:
         y0 = y()
         if p_us != 0.0:
             effort = 1.0 if p_us > 0 else -1.0
-            k_pulse(plant.state, plant.params, min(abs(p_us), 2e6) * 1e-6, effort, 2.0)
+            k_pulse(
+                advance_kernel_for(plant.params),
+                plant.state,
+                plant.params,
+                min(abs(p_us), 2e6) * 1e-6,
+                effort,
+                2.0,
+            )
         return y() - y0
 
     return fixed_b_from_output_str(move, errors=errors(), n_iter=res.str_iters, n_last=100).b

@@ -35,6 +35,12 @@ figures 32, 35 and 37, all on the chapter-5 brake. Experiments, virtual time:
     position dependence, as the source's one response was); a step that does not settle
     within ``n_max`` counts as NaN, and the median of a figure with a NaN half is NaN
     (out of band).
+``<law>_declared_<step>_tol<tol>_s`` [s], diagnostics beside the settle figures
+    The same moves, timed from the reference to the sample at which the engine declares
+    the move met: the end of the settle window (200 identical samples, 20 ms) after the
+    last pulse. That is when the source's main loop (fig. 17) reads y_f and finds
+    |e| <= tol; its per-pulse record ``[r, y_i, e_i, p, δ, e_f, t_f]`` (ch. 4, "report
+    data") holds no other time. docs/plant.md compares both with Table 4.
 ``pid_unsettled_2000_tol7`` [1 = never settles]
     ZN PID (the calibration's own Ku, Pu), step 0 -> 2000 over a 2.0 s record (the
     study's PID cap): settled = a final unbroken run inside ±7 that starts before 1.8 s.
@@ -69,6 +75,10 @@ STEPS = ((2000, 7), (2000, 0), (10, 7))
 SMALL_STARTS = (0, 4000, 8000, 12000)
 #: the source's Table 4 / figures 32, 35, 37 (s); PID never settles at tol 7
 SETTLE_NAMES = tuple(f"{law}_settle_{step}_tol{tol}_s" for law in LAWS for step, tol in STEPS)
+#: the same moves timed to the sample at which the engine declares them met, i.e. after
+#: the settle window (200 identical samples, 20 ms) that ends the last pulse: the instant
+#: the source's main loop reads y_f and finds |e| <= tol (not fingerprints: diagnostics)
+DECLARED_NAMES = tuple(n.replace("_settle_", "_declared_") for n in SETTLE_NAMES)
 PID_UNSETTLED = "pid_unsettled_2000_tol7"
 FIRST_PULSE = "fixed_first_pulse_10"
 NAMES = (FIRST_PULSE, *SETTLE_NAMES, PID_UNSETTLED)
@@ -123,9 +133,14 @@ def law_run(preset_path: str, law: str, seed: int) -> dict[str, list[float]]:
         for step, tol in STEPS:  # a 2000-count step is 0 -> 2000 (the trajectory's)
             starts = SMALL_STARTS if step == 10 else (0,)
             times = out.setdefault(f"{law}_settle_{step}_tol{tol}_s", [])
+            declared = out.setdefault(f"{law}_declared_{step}_tol{tol}_s", [])
             for s0 in starts:
                 y = int(link.move(s0, 1, method)["y"])  # at rest (met or given up)
-                times.append(_settling(link.move(y + step, tol, method)))
+                t_ref = link.now_s
+                done = link.move(y + step, tol, method)
+                times.append(_settling(done))
+                met = math.isfinite(times[-1])
+                declared.append(float(done["t"]) - t_ref if met else math.nan)
             link.move(0, 1, method)
             link.poll_events(1_000_000)
     finally:
@@ -145,7 +160,8 @@ def law_settle_times(preset: Preset, seed: int, repeats: int) -> dict[str, float
         path = Path(tmp) / f"{preset.name}.yaml"
         path.write_text(yaml.safe_dump(preset.model_dump(mode="json"), sort_keys=False))
         runs = [law_run(str(path), law, seed + k) for law in LAWS for k in range(repeats)]
-    return {name: _median([v for r in runs for v in r.get(name, [])]) for name in SETTLE_NAMES}
+    names = (*SETTLE_NAMES, *DECLARED_NAMES)
+    return {name: _median([v for r in runs for v in r.get(name, [])]) for name in names}
 
 
 def pid_settled(y: np.ndarray, r: float, tol: float, sample_s: float, last_start_s: float) -> bool:

@@ -20,7 +20,8 @@ S_NOISE = 8  # friction noise n(t), relative
 S_NOISE_T = 9  # next noise update time, s
 S_RNG = 10  # Park-Miller LCG state (exact integer in float64)
 S_V = 11  # motor terminal voltage last applied, V
-N_STATE = 12
+S_CUT = 12  # sign of the pulse current the amplifier is still cutting (0 = none, holds 0 V)
+N_STATE = 13
 
 # -- parameter layout (float64) ---------------------------------------------------------
 P_KT = 0
@@ -66,7 +67,8 @@ P_TAB_N = 39
 P_AMP_K0 = 40  # V/A, the amplifier's current feedback at DAC code 0 (0 = holds 0 V)
 P_SPRING_K = 41  # N·m/rad on the load, the return spring's rate (0 = no spring)
 P_SPRING_TH0 = 42  # rad, the load angle at which the spring is relaxed
-P_TAB0 = 43  # first of TAB_N + 1 table entries (the last repeats the first)
+P_AMP_HOLD = 43  # 1 = after the cut (the current's first zero crossing) hold 0 V; 0 = off
+P_TAB0 = 44  # first of TAB_N + 1 table entries (the last repeats the first)
 TAB_N = 1024  # a power of two (see _position_factor)
 TAB_OFFSET = float(2**20)
 N_PARAMS = P_TAB0 + TAB_N + 1

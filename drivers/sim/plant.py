@@ -63,6 +63,7 @@ from drivers.sim.layout import (
     N_STATE,
     P_ADC_HALF,
     P_ADC_LSB,
+    P_AMP_HOLD,
     P_AMP_K0,
     P_AV,
     P_CB,
@@ -104,6 +105,7 @@ from drivers.sim.layout import (
     P_W_TC,
     P_W_TS,
     P_W_WS,
+    S_CUT,
     S_I,
     S_NOISE,
     S_NOISE_T,
@@ -169,13 +171,14 @@ Advance = Callable[[np.ndarray, np.ndarray, float, float], None]
 FASTMATH = {"arcp", "contract", "nsz", "reassoc"}
 
 
-def _advance_kernel(with_spring: bool) -> Advance:
-    """The integrator, compiled with or without the load's return spring.
+def _advance_kernel(with_spring: bool, hold_after_cut: bool = False) -> Advance:
+    """The integrator, compiled with or without the load's return spring and the
+    amplifier's hold after the cut.
 
-    ``with_spring`` is a closure constant, so numba prunes the spring's line from the rig's
-    variant: under fastmath any extra term in the loop (even one that adds an exact zero)
-    changes how LLVM contracts the load's update, and the spring-free presets must keep
-    their numerics bit for bit.
+    ``with_spring`` and ``hold_after_cut`` are closure constants, so numba prunes their
+    lines from the rig's variant: under fastmath any extra term in the loop (even one that
+    adds an exact zero) changes how LLVM contracts the load's update, and the presets
+    without them must keep their numerics bit for bit.
     """
 
     def advance(state: np.ndarray, params: np.ndarray, duration_s: float, effort: float) -> None:
@@ -197,6 +200,11 @@ def _advance_kernel(with_spring: bool) -> Advance:
         inv_r = 1.0 / r
         k0 = params[P_AMP_K0]
         regulate = k0 > 0.0 and v == 0.0  # code 0: the amplifier drives i to zero
+        if hold_after_cut:
+            cut = state[S_CUT]
+            if v != 0.0:  # a pulse: its current is to be cut when it ends
+                cut = 1.0 if v > 0.0 else -1.0
+            regulate = regulate and cut != 0.0
         e_i0 = math.exp(-h * (r + k0) / params[P_L])
         inv_rk = 1.0 / (r + k0)
         vsat = params[P_VSAT]
@@ -253,6 +261,10 @@ def _advance_kernel(with_spring: bool) -> Advance:
                 vv = v if not regulate else (-vsat if cur > 0.0 else vsat)
                 i_ss = (vv - ke * wm) * inv_r
                 cur = i_ss + (cur - i_ss) * e_i
+            if hold_after_cut:  # noqa: SIM102 (the outer test is pruned at compile time)
+                if regulate and cur * cut <= 0.0:  # the pulse's current is gone: 0 V
+                    regulate = False
+                    cut = 0.0
             tau_a = kt * cur
             # belt differential tension
             stretch = rw * thw - rm * thm
@@ -289,9 +301,13 @@ def _advance_kernel(with_spring: bool) -> Advance:
         state[S_T] = t
         state[S_NOISE] = noise
         state[S_NOISE_T] = noise_t
+        if hold_after_cut:
+            state[S_CUT] = cut
 
     # a name of its own per variant (numba names its cache files by the qualified name)
-    name = "plant_advance_sprung" if with_spring else "plant_advance"
+    name = (
+        "plant_advance" + ("_sprung" if with_spring else "") + ("_hold" if hold_after_cut else "")
+    )
     advance.__name__ = advance.__qualname__ = name
     return cast(Advance, kernel(fastmath=FASTMATH)(advance))
 
@@ -301,15 +317,24 @@ def _advance_kernel(with_spring: bool) -> Advance:
 plant_advance = _advance_kernel(False)
 #: the same integrator with the load's return spring (``load_spring.k_nm_per_rad > 0``)
 plant_advance_sprung = _advance_kernel(True)
+#: the two with the amplifier's hold after the cut (``amplifier.hold_after_cut``)
+plant_advance_hold = _advance_kernel(False, True)
+plant_advance_sprung_hold = _advance_kernel(True, True)
 
 
 def advance_kernel_for(params: np.ndarray) -> Advance:
-    """The integrator for ``params``: :data:`plant_advance_sprung` if it has a spring.
+    """The integrator for ``params``: with the spring's line only if it has a spring, with
+    the amplifier's hold only if it has one.
 
-    Two kernels, not one with a branch or a dispatcher: either changed how LLVM optimised
-    the rig's loop (last-bit changes; a cached dispatcher even differed from a fresh one).
+    Separate kernels, not one with a branch or a dispatcher: either changed how LLVM
+    optimised the rig's loop (last-bit changes; a cached dispatcher even differed from a
+    fresh one).
     """
-    return plant_advance_sprung if params[P_SPRING_K] > 0.0 else plant_advance
+    spring = params[P_SPRING_K] > 0.0
+    hold = params[P_AMP_HOLD] > 0.0 and params[P_AMP_K0] > 0.0
+    if hold:
+        return plant_advance_sprung_hold if spring else plant_advance_hold
+    return plant_advance_sprung if spring else plant_advance
 
 
 @njit(cache=True, inline="always")

@@ -22,6 +22,7 @@ from drivers.sim.layout import (
     N_PARAMS,
     P_ADC_HALF,
     P_ADC_LSB,
+    P_AMP_HOLD,
     P_AMP_K0,
     P_AV,
     P_CB,
@@ -108,6 +109,7 @@ def build_params(preset: Preset, seed: int) -> np.ndarray:
     p[P_AV] = amp.gain_v_per_v
     p[P_VSAT] = amp.vsat_v
     p[P_AMP_K0] = amp.zero_command_current_gain_v_per_a
+    p[P_AMP_HOLD] = 1.0 if amp.hold_after_cut else 0.0
     dac_lsb = 2.0 * cv.dac_range_v / 2**cv.dac_bits
     p[P_DAC_LSB] = dac_lsb
     p[P_DAC_FS] = math.ceil(amp.vsat_v / (abs(amp.gain_v_per_v) * dac_lsb) - 1e-9)

@@ -47,6 +47,12 @@ class AmplifierParams(_Strict):
         description="at DAC code 0 the output is v = clamp(-k i, +-vsat): the amplifier"
         " drives the winding current to zero (k [V/A]; 0 = off: it holds 0 V)",
     )
+    hold_after_cut: bool = Field(
+        False,
+        description="with k > 0: once the pulse's current has been driven to zero (its first"
+        " zero crossing after the pulse), the output holds 0 V until the next pulse (the"
+        " winding shorted: dynamic braking); false: the current loop stays on",
+    )
 
 
 class ConverterParams(_Strict):

@@ -208,9 +208,10 @@ def test_status_shows_plant_state() -> None:
 @pytest.mark.parametrize("preset", ["ecp220", "ecp220-spring"])
 def test_compiled_plant_runs_the_presets_kernel(preset: str) -> None:
     """The engine's compiled loop gets the integrator with the spring only if the preset
-    has one (drivers.sim.plant.advance_kernel_for)."""
+    has one (drivers.sim.plant.advance_kernel_for); both presets hold 0 V after the cut."""
     from drivers.sim import plant as pl
 
     drv, _clock = make(preset=preset)
-    expected = pl.plant_advance_sprung if preset == "ecp220-spring" else pl.plant_advance
+    sprung = preset == "ecp220-spring"
+    expected = pl.plant_advance_sprung_hold if sprung else pl.plant_advance_hold
     assert drv.compiled_plant().advance is expected

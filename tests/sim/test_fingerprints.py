@@ -18,15 +18,15 @@ def _out_of_band(rows: list[dict[str, object]]) -> list[str]:
     return [f"{r['name']}: ratio {r['ratio']:.3f}" for r in rows if not cal.in_band(r)]
 
 
-#: out of band by design of the comparison, not of the plant (docs/plant.md, "Small
-#: steps"): the source's 24-25 ms include what looks like one 20 ms settle window before
-#: the first pulse, which our engine does not wait; the model enters the band in 6-8 ms.
-KNOWN_BELOW_BAND = ("aic_settle_10_tol7_s", "yt_output_settle_10_tol7_s")
+#: out of band, measured and documented (docs/plant.md, "Small steps"): the model's AIC
+#: enters tol 7 of a 10-count step 6-7 ms after the reference, the source reports 24 ms;
+#: the source's figure matches the instant the move is declared met (the 20 ms settle
+#: window after the pulse), which calibrate reports beside it (``declared_s``)
+KNOWN_BELOW_BAND = ("aic_settle_10_tol7_s",)
 #: out of band, measured and documented (docs/plant.md): the model's ZN PID hunts at 8.5
 #: counts, so a stick phase inside +-7 can outlast the record (the rig's 10-count hunt
-#: never did); the light preset's +-1e5 map points (the 1 s pulse moves ~28 % too little
-#: without dynamic braking at zero command)
-KNOWN_OUT = ("pid_unsettled_2000_tol7", "map_p_at_d[-100000]", "map_p_at_d[100000]")
+#: never did)
+KNOWN_OUT = ("pid_unsettled_2000_tol7",)
 
 
 @pytest.mark.slow
@@ -39,6 +39,10 @@ def test_ecp220_fingerprints_in_band() -> None:
     assert _out_of_band([r for r in rows if r["name"] not in skip]) == []
     # the known ones are measured (each 10-count step settled) and short, as documented
     assert all(0.1 < r["ratio"] < 0.5 for r in known), [(r["name"], r["ratio"]) for r in known]
+    # declared met = entered the band + the rest of the motion + the 20 ms settle window
+    for law in ("aic", "yt_output", "fixed"):
+        entered, declared = model[f"{law}_settle_10_tol7_s"], model[f"{law}_declared_10_tol7_s"]
+        assert declared >= entered + 0.02
     assert model["pid_hunts"] == 1.0, "ZN PID settled: the model does not hunt"
 
 
@@ -47,11 +51,7 @@ def test_ecp220_light_training_map_in_band() -> None:
     model = cal.measure_light(load_preset("ecp220-light"), seed=1, res=cal.Resolution.reduced())
     rows = cal.fingerprint_table("ecp220-light", model)
     assert len(rows) == 12
-    assert _out_of_band([r for r in rows if r["name"] not in KNOWN_OUT]) == []
-    # the two known ones: beyond the band's top, as documented (1.42 and 1.39 at full
-    # resolution); a change that brings them back or pushes them further shows here
-    ends = [r["ratio"] for r in rows if r["name"] in KNOWN_OUT]
-    assert len(ends) == 2 and all(1.2 < v < 1.6 for v in ends), ends
+    assert _out_of_band(rows) == []
 
 
 def test_units_reading_matters() -> None:

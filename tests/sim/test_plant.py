@@ -216,9 +216,10 @@ def test_lugre_rejects_bad_seconds() -> None:
         stick_slip(0.0)
 
 
-def _amp_preset(k0: float) -> Preset:
+def _amp_preset(k0: float, hold: bool = False) -> Preset:
     d = yaml.safe_load((PRESET_DIR / "ecp220.yaml").read_text())
     d["amplifier"]["zero_command_current_gain_v_per_a"] = k0
+    d["amplifier"]["hold_after_cut"] = hold
     for key in ("noise_std", "texture_std"):
         d["load_friction"][key] = 0.0
     return Preset.model_validate(d)
@@ -255,3 +256,30 @@ def test_current_cut_never_injects_energy() -> None:
         e = plant.energy_j()
         assert e <= e_prev + 1e-12
         e_prev = e
+
+
+def test_after_the_cut_the_amplifier_holds_0_v_and_the_motor_brakes() -> None:
+    """hold_after_cut: the pulse's current is driven to zero (the rail, then -k0 i) and,
+    from its first zero crossing on, the output holds 0 V: the back-EMF drives a braking
+    current -Ke w / R (dynamic braking, source ch. 4), R/(R + k0) larger than with the
+    current loop on; the next pulse arms the cut again."""
+    k0 = 5.0
+    plain, held = Ecp220Plant(_amp_preset(k0), seed=1), Ecp220Plant(_amp_preset(k0, True), seed=1)
+    for plant in (plain, held):
+        plant.advance(0.03, 1.0)  # a long pulse: the motor spins
+        plant.advance(2e-3, 0.0)  # > 5 (L/(R + k0)): the cut is over
+    p, s = held.params, held.state
+    assert s[pl.S_CUT] == 0.0  # cut done: holding 0 V
+    braking = -p[pl.P_KE] * s[pl.S_WM] / p[pl.P_R]
+    assert s[pl.S_WM] > 10.0
+    assert s[pl.S_I] == pytest.approx(braking, rel=0.1)
+    bounded = p[pl.P_KE] * plain.state[pl.S_WM] / (p[pl.P_R] + k0)
+    assert abs(plain.state[pl.S_I]) <= 1.05 * bounded
+    # the braking stops the long move sooner than the current loop does
+    for plant in (plain, held):
+        plant.advance(0.5, 0.0)
+    assert held.load_counts() < plain.load_counts()
+    held.advance(0.004, -1.0)  # a pulse arms the cut again, for its own sign
+    assert s[pl.S_CUT] == -1.0
+    held.advance(0.001, 0.0)
+    assert abs(s[pl.S_I]) < 0.5 * 4.0  # being cut: the rail drives it down, not L/R

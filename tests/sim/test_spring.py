@@ -46,26 +46,42 @@ def test_the_spring_preset_is_ecp220_plus_a_spring() -> None:
     assert sprung == rig  # every fitted value copied: refit ecp220, copy it here
 
 
-@pytest.mark.parametrize("name", ["ecp220", "ecp220-light"])
-def test_without_a_spring_the_rig_runs_its_own_kernel(name: str) -> None:
-    """k = 0 selects the spring-free kernel, the one the fitted presets were calibrated on
-    (the spring's line is not even compiled into it)."""
-    plant = Ecp220Plant(name, seed=1)
+def rig_without_hold() -> Preset:
+    """ecp220 with the amplifier's current loop left on after the cut: no spring, no hold."""
+    d = yaml.safe_load((PRESET_DIR / "ecp220.yaml").read_text())
+    d["amplifier"]["hold_after_cut"] = False
+    return Preset.model_validate(d)
+
+
+def test_without_a_spring_or_a_hold_the_rig_runs_the_original_kernel() -> None:
+    """Neither a spring nor the hold: the kernel the presets were first fitted on (their
+    lines are not even compiled into it), selected by the plant and used as is."""
+    plant = Ecp220Plant(rig_without_hold(), seed=1)
     assert plant.params[pl.P_SPRING_K] == 0.0
     assert pl.advance_kernel_for(plant.params) is pl.plant_advance
-    a = run_sequence(name)
-    b = Ecp220Plant(name, seed=1, position_counts=1234)
+    a = run_sequence(rig_without_hold())
+    b = Ecp220Plant(rig_without_hold(), seed=1, position_counts=1234)
     for duration_s, effort in SEQUENCE:
         pl.plant_advance(b.state, b.params, duration_s, effort)
     assert np.array_equal(a.state, b.state)
 
 
-def test_a_spring_of_zero_rate_in_the_other_kernel_changes_only_the_last_bits() -> None:
+@pytest.mark.parametrize(
+    ("rig", "sprung"),
+    [
+        (pl.plant_advance, pl.plant_advance_sprung),
+        (pl.plant_advance_hold, pl.plant_advance_sprung_hold),
+    ],
+)
+def test_a_spring_of_zero_rate_in_the_other_kernel_changes_only_the_last_bits(
+    rig: pl.Advance, sprung: pl.Advance
+) -> None:
     """The sprung kernel with k = 0 is the same model: it agrees to rounding."""
-    a = run_sequence("ecp220")
-    b = Ecp220Plant("ecp220", seed=1, position_counts=1234)
-    for duration_s, effort in SEQUENCE:
-        pl.plant_advance_sprung(b.state, b.params, duration_s, effort)
+    plants = [Ecp220Plant("ecp220", seed=1, position_counts=1234) for _ in range(2)]
+    for kernel, plant in zip((rig, sprung), plants, strict=True):
+        for duration_s, effort in SEQUENCE:
+            kernel(plant.state, plant.params, duration_s, effort)
+    a, b = plants
     assert b.load_counts() == pytest.approx(a.load_counts(), abs=1e-6)
     assert b.motor_counts() == pytest.approx(a.motor_counts(), abs=1e-6)
 
@@ -74,7 +90,7 @@ def test_the_spring_pulls_the_load_back_until_friction_holds_it() -> None:
     pre = quiet_spring()
     plant = Ecp220Plant(pre, seed=1)
     p = plant.params
-    assert pl.advance_kernel_for(p) is pl.plant_advance_sprung
+    assert pl.advance_kernel_for(p) is pl.plant_advance_sprung_hold
     table = p[pl.P_TAB0 : pl.P_TAB0 + pl.TAB_N]
     k = pre.load_spring.k_nm_per_rad
     # the most static torque the brake and the brushes can hold, load frame

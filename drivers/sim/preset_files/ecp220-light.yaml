@@ -1,11 +1,10 @@
 # ECP Model 220, chapter-4 (lighter) brake setting. SI units; load-side values in the load
 # frame, motor-side values in the motor frame (pulleys rm, rw: n = rw/rm = 4).
-# Fitted by `aicbench fit --preset ecp220-light --shared ecp220` (stage light, seed 1; no
-# hand-edited values): motor, amplifier (with its zero-command k0), converters, encoders,
-# belt, jw and integrator copied from ecp220; brake and motor brush-friction level fitted:
-# maxfev 80, then a second run (maxfev 250) stopped after 72 evaluations, its best
-# checkpoint used (loss 0.262 at reduced resolution). See
-# docs/plant.md.
+# Fitted by `aicbench fit --preset ecp220-light --shared ecp220 --maxfev 250` (stage light,
+# seed 1; no hand-edited values), from the previous fit, with the amplifier's hold after
+# the cut shared from ecp220: motor, amplifier, converters, encoders, belt, jw and
+# integrator copied from ecp220; brake and motor brush-friction level fitted (loss 0.0030
+# at reduced resolution after 203 evaluations). See docs/plant.md.
 name: ecp220-light
 description: ECP 220 with the chapter-4 (lighter) brake, fitted to the training table
 motor:
@@ -18,6 +17,7 @@ amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
   zero_command_current_gain_v_per_a: 5.14347
+  hold_after_cut: true
 converters:
   dac_bits: 12
   dac_range_v: 5.0
@@ -37,21 +37,21 @@ belt:
   pretension_friction_gain: 0.5
 jw_kgm2: 0.00116248
 motor_friction:
-  tc_nm: 0.000191968
-  ts_nm: 0.000294098
+  tc_nm: 6.1969e-05
+  ts_nm: 9.49377e-05
   ws_rad_per_s: 0.5
   sigma0_nm_per_rad: 100.0
   sigma1_nm_s_per_rad: 0.06
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.000389639
-  ts_nm: 0.000394919
-  ws_rad_per_s: 0.359574
+  tc_nm: 0.000348122
+  ts_nm: 0.000348585
+  ws_rad_per_s: 6.08623
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.5
-  sigma2_nm_s_per_rad: 0.0164204
-  negative_scale: 4.50065
+  sigma2_nm_s_per_rad: 0.0025301
+  negative_scale: 2.67176
   a1: 0.31
   phi1_rad: 1.59
   a2: -0.17

@@ -14,6 +14,7 @@ amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
   zero_command_current_gain_v_per_a: 5.14347
+  hold_after_cut: true
 converters:
   dac_bits: 12
   dac_range_v: 5.0

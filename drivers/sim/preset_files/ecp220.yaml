@@ -4,7 +4,9 @@
 #   breakaway (maxfev 80) -> open (best checkpoint after 123 evaluations) -> closed (150),
 # starting from the first guess of commit 233e894; then `aicbench fit --preset ecp220
 # --stages small --maxfev 30` from amplifier k0 = 5 V/A (the new parameter's first guess).
-# See docs/plant.md.
+# amplifier.hold_after_cut (the drive holds 0 V once the pulse's current is cut: dynamic
+# braking, as the source describes it) was switched on after that fit, with no value
+# refitted: every fingerprint but the two it never met stayed in band. See docs/plant.md.
 name: ecp220
 description: ECP 220 with the chapter-5 brake, fitted to the source's fingerprints
 motor:
@@ -17,6 +19,7 @@ amplifier:
   gain_v_per_v: -5.08
   vsat_v: 10.0
   zero_command_current_gain_v_per_a: 5.14347
+  hold_after_cut: true
 converters:
   dac_bits: 12
   dac_range_v: 5.0
