@@ -18,7 +18,6 @@ import json
 import math
 import os
 import time
-from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
@@ -119,29 +118,6 @@ def compare(
         ),
     }
     return out
-
-
-def limit_rows(
-    records: Mapping[tuple[str, int], list[SettleRecord]], methods: list[str], tols: list[int]
-) -> list[dict[str, Any]]:
-    """The study's limit row: every method against ``oracle`` at each tolerance, paired by
-    reference (a ``--paired`` study), overall and per step-size bin (the oracle's steps)."""
-    rows = []
-    for t in tols:
-        oracle = records.get((METHOD, t))
-        if oracle is None:
-            continue
-        steps = [r.step_counts for r in oracle]
-        for m in methods:
-            if m == METHOD or (m, t) not in records:
-                continue
-            if [r.reference for r in records[(m, t)]] != [r.reference for r in oracle]:
-                raise ValueError(
-                    f"limit row: {m} and oracle at tol {t} ran different trajectories; "
-                    "the limit row needs a paired study (aicbench study --paired)"
-                )
-            rows.append({"method": m, "tol": t, **compare(records[(m, t)], oracle, steps)})
-    return rows
 
 
 def run(args: argparse.Namespace) -> int:

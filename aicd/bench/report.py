@@ -1,4 +1,5 @@
-"""The study's one-page HTML report: headline table, per-method summary, the figures.
+"""The study's one-page HTML report: headline table, per-method summary, the limit row
+(with the unsettled check and the learning curves, aicd.bench.study_limit), the figures.
 
 Headline: AIC's mean settling time as a fraction of the Yang & Tomizuka average (the
 mean of the three Y&T methods' mean settling times), per tolerance, for steps below and
@@ -81,7 +82,9 @@ def write_report(
             f"<td>{_f(r['mean_settling_s'])}</td>"
             f"<td>{_f(r['mean_pulses'], '{:.2f}')}</td></tr>"
         )
-    parts.append("</table><h2>Figures</h2>")
+    parts.append("</table>")
+    parts.extend(limit_html(summary))
+    parts.append("<h2>Figures</h2>")
     for fig in figures:
         if fig.suffix == ".png":
             parts.append(f"<img src='{html.escape(fig.name)}' alt='{html.escape(fig.stem)}'>")
@@ -89,3 +92,60 @@ def write_report(
     path = out_dir / "report.html"
     path.write_text("\n".join(parts), encoding="utf-8")
     return path
+
+
+def limit_html(summary: Mapping[str, Any]) -> list[str]:
+    """The limit row (aicd.bench.study_limit), the unsettled check and the learning
+    curves, when the study has them."""
+    parts: list[str] = []
+    rows = summary.get("limit") or []
+    n0 = summary.get("transient", 0)
+    if rows:
+        bins = list(rows[0]["bins"])
+        parts.append(
+            "<h2>The limit row: each method / the oracle (booked means"
+            + (f", references {n0} on" if n0 else "")
+            + ")</h2><table><tr><th>method</th><th>tol</th><th>booked [s]</th>"
+            "<th>oracle [s]</th><th>ratio</th><th>pulses ratio</th>"
+            + "".join(f"<th>{html.escape(b)}</th>" for b in bins)
+            + "</tr>"
+        )
+        for r in rows:
+            parts.append(
+                f"<tr><td>{html.escape(r['method'])}</td><td>{r['tol']}</td>"
+                f"<td>{_f(r['method_booked_s'])}</td><td>{_f(r['oracle_booked_s'])}</td>"
+                f"<td>{_f(r['booked_ratio'], '{:.2f}×')}</td>"
+                f"<td>{_f(r['pulses_ratio'], '{:.2f}×')}</td>"
+                + "".join(
+                    f"<td>{_f(r['bins'][b]['booked_ratio'], '{:.2f}×')} "
+                    f"(n {r['bins'][b]['n']})</td>"
+                    for b in bins
+                )
+                + "</tr>"
+            )
+        parts.append("</table>")
+    checks = summary.get("unsettled_vs_aic") or []
+    if checks:
+        parts.append(
+            "<h2>References AIC settled that the method did not</h2><table><tr><th>method</th>"
+            "<th>tol</th><th>AIC settled, method not</th><th>method settled, AIC not</th>"
+            "<th>of</th></tr>"
+        )
+        for c in checks:
+            parts.append(
+                f"<tr><td>{html.escape(c['method'])}</td><td>{c['tol']}</td>"
+                f"<td>{c['aic_settled_not_method']}</td><td>{c['method_settled_not_aic']}</td>"
+                f"<td>{c['n']}</td></tr>"
+            )
+        parts.append("</table>")
+    curves = [c for c in summary.get("learning_curves") or [] if c["learns"]]
+    if curves:
+        parts.append(
+            f"<h2>Learning curves: booked mean [s] per {summary.get('curve_block')} "
+            "references</h2><table>"
+        )
+        for c in curves:
+            pts = "".join(f"<td>{_f(v)}</td>" for v in c["booked_s"])
+            parts.append(f"<tr><th>{html.escape(c['method'])} tol {c['tol']}</th>{pts}</tr>")
+        parts.append("</table>")
+    return parts

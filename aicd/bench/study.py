@@ -10,6 +10,13 @@ mean over settled moves, the number unsettled and the booked mean (each unsettle
 booked at the time it was abandoned, PID at 2.0 s; :mod:`aicd.bench.settling`).
 Output in ``--out``: ``summary.json``, ``raw/*.csv`` (one per job),
 figures (PNG + SVG) and ``report.html``.
+
+Beyond the source (aicd.bench.study_limit): ``oracle`` as a method (with ``--paired``)
+gives the limit row, every method's booked mean settling time and pulses as a ratio to
+the oracle's per tolerance and step-size bin; a paired study with ``aic`` prints how many
+references AIC settled that each method did not; ``--transient N`` leaves the first N
+references of every run out of every mean, and the learning curve (booked mean per
+``--curve-block`` references) shows each learning law's transient.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from aicd.bench import study_limit as limit
 from aicd.bench.common import preset_arg
 from aicd.bench.jobs import plan_jobs, run_jobs
 from aicd.bench.plots import plot_study
@@ -54,7 +62,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--paired",
         action="store_true",
-        help="one trajectory and plant seed per tolerance, shared by every method",
+        help="one trajectory and plant seed per tolerance, shared by every method "
+        "(needed by oracle: the limit row)",
+    )
+    parser.add_argument(
+        "--transient",
+        type=int,
+        default=0,
+        help="leave the first N references of each run out of every mean (a learning law's "
+        "transient; the learning curve shows it)",
+    )
+    parser.add_argument(
+        "--curve-block", type=int, default=100, help="references per point of the learning curve"
     )
 
 
@@ -73,12 +92,24 @@ def run(args: argparse.Namespace) -> int:
     from aicd.control.registry import law_names
 
     methods = [VARIANT_ALIASES.get(m, m) for m in _csv_list(args.methods)]
-    known = (*law_names(), *AIC_VARIANTS)
+    known = (*law_names(), *AIC_VARIANTS, limit.ORACLE)
     unknown = [m for m in methods if m not in known]
     if unknown or not methods:
         raise SystemExit(
             f"aicbench study: unknown method(s) {unknown}; expected some of {', '.join(known)}"
         )
+    if limit.ORACLE in methods and not args.paired:
+        raise SystemExit(
+            "aicbench study: oracle needs --paired (its limit row compares every method with "
+            "it reference by reference, on the same plant seed and trajectory)"
+        )
+    if args.transient < 0 or args.transient >= args.settles:
+        raise SystemExit(
+            f"aicbench study: --transient {args.transient}: expected 0 <= N < --settles "
+            f"({args.settles})"
+        )
+    if args.curve_block < 1:
+        raise SystemExit(f"aicbench study: --curve-block {args.curve_block}: expected >= 1")
     try:
         tols = [int(t) for t in _csv_list(args.tolerances)]
     except ValueError:
@@ -89,7 +120,6 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("aicbench study: tolerances must be integers >= 0")
     if args.settles < 1:
         raise SystemExit("aicbench study: --settles must be >= 1")
-    from aicd.bench.study_job import run_job  # imports the engine and plant
 
     out = Path(args.out)
     t0 = time.monotonic()
@@ -104,13 +134,15 @@ def run(args: argparse.Namespace) -> int:
         paired=args.paired,
     )
     jobs = [dataclasses.replace(j, method=VARIANT_ALIASES.get(j.method, j.method)) for j in planned]
-    records = run_jobs(jobs, out / "raw", run_job, max(1, args.jobs))
+    full = run_jobs(jobs, out / "raw", limit.run_any_job, max(1, args.jobs))
     wall_s = time.monotonic() - t0
+    records = {k: limit.after_transient(v, args.transient) for k, v in full.items()}
     results = [summarise(m, t, records[(m, t)]) for m in methods for t in tols]
     summary: dict[str, Any] = {
         "preset": args.preset,
         "seed": args.seed,
         "paired": bool(args.paired),
+        "transient": args.transient,
         "wall_s": wall_s,
         "results": results,
     }
@@ -120,6 +152,15 @@ def run(args: argparse.Namespace) -> int:
             for m in methods[1:]
             for t in tols
         ]
+    if args.paired:
+        summary["limit"] = limit.limit_rows(full, methods, tols, args.transient)
+        summary["unsettled_vs_aic"] = limit.unsettled_check(full, methods, tols, args.transient)
+    summary["curve_block"] = args.curve_block
+    summary["learning_curves"] = [
+        {"method": m, "tol": t, "learns": limit.learns(m),
+         "booked_s": limit.learning_curve(full[(m, t)], args.curve_block)}
+        for m in methods if m != limit.ORACLE for t in tols
+    ]  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     rows = headline(records, tols)
     (out / "summary.json").write_text(
@@ -144,5 +185,7 @@ def run(args: argparse.Namespace) -> int:
                 f"n {row['n']}); booked {row['booked_mean_s']:+.4f} s "
                 f"(t {row['booked_t']:+.1f})"
             )
+        for line in limit.text_lines(summary):
+            print(line)
         print(f"wall time {wall_s:.0f} s; output in {out}")
     return 0

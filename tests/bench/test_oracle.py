@@ -215,25 +215,3 @@ def test_cli_refuses_bad_arguments_before_running() -> None:
     proc = subprocess.run([*base, "--preset", "no-such-rig"], capture_output=True, text=True)
     assert proc.returncode == 2 and "plant preset 'no-such-rig'" in proc.stderr
     assert "Traceback" not in proc.stderr
-
-
-def test_limit_rows_pair_methods_with_the_oracle_by_reference_and_step_bin() -> None:
-    from aicd.bench.oracle import limit_rows
-    from aicd.bench.settling import SettleRecord
-
-    def rec(method: str, i: int, step: int, s: float, met: bool = True) -> SettleRecord:
-        return SettleRecord(method, 0, i, 0, step, step, met, s if met else math.nan, 1, 1.0)
-
-    oracle = [rec("oracle", 0, 500, 0.1), rec("oracle", 1, 3000, 0.2), rec("oracle", 2, 100, 0.1)]
-    aic = [rec("aic", 0, 500, 0.4), rec("aic", 1, 3000, 0.4), rec("aic", 2, 100, 9.9, met=False)]
-    rows = limit_rows({("oracle", 0): oracle, ("aic", 0): aic}, ["aic", "oracle"], [0, 1])
-    assert len(rows) == 1  # tol 1 has no oracle job: no row
-    row = rows[0]
-    # the unsettled third reference is left out of both means, and counted
-    assert row["n"] == 2 and row["aic"]["unsettled"] == 1 and row["oracle"]["unsettled"] == 0
-    assert row["ratio"] == pytest.approx(0.4 / 0.15)
-    assert row["bins"]["below 2000"]["ratio"] == pytest.approx(4.0)
-    assert row["bins"]["2000 and above"]["ratio"] == pytest.approx(2.0)
-    shifted = [rec("aic", i, r.reference + 1, 0.4) for i, r in enumerate(oracle)]
-    with pytest.raises(ValueError, match="needs a paired study"):
-        limit_rows({("oracle", 0): oracle, ("aic", 0): shifted}, ["aic", "oracle"], [0])
