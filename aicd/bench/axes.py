@@ -59,11 +59,11 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
+from aicd.bench.axes_host import clean, foreign_realtime
 from aicd.bench.axes_loop import cpu_seconds, stats_from_hist, window_stats
-from aicd.bench.loop import PATTERN_US, _cpu_times, _load, _steal_fraction, run_cyclictest
+from aicd.bench.loop import PATTERN_US, cpu_times, realtime_config, run_cyclictest, steal_fraction
 from aicd.config import DEFAULT_CONFIG, LoadedConfig, load_config_text
 
 #: variant -> (processes, axes per process, CPU of each process: 0 = the engine's CPU,
@@ -126,32 +126,11 @@ def parse_cpus(text: str) -> tuple[int, int]:
     return a, b
 
 
-def foreign_realtime() -> list[dict[str, Any]]:
-    """Every SCHED_FIFO/SCHED_RR user thread on the machine now (``{"comm", "tid", "prio",
-    "cpus"}``), so a window shows what real-time work shared its CPUs (other users' engines)."""
-    found = []
-    for task in Path("/proc").glob("[0-9]*/task/[0-9]*"):
-        try:
-            tid = int(task.name)
-            if os.sched_getscheduler(tid) not in (os.SCHED_FIFO, os.SCHED_RR):
-                continue
-            prio = os.sched_getparam(tid).sched_priority
-            cpus = sorted(os.sched_getaffinity(tid))
-            comm = (task / "comm").read_text().strip()
-            kernel_thread = not (task.parent.parent / "cmdline").read_bytes()
-        except (OSError, ValueError):
-            continue  # gone meanwhile
-        if kernel_thread:
-            continue  # the kernel's own (watchdogd, threaded IRQs): there on every run
-        found.append({"comm": comm, "tid": tid, "prio": prio, "cpus": cpus})
-    return found
-
-
 def axis_configs(args: argparse.Namespace, cpus: tuple[int, ...]) -> list[LoadedConfig]:
     """The ``aicbench loop`` config, one per axis: its own plant seed and CPU."""
     if not hasattr(args, "spin_us"):
-        args.spin_us = None  # aicbench loop's _load reads it
-    base = _load(args)
+        args.spin_us = None  # aicbench loop's realtime_config reads it
+    base = realtime_config(args)
     if base.config.driver.name != "sim":
         raise ValueError(f"{args.config}: driver.name must be 'sim' (the simulated plant)")
     out = []
@@ -249,7 +228,7 @@ def run_window(name: str, args: argparse.Namespace) -> dict[str, Any]:
     _procs, per_proc, roles = VARIANTS[name]
     cpus = tuple(parse_cpus(args.cpus)[r] for r in roles)
     foreign = foreign_realtime()
-    stat0, load0 = _cpu_times(), os.getloadavg()[0]
+    stat0, load0 = cpu_times(), os.getloadavg()[0]
     configs = axis_configs(args, cpus * per_proc)
     if name.startswith("proto"):
         res = _proto_window(configs, args.seconds, args.realtime)
@@ -259,7 +238,7 @@ def run_window(name: str, args: argparse.Namespace) -> dict[str, Any]:
     # before and after (ours have ended by then): one that came or went meanwhile counts
     seen = {t["tid"] for t in foreign}
     res["foreign_rt"] = foreign + [t for t in foreign_realtime() if t["tid"] not in seen]
-    res["steal"] = _steal_fraction(stat0, _cpu_times())
+    res["steal"] = steal_fraction(stat0, cpu_times())
     return res
 
 
@@ -287,12 +266,6 @@ def pool(windows: list[dict[str, Any]]) -> dict[str, Any]:
         "p99_us": {"min": min(p99), "max": max(p99)},
         "cpu_s_per_s": {"mean": sum(cpu) / len(cpu), "min": min(cpu), "max": max(cpu)},
     }
-
-
-def clean(window: dict[str, Any], cpus: list[int], prio: int) -> bool:
-    """No foreign real-time thread at ``prio`` or above could run on the window's CPUs
-    (one below it is preempted by the engine; one at it runs until it sleeps)."""
-    return not any(t["prio"] >= prio and set(t["cpus"]) & set(cpus) for t in window["foreign_rt"])
 
 
 def _public(doc: Any) -> Any:

@@ -157,7 +157,8 @@ class _Load:
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
-def _load(args: argparse.Namespace) -> Any:
+def realtime_config(args: argparse.Namespace) -> Any:
+    """``--config`` in real time, with this run's ``--watchdog-ms`` and ``--spin-us``."""
     text = Path(args.config).read_text().replace("clock: virtual", "clock: realtime")
     loaded = load_config_text(text, args.config)
     raw = json.loads(json.dumps(loaded.raw))
@@ -170,7 +171,7 @@ def _load(args: argparse.Namespace) -> Any:
 def run_engine(args: argparse.Namespace) -> dict[str, Any]:
     from aicd.engine.link import ProcessEngineLink
 
-    loaded = _load(args)
+    loaded = realtime_config(args)
     if loaded.config.driver.name != "sim":
         raise SystemExit("aicbench loop: the config must use the sim driver")
     link = ProcessEngineLink(loaded, realtime=args.realtime)
@@ -323,7 +324,7 @@ def run_edge_probe(args: argparse.Namespace) -> dict[str, Any] | None:
     return res
 
 
-def _cpu_times() -> list[int]:
+def cpu_times() -> list[int]:
     try:
         with open("/proc/stat") as f:
             return [int(v) for v in f.readline().split()[1:]]
@@ -331,7 +332,7 @@ def _cpu_times() -> list[int]:
         return []
 
 
-def _steal_fraction(a: list[int], b: list[int]) -> float | None:
+def steal_fraction(a: list[int], b: list[int]) -> float | None:
     """Share of CPU time the hypervisor gave to others (``steal``) between two samples."""
     if len(a) < 8 or len(b) < 8:
         return None
@@ -348,15 +349,15 @@ def run(args: argparse.Namespace) -> int:
         from aicd.bench import webload
 
         return webload.run(args)
-    loaded = _load(args)
+    loaded = realtime_config(args)
     ecfg = loaded.config.engine
     load = _Load(args.load)
     load.start()
-    cpu0 = _cpu_times()
+    cpu0 = cpu_times()
     load0 = os.getloadavg()[0]
     try:
         res = run_engine(args)
-        res["_steal"] = _steal_fraction(cpu0, _cpu_times())
+        res["_steal"] = steal_fraction(cpu0, cpu_times())
         res["_loadavg"] = load0
         cyc = None
         if not args.no_cyclictest:
