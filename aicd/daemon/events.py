@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 log = structlog.get_logger("aicd.supervisor")
 
 EVENT_KINDS: tuple[str, ...] = (
-    "pulse", "done", "fault", "error", "map", "law_state", "state", "ack", "status",
+    "pulse", "done", "fault", "error", "map", "state", "ack", "status",
 )  # fmt: skip
 #: engine commands answered by an ``ack`` event (a request waits for it: ops.acked)
 ACKED_COMMANDS = ("map.set", "method.set", "reset", "enable", "disable", "position.set")

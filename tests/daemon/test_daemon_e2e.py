@@ -424,6 +424,31 @@ def test_e2e_sigterm_mid_pulse_exits_0_output_zero_map_saved(daemon: Daemon) -> 
     assert MapStore(daemon.state_dir, belongs_to(loaded)).load().status == "loaded"
 
 
+def test_e2e_a_law_other_than_aic_keeps_its_state_across_a_restart(daemon: Daemon) -> None:
+    """The real engine: yt-mrac selected with aicctl method, moved, the daemon stopped
+    and started again: its state comes back from law-yt-mrac.json, and AIC's map too."""
+    assert aicctl(daemon.socket, "method", "yt-mrac").returncode == 0
+    try:
+        r = aicctl(daemon.socket, "move", "1500", "--tol", "10")
+        assert r.returncode in (0, 1), r.stderr  # met or not: the law learned either way
+        with AicdClient(daemon.socket, timeout_s=10) as c:
+            before = c.call("law.get", {"method": "yt-mrac"})
+        assert before["state"] is not None and before["source"] == "learned", before
+    finally:
+        assert aicctl(daemon.socket, "method", "aic").returncode == 0
+    assert daemon.proc is not None
+    daemon.proc.send_signal(signal.SIGTERM)
+    assert daemon.proc.wait(30) == 0
+    record = json.loads((daemon.state_dir / "law-yt-mrac.json").read_text())["record"]
+    assert record["method"] == "yt-mrac" and record["state"] == before["state"]
+    daemon.start()
+    with AicdClient(daemon.socket, timeout_s=10) as c:
+        after = c.call("law.get", {"method": "yt-mrac"})
+        assert c.call("status")["map"]["source"] == "disk"
+    assert after["source"] == "disk" and after["state"] == before["state"]
+    assert after["fingerprint"] == before["fingerprint"] == record["fingerprint"]
+
+
 def test_e2e_kill_9_of_the_engine_mid_pulse(daemon: Daemon) -> None:
     wait_for_saved_map(daemon, load_config(daemon.config))
     engine_pid = int(daemon.status()["engine"]["engine_pid"])
