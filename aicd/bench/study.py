@@ -172,6 +172,11 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(_nan_to_none(summary)))
     else:
+        if args.transient:
+            print(
+                f"every mean below is over references {args.transient}..{args.settles - 1} "
+                f"of each run (--transient {args.transient}; the learning curves include them)"
+            )
         for r in results:
             print(
                 f"{r['method']:>10} tol {r['tol']:>2}: {r['settles']:>5} settles, "

@@ -137,6 +137,9 @@ def test_study_with_the_oracle_prints_and_writes_the_limit_row(
     text = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["transient"] == 1
+    assert "every mean below is over references 1..3 of each run (--transient 1" in text
+    (aic,) = [r for r in summary["results"] if r["method"] == "aic"]
+    assert aic["settles"] + aic["unsettled"] == 3  # the transient's reference left out
     oracle = _raw(out, "oracle", 2)
     assert [r["reference"] for r in oracle] == [r["reference"] for r in _raw(out, "aic", 2)]
     by_method = {r["method"]: r for r in summary["limit"]}
