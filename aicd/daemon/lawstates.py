@@ -38,7 +38,8 @@ from aicd.engine.api import Command, Event
 
 log = structlog.get_logger("aicd.supervisor")
 
-_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63})\.json$")
+#: a law's state file or one of its numbered backups (``law-<method>.json.<n>``)
+_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63}?)\.json(\.[0-9]+)?$")
 _SCHEMA_RE = re.compile(r"/state-v(?P<schema>\d+)(/|$)")
 AIC = "aic"
 
@@ -95,15 +96,17 @@ class LawStates:
         if not self.dir.is_dir():
             return
         known = set(law_names())
+        files: dict[str, list[Path]] = {}
         for path in sorted(self.dir.iterdir()):
             m = _FILE_RE.fullmatch(path.name)
-            if m is None:
-                continue
-            method = m["method"]
+            if m is not None:
+                files.setdefault(m["method"], []).append(path)
+        for method, paths in files.items():
             if method == AIC or method not in known:
-                log.warning("law state file of a law not installed: left alone", path=str(path))
+                log.warning("law state file of a law not installed: left alone", path=str(paths[0]))
                 continue
-            state = self._make(key_for(method, _stored_fingerprint(path)))
+            # the key of the newest file (the state file sorts before its backups)
+            state = self._make(key_for(method, _stored_fingerprint(paths[0])))
             state.load()
             if state.loaded.status != "loaded":
                 del self.by_method[method]  # nothing usable: the engine's first event keys it

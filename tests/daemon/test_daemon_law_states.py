@@ -45,6 +45,14 @@ def ctl(h: Harness, *args: str) -> tuple[int, str, str]:
     return rc, out.getvalue(), err.getvalue()
 
 
+def _learn_once(h: Harness) -> None:
+    """A daemon that moves once with the law ({"pulses": 2}), then stops."""
+    h.link = _engine()
+    h.start()
+    assert ctl(h, "move", "500", "--method", LAW)[0] == 0
+    assert h.stop() == 0
+
+
 def _file(h: Harness) -> Path:
     return h.state_dir / f"law-{LAW}.json"
 
@@ -99,10 +107,7 @@ def test_a_stateful_law_keeps_its_state_across_a_restart(
 def test_a_state_the_engine_refuses_is_set_aside_and_the_law_starts_cold(
     stateful_law: str, harness: Harness
 ) -> None:
-    harness.link = _engine()
-    harness.start()
-    assert ctl(harness, "move", "500", "--method", LAW)[0] == 0
-    harness.stop()
+    _learn_once(harness)
     harness.link = _engine()
     harness.link.stateful_laws = {LAW: f"{LAW}/state-v3/bins=8"}  # the law's shape changed
     harness.start()
@@ -151,3 +156,17 @@ def test_law_get_refuses_an_unknown_law_and_changes_nothing(daemon: Harness) -> 
     assert len(daemon.link.posted) == posted
     got = daemon.call("law.get", {"method": "aic"})
     assert got["state"] is not None and got["state"]["d_counts"]  # AIC's map, trained
+
+
+def test_a_law_whose_file_is_gone_is_restored_from_its_backup(
+    stateful_law: str, harness: Harness
+) -> None:
+    _learn_once(harness)
+    _file(harness).rename(harness.state_dir / f"law-{LAW}.json.1")  # only a backup is left
+    harness.link = _engine()
+    harness.start()
+    assert harness.link.law_states[LAW] == {"pulses": 2}
+    got = harness.call("law.get", {"method": LAW})
+    assert got["source"] == "disk" and got["state"] == {"pulses": 2}
+    warnings = harness.call("status")["warnings"]
+    assert not any(LAW in w for w in warnings), warnings
