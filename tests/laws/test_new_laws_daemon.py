@@ -170,7 +170,11 @@ def test_the_new_laws_move_under_aicd_run_and_keep_their_state_across_a_restart(
 
         d.start()  # the restart: every state back from disk
         for m in LAWS:
+            deadline = time.monotonic() + 60
             got = d.call("law.get", {"method": m})
+            while got["state"] is None and time.monotonic() < deadline:
+                time.sleep(0.05)  # the engine reports a state once it has taken it
+                got = d.call("law.get", {"method": m})
             assert got["source"] == "disk" and got["state"] == saved[m]["state"], m
         r = d.ctl("move", "0", "--tol", "10", "--method", "aic-pos")
         assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["met"], r.stdout
