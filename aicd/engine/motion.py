@@ -188,7 +188,9 @@ class Motion(References):
         """Tell the phase map how this pulse's end fared; learn the start latency."""
         assert self.edge_phase is not None
         si = self.si
-        self.edge_phase.observe_edge(int(si[K.I_EDGE_NOM]), int(si[K.I_PULSE_ERR]))
+        # the last edge's own error (PULSE_ERR: a plan's worst of its edges)
+        last_err = int(si[K.I_EDGE_ACT]) - int(si[K.I_EDGE_NOM])
+        self.edge_phase.observe_edge(int(si[K.I_EDGE_NOM]), last_err)
         offset = int(si[K.I_PULSE_START]) - int(si[K.I_ARM_T])
         if 0 <= offset < self.period_ns:  # a start delayed by a stall says nothing
             self._start_offset_ns += (offset - self._start_offset_ns) // 8
