@@ -26,6 +26,13 @@ controller:
   # the source's protocol allows 20-200 pulses per reference; a map fresh from the cold
   # start's training can need more than 50 at tolerance 0 on the refitted ECP 220
   n_max: 200
+  aic:
+    # extend the cold start's training until every map point is bracketed by what moved:
+    # on this brake the source's +-100 and +-1000 us pulses move nothing. Virtual time,
+    # seeds 1-4 (docs/plant.md, "Extended training"): the first `move 2000 --tol 0` met in
+    # 7-9 pulses (0.40-0.45 s) instead of 21-60 (0.78-1.66 s), for 12-16 more training
+    # pulses (0.5-0.8 s more at the start)
+    training: extended
 
 daemon:
   socket_path: /run/aicd/aicd.sock

@@ -13,7 +13,9 @@ other belt pre-tension, brake texture and friction noise) and prints, per method
 mean ± sample sd of the pulses (AIC's training pulses apart) and of the references met;
 the figures are those of the first seed. The cold start's training is a named entry of
 ``TRAININGS`` (``--training``; ``source``: the source's vector, the engine's
-``map.train``); another training scheme registers itself there. ``--methods`` takes any
+``map.train``; ``extended``: the same with ``controller.aic.training: extended``, longer
+pulses until each map point is bracketed, :mod:`aicd.control.training_plan`); another
+training scheme registers itself there. ``--methods`` takes any
 pulse law of the registry (:func:`aicd.control.registry.impulse_law_names`); a law other
 than these three records the numbers of its ``status()`` after every pulse.
 """
@@ -33,6 +35,7 @@ from aicd.bench.common import preset_arg
 from aicd.bench.jobs import JobSpec
 from aicd.bench.plots import save_figure
 from aicd.bench.study_job import YT_TUNED, fixed_law_b, study_config, train_cold
+from aicd.config import AicdConfig
 from aicd.control import registry
 from aicd.control.factory import make_controller
 from aicd.control.protocols import LawContext
@@ -42,7 +45,10 @@ TEN_POINT_GRID = (-1e4, -1e3, -100.0, -10.0, -1.0, 1.0, 10.0, 100.0, 1e3, 1e4)
 TRAJECTORY = [2000, 0] * 6
 #: A trainable law's cold start by name: a callable that trains the engine's law (named by
 #: its second argument) and returns the training's ``done`` event (with ``pulses``)
-TRAININGS: dict[str, Callable[[LocalEngineLink, str], dict[str, Any]]] = {"source": train_cold}
+TRAININGS: dict[str, Callable[[LocalEngineLink, str], dict[str, Any]]] = {
+    "source": train_cold,
+    "extended": train_cold,  # the same command; the config names the extension
+}
 #: the laws with their own parameter record (d/p² per map point, or b); any other
 #: registered impulse law records the numbers of its ``status()``
 OWN_SNAPSHOT = ("aic", "yt-output", "fixed")
@@ -95,6 +101,16 @@ def _law(method: str, preset: str, seed: int) -> Any:
     return registry.build_law(method, study_config(preset, method, seed).controller)
 
 
+def with_aic_training(cfg: AicdConfig, training: str) -> AicdConfig:
+    """``cfg`` with ``controller.aic.training`` set to ``training`` if it is one of the
+    config's own modes (``source``, ``extended``); else ``cfg`` unchanged."""
+    if training not in ("source", "extended"):
+        return cfg
+    c = cfg.controller
+    aic = c.aic.model_copy(update={"training": training})
+    return cfg.model_copy(update={"controller": c.model_copy(update={"aic": aic})})
+
+
 def run_method(
     method: str,
     preset: str,
@@ -105,13 +121,16 @@ def run_method(
     """One cold start and one pass over ``trajectory`` (default :data:`TRAJECTORY`)."""
     refs = TRAJECTORY if trajectory is None else trajectory
     rec = _Recorder(_law(method, preset, seed), method)
-    link = LocalEngineLink(study_config(preset, method, seed), laws={method: rec}, samples=False)
+    cfg = with_aic_training(study_config(preset, method, seed), training)
+    link = LocalEngineLink(cfg, laws={method: rec}, samples=False)
     link.start()
     out: dict[str, Any] = {"method": method}
     trainable = registry.plugin(method).kind == "trainable"
     try:
         if trainable:
-            out["training_pulses"] = int(TRAININGS[training](link, method)["pulses"])
+            done = TRAININGS[training](link, method)
+            out["training_pulses"] = int(done["pulses"])
+            out["training"] = done.get("training", {})
             rec.history.clear()
         out["initial"] = rec.snapshot()
         per_ref = []

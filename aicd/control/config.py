@@ -38,6 +38,11 @@ class AICConfig(BaseModel):
     )
     d_grid: tuple[float, ...] = Field(DEFAULT_D_GRID, min_length=2, description="counts")
     training_pulses_us: tuple[float, ...] = Field(DEFAULT_TRAINING_PULSES_US, min_length=2)
+    training: Literal["source", "extended"] = Field(
+        "source",
+        description="the cold start: the source's training vector only, or extended by longer"
+        " pulses until each d_grid point is bracketed by what moved (training_plan.py)",
+    )
 
     @field_validator("d_grid")
     @classmethod

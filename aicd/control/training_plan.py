@@ -41,6 +41,25 @@ there), so the engine also cuts a training pulse once the load has covered
 the prediction keeps the pulses that clearly do not fit from starting at all, the cut
 catches the ones it underestimated.
 
+4. ``extend_grid_counts`` (the map's d grid; empty = the source's vector only, the
+   default). After the vector, where a table point ``g`` [counts] of the grid is not
+   *bracketed* by what moved, the plan adds pulses instead of leaving ``g`` to the linear
+   extrapolation toward (0, 0) that a pulse below break-away forces (issue 13: on the
+   chapter-5 brake the ±100 and ±1000 µs pulses move nothing, so d = ±1 and ±10 came
+   from 54 and 543 µs pulses that move nothing either). ``g`` is bracketed when a pair
+   of its sign moved ``g/√10 <= |d| <= |g|`` (at or just below it) and one ``|d| >= |g|``.
+   Points beyond the largest move of their sign are left to the vector. The next pulse
+   for the smallest unbracketed point is the geometric mean of the longest pulse that
+   moved less than ``g/√10`` (0 counts included) and the shortest that moved more than
+   ``|g|``: a bisection in log p, one measured pulse at a time. It is applied if it fits
+   (2.); a point whose bisection has closed to 2 % without bracketing it (the brake's
+   position dependence) is given up. At most ``MAX_EXTENSION`` pulses are added. The
+   signs alternate where both have a point left, so the axis zig-zags.
+   Near break-away the brake's position dependence can make a longer extension pulse move
+   less than a shorter one; :meth:`table_pairs` leaves such an extension pair out of the
+   map's table (which must be monotone) and says so in the status. The source vector's
+   own pairs are always passed on as measured.
+
 ``margin`` [counts] keeps the prediction's error away from the limits (0 = none). A limit
 of ``None`` is no limit. Nothing here moves anything: the engine applies the pulse and
 reports ``(p, d)`` back with :meth:`record`.
@@ -54,6 +73,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 SAFETY = 1.25
+#: the most pulses the extension adds to the training vector
+MAX_EXTENSION = 16
+#: a point is bracketed from below by a move within this factor under it (one half decade)
+BRACKET_FACTOR = math.sqrt(10.0)
 
 
 @dataclass
@@ -66,9 +89,13 @@ class TrainingPlan:
     margin_counts: float = 0.0
     b_bound: float = 0.0
     cut_guard: bool = False
+    extend_grid_counts: Sequence[float] = ()
     measured: list[tuple[float, float]] = field(default_factory=list)
     skipped: list[float] = field(default_factory=list)
     stopped: str | None = None
+    extension_us: list[float] = field(default_factory=list)
+    given_up_counts: list[float] = field(default_factory=list)
+    inconsistent_us: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         for p in self.pulses_us:
@@ -78,6 +105,9 @@ class TrainingPlan:
             raise ValueError(f"margin_counts must be >= 0, got {self.margin_counts!r}")
         if not math.isfinite(self.b_bound) or self.b_bound < 0:
             raise ValueError(f"b_bound must be >= 0 counts/µs², got {self.b_bound!r}")
+        for g in self.extend_grid_counts:
+            if not math.isfinite(g):
+                raise ValueError(f"extend_grid_counts must be finite, got {g!r}")
         self._remaining = [float(p) for p in self.pulses_us]
         self._guarded = False
 
@@ -130,8 +160,10 @@ class TrainingPlan:
 
     def next_pulse(self, y_counts: float) -> float | None:
         """The next pulse [µs] to apply from position ``y_counts``, or None: done/stopped."""
-        if self.stopped is not None or not self._remaining:
+        if self.stopped is not None:
             return None
+        if not self._remaining:
+            return self._next_extension(y_counts)
         first = self._remaining[0]
         candidates = [first] + [
             p for p in self._remaining[1:] if abs(p) == abs(first) and (p > 0) != (first > 0)
@@ -161,6 +193,72 @@ class TrainingPlan:
         )
         return None
 
+    def unbracketed(self, sign: float) -> list[float]:
+        """The grid points of ``sign`` (±1) not bracketed by the moves so far (module doc,
+        4.), smallest first, less those given up."""
+        moves = [abs(d) for p, d in self.measured if (p > 0) == (sign > 0) and abs(d) >= 1.0]
+        if not moves:
+            return []
+        out = []
+        for g in sorted(abs(v) for v in self.extend_grid_counts if v * sign > 0):
+            if g > max(moves) or math.copysign(g, sign) in self.given_up_counts:
+                continue
+            below = any(g / BRACKET_FACTOR <= d <= g for d in moves)
+            if not (below and any(d >= g for d in moves)):
+                out.append(g)
+        return out
+
+    def _bisect(self, sign: float, g: float) -> float | None:
+        """The next pulse [µs] toward a move of about ``g`` (module doc, 4.), None if the
+        bisection has closed."""
+        mine = [(abs(p), abs(d)) for p, d in self.measured if (p > 0) == (sign > 0)]
+        short = [p for p, d in mine if d < g / BRACKET_FACTOR]
+        long = [p for p, d in mine if d > g]
+        if not long:
+            return None
+        hi = min(long)
+        lo = max((p for p in short if p < hi), default=hi / 10.0)
+        if hi <= lo * 1.02:
+            return None
+        return math.copysign(math.sqrt(lo * hi), sign)
+
+    def _next_extension(self, y_counts: float) -> float | None:
+        if not self.extend_grid_counts or len(self.extension_us) >= MAX_EXTENSION:
+            return None
+        last = self.measured[-1][0] if self.measured else 1.0
+        for sign in (-1.0, 1.0) if last > 0 else (1.0, -1.0):
+            for g in self.unbracketed(sign):
+                p = self._bisect(sign, g)
+                if p is None:
+                    self.given_up_counts.append(math.copysign(g, sign))
+                    continue
+                if self._fits(y_counts, p):
+                    self.extension_us.append(p)
+                    return p
+                break  # no room that way: try the other sign
+        return None
+
+    def _extension_status(self) -> dict[str, Any]:
+        return {
+            "extension_us": list(self.extension_us),
+            "given_up_counts": list(self.given_up_counts),
+            "inconsistent_us": list(self.inconsistent_us),
+        }
+
+    def table_pairs(
+        self, pulses_us: Sequence[float], displacements: Sequence[float]
+    ) -> tuple[list[float], list[float]]:
+        """The applied pulses and their moves for the law's table: all of them, less the
+        extension pairs that would make it non-monotone (module doc, 4.)."""
+        extension = set(self.extension_us)
+        kept: list[tuple[float, float]] = []
+        for p, d in zip(pulses_us, displacements, strict=True):
+            if p not in extension or _consistent(kept, p, d):
+                kept.append((float(p), float(d)))
+            else:
+                self.inconsistent_us.append(float(p))
+        return [p for p, _ in kept], [d for _, d in kept]
+
     def stop(self, why: str) -> None:
         """End the plan now (the engine cut a pulse at the travel bound): the pulses left
         would only go further."""
@@ -179,4 +277,18 @@ class TrainingPlan:
             "total": self.total,
             "skipped_us": list(self.skipped),
             "stopped": self.stopped,
-        }
+        } | (self._extension_status() if self.extend_grid_counts else {})
+
+
+def _consistent(pairs: list[tuple[float, float]], p_us: float, d_counts: float) -> bool:
+    """(p, d) keeps the moves of its sign monotone in |p| (moves of 0 are not in a table)."""
+    if d_counts == 0.0:
+        return True
+    for q, e in pairs:
+        if (q > 0) != (p_us > 0) or e == 0.0:
+            continue
+        if (abs(q) < abs(p_us) and abs(e) > abs(d_counts)) or (
+            abs(q) > abs(p_us) and abs(e) < abs(d_counts)
+        ):
+            return False
+    return True

@@ -153,7 +153,8 @@ class TrainingJob(_OpenLoop):
         nxt = self.plan.next_pulse(y)
         if nxt is not None:
             return Arm(nxt)
-        return TrainLaw(self.applied_us, self.displacements, self.plan.stopped)
+        pulses, moves = self.plan.table_pairs(self.applied_us, self.displacements)
+        return TrainLaw(pulses, moves, self.plan.stopped)
 
     def training(self) -> dict[str, Any]:
         out = super().training()

@@ -397,9 +397,17 @@ class Motion(SoftLimits):
             margin_counts=e.training_margin_counts,
             b_bound=e.training_b_bound,
             cut_guard=True,
+            extend_grid_counts=self._training_extension(law),
         )
         self._emit({"ev": "state", "state": "training"})
         self._next_open_loop()
+
+    def _training_extension(self, law: object) -> tuple[float, ...]:
+        """``controller.aic.training: extended``: the law's d grid, for the plan to bracket."""
+        aic = self.config.controller.aic
+        if aic.training != "extended":
+            return ()
+        return tuple(float(g) for g in getattr(law, "d_grid", aic.d_grid))
 
     def _next_open_loop(self) -> None:
         job = self._job
