@@ -12,6 +12,9 @@ the source:
   records replayed through :func:`aicd.control.fixed_law.fixed_b_from_output_str`.
 * ``pid``: Ziegler–Nichols gains from the P-only stability boundary found on this model
   (:func:`zn_gains`), at most ``pid_cap_s`` per reference.
+* ``hybrid``: that ZN PID for the approach, its hand-over rule and AIC part from the
+  defaults (aicd.control.hybrid); the AIC part trains as AIC does.
+* any other trainable law (``aic-pos``, ``aic-brake``, ``aic-mixed``): its own training.
 
 A trajectory starts with an unmeasured move to a random start position; each of the
 ``settles`` following references is one measurement (a :class:`SettleRecord`).
@@ -103,6 +106,16 @@ def laws_for(spec: JobSpec) -> dict[str, Any]:
         return {"pid": PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)}
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
+    if spec.method == "hybrid":  # its approach is the study's ZN PID (as aicbench hybrid-sweep)
+        from aicd.control.hybrid import Hybrid
+        from aicd.control.pid import PID
+
+        cfg = study_config(spec.preset, spec.method, spec.seed, pid_cap_s=spec.pid_cap_s)
+        law = registry.build_law("hybrid", cfg.controller)
+        assert isinstance(law, Hybrid)
+        ku, pu, vfs = zn_gains(spec.preset)
+        zn = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
+        return {"hybrid": Hybrid(zn, law.impulse_phase(), law.hand_over())}
     if spec.method in AIC_VARIANTS:
         return {spec.method: make_controller("aic", **AIC_VARIANTS[spec.method])}
     if spec.method not in registry.BUILTIN:  # a plug-in law, with its defaults
@@ -203,7 +216,7 @@ def run_job(spec: JobSpec, progress: Callable[[int], None]) -> list[SettleRecord
     link = LocalEngineLink(cfg, laws=laws_for(spec), samples=False)
     link.start()
     try:
-        if registry.plugin(base).kind == "trainable":
+        if registry.plugin(base).kind in ("trainable", "hybrid"):  # a hybrid's AIC part too
             train_cold(link, law)
         refs = [int(r) for r in random_references(spec.settles, spec.seed)]
         return measure(link, spec.method, spec.tol, refs, progress, None if law == base else law)

@@ -45,6 +45,23 @@ def test_aic_variant_runs_the_aic_law_with_its_settings() -> None:
     assert [r.pulses for r in base] != [r.pulses for r in recs]
 
 
+def test_hybrid_job_approaches_with_the_study_pid_and_trains_its_aic_part() -> None:
+    from aicd.bench.study_job import laws_for, zn_gains
+    from aicd.control.hybrid import DEFAULT_BAND_COUNTS, Hybrid
+    from aicd.control.pid import PID
+
+    spec = JobSpec("ecp220", "hybrid", 0, 3, seed=5)
+    (law,) = laws_for(spec).values()
+    assert isinstance(law, Hybrid) and law.hand_over().band_counts == DEFAULT_BAND_COUNTS
+    ku, pu, vfs = zn_gains("ecp220")
+    zn = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
+    assert law.sample_phase().status() == zn.status()  # the gains the pid method runs with
+    recs = run_job(JobSpec("ecp220", "hybrid", 0, 5, seed=5), lambda n: None)
+    # pulses after the hand-over: the AIC part was trained (untrained, its map is empty
+    # and it decides no pulse: every reference the PID leaves ends unsettled)
+    assert sum(r.pulses >= 1 for r in recs) >= 2, recs
+
+
 def test_study_cli_refuses_unknown_methods_and_bad_tolerances(tmp_path) -> None:  # type: ignore[no-untyped-def]
     import subprocess
     import sys
