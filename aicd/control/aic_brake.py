@@ -108,10 +108,10 @@ class AICBrake:
 
     def __init__(self, params: BrakeParams | None = None) -> None:
         self.params = params if params is not None else BrakeParams()
-        self.aic = AICController(**self.params.aic.model_dump())
+        self.aic = AICController(**self.params.aic.law_kwargs())
         # the moves of braked events have their own map: a brake takes back part of the
         # move, so one shared map drifts long where braked and unbraked events meet
-        self.braked = AICController(**self.params.aic.model_dump())
+        self.braked = AICController(**self.params.aic.law_kwargs())
         self._reset_tables()
         self.last_plan: dict[str, float] = {}
         self.last_outcome: dict[str, float] = {}

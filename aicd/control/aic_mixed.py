@@ -79,7 +79,7 @@ class AICMixed:
 
     def __init__(self, params: MixedParams | None = None) -> None:
         self.params = params if params is not None else MixedParams()
-        self.aic = AICController(**self.params.aic.model_dump())
+        self.aic = AICController(**self.params.aic.law_kwargs())
         self.holds: dict[int, float] = {}
         self.hold_updates = 0
         self.last: dict[str, float] = {}

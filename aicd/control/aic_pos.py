@@ -162,7 +162,7 @@ class AICPos:
             kernel_bins=params.kernel_bins,
             directions=params.directions,
             direction_share=params.direction_share,
-            **params.aic.model_dump(),
+            **params.aic.law_kwargs(),
         )
 
     # ---- where a pulse belongs -------------------------------------------------------

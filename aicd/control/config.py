@@ -44,6 +44,11 @@ class AICConfig(BaseModel):
         " pulses until each d_grid point is bracketed by what moved (training_plan.py)",
     )
 
+    def law_kwargs(self) -> dict[str, Any]:
+        """The keywords of :class:`~aicd.control.aic.AICController` (``training`` is the
+        engine's cold-start plan, not the law's)."""
+        return self.model_dump(exclude={"training"})
+
     @field_validator("d_grid")
     @classmethod
     def _increasing(cls, v: tuple[float, ...]) -> tuple[float, ...]:

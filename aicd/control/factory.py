@@ -64,7 +64,7 @@ def controller_params(cfg: ControllerConfig) -> dict[str, Any]:
     """The keywords :func:`make_controller` gets for ``cfg.method`` from its section."""
     m = cfg.method
     if m == "aic":
-        return cfg.aic.model_dump(exclude={"training"})  # the engine's plan reads it
+        return cfg.aic.law_kwargs()
     if m in ("yt-output", "yt-input"):
         return cfg.yt.model_dump(exclude={"mrac_f_gain", "mrac_k_gain"})
     if m == "yt-mrac":

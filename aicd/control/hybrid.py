@@ -94,7 +94,7 @@ class Hybrid:
     @classmethod
     def from_params(cls, params: HybridParams) -> Hybrid:
         rule = HandOver(params.band_counts, params.stall_samples, params.max_s)
-        return cls(PID(**params.pid.model_dump()), AICController(**params.aic.model_dump()), rule)
+        return cls(PID(**params.pid.model_dump()), AICController(**params.aic.law_kwargs()), rule)
 
     def sample_phase(self) -> PID:
         return self.pid
