@@ -56,7 +56,7 @@ def test_evolution_over_plant_seeds_reports_mean_and_sd(tmp_path: Path, capsys) 
     assert spread([2.0, 4.0]) == {"mean": 3.0, "sd": math.sqrt(2.0)}
     ns = argparse.Namespace(
         preset="ecp220", seed=1, methods="aic", out=str(tmp_path), json=True, seeds=2,
-        training="source",
+        training="source", trajectory=None,
     )  # fmt: skip
     assert run(ns) == 0
     doc = json.loads(capsys.readouterr().out)

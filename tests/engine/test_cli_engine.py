@@ -11,6 +11,7 @@ import pytest
 from aicd.bench.edge_probe import summarise as summarise_edges
 from aicd.bench.loop import parse_cyclictest_histogram
 from aicd.cli import aicbench_main, aicd_main
+from aicd.control.training_plan import MAX_EXTENSION
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM = str(ROOT / "config" / "sim.yaml")
@@ -20,9 +21,11 @@ def test_demo_json(capsys: pytest.CaptureFixture[str]) -> None:
     rc = aicd_main.main(["demo", "--config", SIM, "--references", "500", "--json"])
     out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     training = [e for e in out if e["ev"] == "pulse" and e["training"]]
-    assert [e["p_us"] for e in training] == [
+    # the source's vector first; config/sim.yaml extends it (controller.aic.training)
+    assert [e["p_us"] for e in training][:10] == [
         -100.0, 100.0, 1000.0, -1000.0, 1e4, -1e4, 1e5, -1e5, 1e6, -1e6,
     ]  # fmt: skip
+    assert 10 < len(training) <= 10 + MAX_EXTENSION
     done = [e for e in out if e["ev"] == "done" and e.get("reference") == 500]
     assert done and done[0]["met"] is True
     assert rc == 0

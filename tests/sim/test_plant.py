@@ -267,7 +267,7 @@ def test_after_the_cut_the_amplifier_holds_0_v_and_the_motor_brakes() -> None:
     plain, held = Ecp220Plant(_amp_preset(k0), seed=1), Ecp220Plant(_amp_preset(k0, True), seed=1)
     for plant in (plain, held):
         plant.advance(0.03, 1.0)  # a long pulse: the motor spins
-        plant.advance(2e-3, 0.0)  # > 5 (L/(R + k0)): the cut is over
+        plant.advance(8e-3, 0.0)  # the cut (< 1 ms) and > 4 L/R of 0 V after it
     p, s = held.params, held.state
     assert s[pl.S_CUT] == 0.0  # cut done: holding 0 V
     braking = -p[pl.P_KE] * s[pl.S_WM] / p[pl.P_R]
