@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from aicd.configfile import ConfigError
+from drivers.sim import layout as lay
 from drivers.sim import plant as pl
 from drivers.sim.lugre import stick_slip
 from drivers.sim.plant import Ecp220Plant
@@ -64,8 +65,8 @@ def test_friction_never_injects_energy() -> None:
     """Coasting with 0 V: stored energy (kinetic+belt+bristles+winding) never rises."""
     plant = Ecp220Plant(quiet_preset(), seed=1)
     s = plant.state
-    s[pl.S_WW] = 5.0
-    s[pl.S_WM] = 20.0
+    s[lay.S_WW] = 5.0
+    s[lay.S_WM] = 20.0
     e_prev = plant.energy_j()
     e0 = e_prev
     for _ in range(600):
@@ -76,7 +77,7 @@ def test_friction_never_injects_energy() -> None:
     # what is left is belt wind-up held by the bristles (stick), a tiny fraction
     assert e_prev < 1e-3 * e0
     # and it came to rest: velocities zero to numerical precision
-    assert abs(s[pl.S_WW]) < 1e-6
+    assert abs(s[lay.S_WW]) < 1e-6
 
 
 def test_stick_under_sub_breakaway_torque() -> None:
@@ -87,7 +88,7 @@ def test_stick_under_sub_breakaway_torque() -> None:
     plant.reset(10.0)
     p = plant.params
     # effort whose stall current gives half the break-away torque
-    effort = 0.5 * tau_b / p[pl.P_KT] * p[pl.P_R] / p[pl.P_VSAT]
+    effort = 0.5 * tau_b / p[lay.P_KT] * p[lay.P_R] / p[lay.P_VSAT]
     x0 = plant.load_counts()
     # applied slowly (a torque step would overshoot through the compliant belt)
     for k in range(1, 201):
@@ -96,7 +97,7 @@ def test_stick_under_sub_breakaway_torque() -> None:
     plant.advance(1.0, effort)
     assert abs(plant.load_counts() - x0) < 0.5
     assert abs(plant.load_counts() - x1) < 0.05
-    assert abs(plant.state[pl.S_WW]) < 1e-5
+    assert abs(plant.state[lay.S_WW]) < 1e-5
 
 
 def test_symmetric_without_asymmetry() -> None:
@@ -158,14 +159,14 @@ def test_sub_sample_boundaries_are_exact() -> None:
     plant.reset(0.0)
     plant.advance(0.0012345, 1.0)
     plant.advance(0.003 - 0.0012345, 1.0)
-    assert plant.state[pl.S_THW] == pytest.approx(one[pl.S_THW], rel=1e-3)
+    assert plant.state[lay.S_THW] == pytest.approx(one[lay.S_THW], rel=1e-3)
 
 
 def test_step_halving_converges() -> None:
     results = []
     for h in (4e-5, 2e-5, 1e-5, 5e-6):
         plant = Ecp220Plant(quiet_preset(), seed=1)
-        plant.params[pl.P_HMAX] = h
+        plant.params[lay.P_HMAX] = h
         x = [pulse_move(plant, 0.0047, 1.0), pulse_move(plant, 0.0213, -1.0)]
         results.append(np.array(x))
     diffs = [float(np.max(np.abs(results[i] - results[i + 1]))) for i in range(3)]
@@ -233,18 +234,18 @@ def test_after_a_pulse_the_amplifier_holds_0_v_or_drives_the_current_to_zero(k0:
     plant = Ecp220Plant(_amp_preset(k0), seed=1)
     plant.advance(0.004, 1.0)
     s, p = plant.state, plant.params
-    i_end = float(s[pl.S_I])
+    i_end = float(s[lay.S_I])
     assert i_end > 3.0
-    tau_s = p[pl.P_L] / p[pl.P_R]
+    tau_s = p[lay.P_L] / p[lay.P_R]
     plant.advance(tau_s, 0.0)
-    i_after = float(s[pl.S_I])
+    i_after = float(s[lay.S_I])
     if k0 == 0.0:  # decays only at the L/R rate: more than e^-1 of it is left or braking
         assert i_after > 0.3 * i_end or i_after < 0.0
     else:  # the rail drives it down to the linear band within one L/R
-        assert abs(p[pl.P_AMP_K0] * i_after) < p[pl.P_VSAT]
-        plant.advance(5 * p[pl.P_L] / (p[pl.P_R] + k0), 0.0)
-        bound = p[pl.P_KE] * abs(s[pl.S_WM]) / (p[pl.P_R] + k0)
-        assert abs(s[pl.S_I]) <= 1.05 * bound + 1e-3
+        assert abs(p[lay.P_AMP_K0] * i_after) < p[lay.P_VSAT]
+        plant.advance(5 * p[lay.P_L] / (p[lay.P_R] + k0), 0.0)
+        bound = p[lay.P_KE] * abs(s[lay.S_WM]) / (p[lay.P_R] + k0)
+        assert abs(s[lay.S_I]) <= 1.05 * bound + 1e-3
 
 
 def test_current_cut_never_injects_energy() -> None:
@@ -269,17 +270,17 @@ def test_after_the_cut_the_amplifier_holds_0_v_and_the_motor_brakes() -> None:
         plant.advance(0.03, 1.0)  # a long pulse: the motor spins
         plant.advance(8e-3, 0.0)  # the cut (< 1 ms) and > 4 L/R of 0 V after it
     p, s = held.params, held.state
-    assert s[pl.S_CUT] == 0.0  # cut done: holding 0 V
-    braking = -p[pl.P_KE] * s[pl.S_WM] / p[pl.P_R]
-    assert s[pl.S_WM] > 10.0
-    assert s[pl.S_I] == pytest.approx(braking, rel=0.1)
-    bounded = p[pl.P_KE] * plain.state[pl.S_WM] / (p[pl.P_R] + k0)
-    assert abs(plain.state[pl.S_I]) <= 1.05 * bounded
+    assert s[lay.S_CUT] == 0.0  # cut done: holding 0 V
+    braking = -p[lay.P_KE] * s[lay.S_WM] / p[lay.P_R]
+    assert s[lay.S_WM] > 10.0
+    assert s[lay.S_I] == pytest.approx(braking, rel=0.1)
+    bounded = p[lay.P_KE] * plain.state[lay.S_WM] / (p[lay.P_R] + k0)
+    assert abs(plain.state[lay.S_I]) <= 1.05 * bounded
     # the braking stops the long move sooner than the current loop does
     for plant in (plain, held):
         plant.advance(0.5, 0.0)
     assert held.load_counts() < plain.load_counts()
     held.advance(0.004, -1.0)  # a pulse arms the cut again, for its own sign
-    assert s[pl.S_CUT] == -1.0
+    assert s[lay.S_CUT] == -1.0
     held.advance(0.001, 0.0)
-    assert abs(s[pl.S_I]) < 0.5 * 4.0  # being cut: the rail drives it down, not L/R
+    assert abs(s[lay.S_I]) < 0.5 * 4.0  # being cut: the rail drives it down, not L/R

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from aicd.configfile import ConfigError
+from drivers.sim import layout as lay
 from drivers.sim import plant as pl
 from drivers.sim.plant import Ecp220Plant
 from drivers.sim.presets import PRESET_DIR, Preset, load_preset
@@ -57,7 +58,7 @@ def test_without_a_spring_or_a_hold_the_rig_runs_the_original_kernel() -> None:
     """Neither a spring nor the hold: the kernel the presets were first fitted on (their
     lines are not even compiled into it), selected by the plant and used as is."""
     plant = Ecp220Plant(rig_without_hold(), seed=1)
-    assert plant.params[pl.P_SPRING_K] == 0.0
+    assert plant.params[lay.P_SPRING_K] == 0.0
     assert pl.advance_kernel_for(plant.params) is pl.plant_advance
     a = run_sequence(rig_without_hold())
     b = Ecp220Plant(rig_without_hold(), seed=1, position_counts=1234)
@@ -91,11 +92,11 @@ def test_the_spring_pulls_the_load_back_until_friction_holds_it() -> None:
     plant = Ecp220Plant(pre, seed=1)
     p = plant.params
     assert pl.advance_kernel_for(p) is pl.plant_advance_sprung_hold
-    table = p[pl.P_TAB0 : pl.P_TAB0 + pl.TAB_N]
+    table = p[lay.P_TAB0 : lay.P_TAB0 + lay.TAB_N]
     k = pre.load_spring.k_nm_per_rad
     # the most static torque the brake and the brushes can hold, load frame
-    brushes = p[pl.P_M_TS] * pre.belt.rw_m / pre.belt.rm_m
-    strongest_hold = p[pl.P_W_TS] * float(table.max()) + brushes
+    brushes = p[lay.P_M_TS] * pre.belt.rw_m / pre.belt.rm_m
+    strongest_hold = p[lay.P_W_TS] * float(table.max()) + brushes
     for start in (8000.0, -8000.0):
         plant.reset(start)
         plant.advance(3.0, 0.0)
