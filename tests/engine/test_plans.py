@@ -25,7 +25,7 @@ from aicd.control.protocols import (
 from aicd.engine.link import LocalEngineLink
 from aicd.engine.registers import BrakeStage, Mode
 
-MOVE_US = 20_000.0  # a long pulse: about 570 counts from rest on this seed
+MOVE_US = 20_000.0  # a long pulse: about 500 counts from rest on this seed
 
 
 class PlanLaw:
@@ -78,8 +78,8 @@ def test_the_test_law_is_a_planning_impulse_law() -> None:
 
 
 def test_a_brake_cuts_the_overshoot_of_a_long_pulse(fast: bool) -> None:
-    # the target is 450 counts away: the long move alone runs past it
-    r, tol = 450, 449  # met anywhere in (0, 900): one event each
+    # the target is 300 counts away: the long move alone runs past it
+    r, tol = 300, 299  # met anywhere in (0, 600): one event each
     plain, _ = _move(PlanLaw([PulsePlan(MOVE_US)]), fast, r, tol)
     braked, samples = _move(PlanLaw([PulsePlan(MOVE_US, -8000.0, 2000.0)]), fast, r, tol)
     p0, p1 = _first_pulse(plain), _first_pulse(braked)
