@@ -12,6 +12,9 @@ the source:
   records replayed through :func:`aicd.control.fixed_law.fixed_b_from_output_str`.
 * ``pid``: Ziegler–Nichols gains from the P-only stability boundary found on this model
   (:func:`zn_gains`), at most ``pid_cap_s`` per reference.
+* ``hybrid``: that ZN PID for the approach, its hand-over rule and AIC part from the
+  defaults (aicd.control.hybrid); the AIC part trains as AIC does.
+* any other trainable law (``aic-pos``, ``aic-brake``, ``aic-mixed``): its own training.
 
 A trajectory starts with an unmeasured move to a random start position; each of the
 ``settles`` following references is one measurement (a :class:`SettleRecord`).
@@ -103,13 +106,16 @@ def laws_for(spec: JobSpec) -> dict[str, Any]:
         return {"pid": PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)}
     if spec.method == "fixed":
         return {"fixed": make_controller("fixed", b=fixed_law_b(spec))}
-    if spec.method == "hybrid":  # the study's ZN PID for the approach, AIC's defaults after
-        from aicd.control.hybrid import Hybrid, HybridParams
+    if spec.method == "hybrid":  # its approach is the study's ZN PID (as aicbench hybrid-sweep)
+        from aicd.control.hybrid import Hybrid
+        from aicd.control.pid import PID
 
+        cfg = study_config(spec.preset, spec.method, spec.seed, pid_cap_s=spec.pid_cap_s)
+        law = registry.build_law("hybrid", cfg.controller)
+        assert isinstance(law, Hybrid)
         ku, pu, vfs = zn_gains(spec.preset)
-        law = Hybrid.from_params(HybridParams())
-        law.pid = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
-        return {"hybrid": law}
+        zn = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
+        return {"hybrid": Hybrid(zn, law.impulse_phase(), law.hand_over())}
     if spec.method in AIC_VARIANTS:
         return {spec.method: make_controller("aic", **AIC_VARIANTS[spec.method])}
     if spec.method not in registry.BUILTIN:  # a plug-in law, with its defaults

@@ -87,9 +87,18 @@ class OpenLoop(Holding):
             margin_counts=e.training_margin_counts,
             b_bound=e.training_b_bound,
             cut_guard=True,
+            extend_grid_counts=self._training_extension(),
         )
         self._emit({"ev": "state", "state": "training"})
         self._next_open_loop()
+
+    def _training_extension(self) -> tuple[float, ...]:
+        """``controller.aic.training: extended``: the d grid [counts] the plan brackets (the
+        configured AIC grid: the engine asks a law nothing beyond its protocols)."""
+        aic = self.config.controller.aic
+        if aic.training != "extended":
+            return ()
+        return tuple(float(g) for g in aic.d_grid)
 
     def _settled_open_loop(self, job: TrainingJob | PulseListJob, y_f: int) -> None:
         """An open-loop pulse settled at ``y_f``: record what it did, apply the next."""
