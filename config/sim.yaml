@@ -16,6 +16,9 @@ engine:
   # was seen stalled 502-954 ms under a loaded test run (500 ms tripped by itself), so the
   # simulated default allows 1 s; on a PREEMPT_RT lab PC 100 ms is comfortable.
   watchdog_ms: 1000
+  # the largest effort a HoldingLaw (aic-mixed) may hold between pulses, a fraction of full
+  # scale (0 = holding off): ecp220-spring's return spring needs about 0.73 at ±8000 counts
+  hold_max: 0.8
   realtime:
     sched_fifo_priority: 80
     cpu: 1
