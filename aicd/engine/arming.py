@@ -55,8 +55,8 @@ def check_plan(plan: object) -> str | None:
     """Why ``plan`` cannot be armed (naming the field and what was expected), or None."""
     if not isinstance(plan, PulsePlan):
         return f"next_plan returned {type(plan).__name__}, expected a PulsePlan"
-    for name in ("move_us", "brake_us", "brake_gap_us"):
-        v = getattr(plan, name)
+    fields = {"move_us": plan.move_us, "brake_us": plan.brake_us, "brake_gap_us": plan.brake_gap_us}
+    for name, v in fields.items():
         if not isinstance(v, int | float) or not math.isfinite(v):
             return f"plan.{name} = {v!r}: expected a finite number of µs"
     if plan.brake_gap_us < 0:
