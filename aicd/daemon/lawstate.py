@@ -205,11 +205,13 @@ class LawState:
 
     def current(self, link: EngineLink | None) -> dict[str, Any] | None:
         """The state the engine holds: as its last state event said (the engine sends
-        one with every change, law.set_state's included), or before any event, as the
-        link reads it."""
+        one with every change, law.set_state's included); before any event, as the link
+        reads it, else the state given to it at start-up (its law.set_state is ahead of
+        any later command in the engine's queue; a refusal clears it)."""
         if self.reported:
             return self.engine_state
-        return None if link is None else self.channel.current(link)
+        m = None if link is None else self.channel.current(link)
+        return m if m is not None else self.engine_state
 
     def current_json(self, link: EngineLink | None) -> str:
         m = self.engine_state

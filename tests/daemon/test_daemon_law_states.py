@@ -170,3 +170,38 @@ def test_a_law_whose_file_is_gone_is_restored_from_its_backup(
     assert got["source"] == "disk" and got["state"] == {"pulses": 2}
     warnings = harness.call("status")["warnings"]
     assert not any(LAW in w for w in warnings), warnings
+
+
+def test_a_restored_state_is_reported_before_the_engine_answers(tmp_path: Path) -> None:
+    """law.get right after start-up, before the engine's law_state event came: the
+    state being given to the engine (its law.set_state is first in the engine's queue),
+    not None; the engine's event then takes over, and a refusal forgets it."""
+    import asyncio
+
+    from aicd.daemon.lawstates import LawStates, key_for
+    from aicd.daemon.mapstore import MapStore
+
+    belongs = {"driver.name": "fake"}
+    MapStore(tmp_path, belongs, key=key_for(LAW, FINGERPRINT)).save({"pulses": 7})
+    states = LawStates(tmp_path, belongs, backups=1, backup_interval_s=0.0)
+    with plugin_law(tmp_path / "site", LAW, "a stateful test law"):
+        states.load()
+    loop = asyncio.new_event_loop()
+    answers: list[asyncio.Future[dict[str, object]]] = []
+
+    class Posted:
+        def __init__(self) -> None:
+            self.future: asyncio.Future[dict[str, object]] = loop.create_future()
+            answers.append(self.future)
+
+    states.restore(lambda cmd, kind: Posted())
+    law = states.get(LAW)
+    assert law is not None and law.current(None) == {"pulses": 7} and law.source == "disk"
+    states.on_event(
+        {"ev": "law_state", "method": LAW, "fingerprint": FINGERPRINT, "state": {"pulses": 8}}
+    )
+    assert law.current(None) == {"pulses": 8}
+    answers[0].set_exception(RuntimeError("engine refused: fingerprint"))
+    loop.run_until_complete(asyncio.sleep(0))  # the done callback runs
+    assert states.get(LAW) is None and any("refused" in p for p in states.problems)
+    loop.close()
