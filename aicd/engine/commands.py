@@ -290,7 +290,10 @@ class Commands(EngineState):
             self._error(cmd, f"state refused by {method}: {exc}")
             return
         self._ack(cmd)
-        self._publish_law_state(method)
+        if self.laws.built("aic") is law:  # AIC's map channel and ``map`` event follow it
+            self._publish_map(force=True)
+        else:
+            self._publish_law_state(method)
 
 
 HANDLERS: dict[str, Callable[[Commands, Any], None]] = {

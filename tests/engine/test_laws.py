@@ -126,3 +126,26 @@ def test_law_train_names_its_law_and_refuses_an_untrainable_one() -> None:
         e["ev"] == "error" and "has no training" in e["message"] for e in _answers(evs, "st")
     )
     assert link.engine.idle() and link.status()["effort"] == 0.0
+
+
+def test_law_set_state_for_aic_updates_its_map_channel_and_map_event() -> None:
+    from aicd.control.aic import AICController
+
+    link, _ = toy_link()
+    try:
+        law = link.engine.law("aic")
+        assert isinstance(law, AICController) and link.current_map() is None
+        trained = AICController()
+        trained.train([-1e4, 1e4, -1e3, 1e3], [-300.0, 300.0, -20.0, 20.0])
+        state = trained.state_dict()
+        link.post({"cmd": "law.set_state", "id": "s", "method": "aic", "state": state,
+                   "fingerprint": law.state_fingerprint()})  # fmt: skip
+        link.run()
+        evs = link.poll_events(10_000)
+        assert any(e["ev"] == "ack" and e["cmd_id"] == "s" for e in evs), evs
+        maps = [e["map"] for e in evs if e["ev"] == "map"]
+        assert maps and maps[-1] is not None and maps[-1]["p_us"] == trained.map.to_dict()["p_us"]
+        assert link.current_map() == maps[-1]
+        assert any(e["ev"] == "law_state" and e["method"] == "aic" for e in evs)
+    finally:
+        link.stop()
