@@ -98,7 +98,12 @@ def _training(args: argparse.Namespace, out: Output) -> int:
     if not confirm_training(args, out):
         out.err.write(f"aicctl: {label}: not confirmed, nothing done (--yes skips the question)\n")
         return EXIT_NOT_MET
-    motion = Motion(label, f"map.{args.action}", motion_params(args, {}))
+    law = getattr(args, "method", None) if args.action == "train" else None
+    if law is not None and law != "aic":
+        label = f"map train --method {law}"
+        motion = Motion(label, "law.train", motion_params(args, {"method": law}))
+    else:
+        motion = Motion(label, f"map.{args.action}", motion_params(args, {}))
     motion.detach = bool(getattr(args, "detach", False))
     r = run_motion(args, out, motion)
     if motion.detach:

@@ -147,6 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-progress", action="store_true", help="no progress line on a terminal")
     q = add(msub, "train", "run the training pulses (waits its turn)")
     q.add_argument("--yes", action="store_true", help="no confirmation prompt on a terminal")
+    q.add_argument(
+        "--method", default=None, choices=methods, metavar="LAW",
+        help="train this law's cold start instead of AIC's map (a trainable or hybrid law)",
+    )  # fmt: skip
     _queue_options(q)
     q = add(msub, "export", "write the map document to FILE (- = stdout)")
     q.add_argument("file")

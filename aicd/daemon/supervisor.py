@@ -40,7 +40,7 @@ from aicd.daemon import commands, rpc
 from aicd.daemon.config import DaemonConfig
 from aicd.daemon.devicelock import DeviceLock
 from aicd.daemon.handlers import handler_table
-from aicd.daemon.handlers.lawmap import queue_training
+from aicd.daemon.handlers.lawmap import queue_training, trainable_law_names
 from aicd.daemon.heartbeat import Heartbeat
 from aicd.daemon.lawstate import LawState, LawStateChannel
 from aicd.daemon.lawstates import LawStates
@@ -300,6 +300,7 @@ class Supervisor:
                 on_bad_map=self.dcfg.on_bad_map,
                 train_on_cold_start=self.dcfg.train_on_cold_start,
             )
+            self._cold_start_other_law()
             self.state = "ready"
             self.notifier.ready(self.view.line())
             self._last_status_text = self.view.line()
@@ -323,6 +324,19 @@ class Supervisor:
 
     def _cold_start_training(self) -> None:
         queue_training(self, None, "cold start")
+
+    def _cold_start_other_law(self) -> None:
+        """The configured method, if it is a trainable law other than AIC with no state on
+        disk, trains as AIC does at a cold start (train_on_cold_start)."""
+        method = self.loaded.config.controller.method
+        if method == "aic" or method not in trainable_law_names():
+            return
+        if self.law_states.get(method) is not None:
+            return  # restored from disk
+        if self.dcfg.train_on_cold_start:
+            queue_training(self, None, "cold start", method)
+        else:
+            log.warning("no state: aicctl law train to train", method=method)
 
     def _pump_ended(self, task: asyncio.Task[None]) -> None:
         if task.cancelled() or self._shutdown.is_set():

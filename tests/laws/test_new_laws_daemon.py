@@ -3,10 +3,10 @@ simulated ECP 220 in real time): each moves, and each one's learned state is sav
 comes back from disk after a restart; the daemon's exit leaves aic-mixed's hold at zero
 in the sim driver's output latch (what a DAC would keep).
 
-The daemon has no training path for a law other than AIC (``map.train`` is AIC's; the
-lead was told), so each law's cold start is run first in virtual time on the same preset
-(``law.train`` in a LocalEngineLink) and written as the daemon's own state file
-(``MapStore.save``, the config's ``belongs_to``), as a saved state from an earlier run."""
+Each law's cold start is run first in virtual time on the same preset (``law.train`` in a
+LocalEngineLink) and written as the daemon's own state file (``MapStore.save``, the
+config's ``belongs_to``), as a saved state from an earlier run: this test is about the
+store. The daemon's own training of these laws is tests/laws/test_law_train_daemon.py."""
 
 from __future__ import annotations
 

@@ -12,6 +12,9 @@
   match unless ``force``) or ``map`` (a bare state); validated before anything is
   posted; idle only; saved at once when the engine acknowledges it;
 * ``map.train``: a training ticket (queued like any motion);
+* ``law.train``: ``method`` (a trainable or hybrid registry law; default: the engine's
+  method): that law's open-loop cold start as a training ticket (AIC: as ``map.train``);
+  the state it learns is published by the engine and saved like any law's;
 * ``map.reset``: idle only: the engine forgets its state, ``map.json`` is set aside
   (``map.json.reset-<UTC time>``), then a training runs.
 """
@@ -23,8 +26,8 @@ from typing import TYPE_CHECKING, Any
 
 import structlog
 
-from aicd.control.registry import law_names
-from aicd.daemon import rpc
+from aicd.control.registry import law_names, plugin
+from aicd.daemon import commands, rpc
 from aicd.daemon.handlers.motion import await_ticket, queue_params
 from aicd.daemon.mapstore import MapFileError, check_map, make_document, parse_document
 from aicd.daemon.motion import Ticket
@@ -106,9 +109,38 @@ async def map_reset(sup: Supervisor, client: Client, p: Params) -> dict[str, Any
     return await await_ticket(sup, queue_training(sup, client, "reset"), False, detach)
 
 
-def queue_training(sup: Supervisor, client: Client | None, why: str) -> Ticket:
-    """A training ticket (the caller submits it; the cold start, client None, here)."""
-    n = len(sup.loaded.config.controller.aic.training_pulses_us)
+def trainable_law_names() -> tuple[str, ...]:
+    """The registry laws with an open-loop cold start (a hybrid trains its AIC part)."""
+    return tuple(n for n in law_names() if plugin(n).kind in ("trainable", "hybrid"))
+
+
+async def law_train(sup: Supervisor, client: Client, p: Params) -> dict[str, Any]:
+    named = p.get_str("method", None, choices=trainable_law_names(), nullable=True)
+    queue, detach = queue_params(p)
+    p.finish()
+    method = named or sup.view.method()
+    if method not in trainable_law_names():
+        raise rpc.RpcError(
+            rpc.INVALID_PARAMS,
+            f"method: the engine's method {method!r} has no training; name one of "
+            + ", ".join(trainable_law_names()),
+        )
+    sup.check_can_move_now("train")
+    return await await_ticket(sup, queue_training(sup, client, "train", method), queue, detach)
+
+
+def queue_training(sup: Supervisor, client: Client | None, why: str, method: str = "aic") -> Ticket:
+    """A training ticket of ``method`` (the caller submits it; the cold start, client
+    None, here). AIC's goes through its map's channel; another law's state reaches its
+    store through the engine's law_state events."""
+    aic = sup.loaded.config.controller.aic
+    n = len(aic.training_pulses_us)
+    if method != "aic":
+        t = sup.ticket("train", commands.law_train(method), client, expected=n)
+        log.info("training", method=method, why=why, client=None if client is None else client.id)
+        if client is None:
+            sup.queue.submit(t, queue=True)
+        return t
     law = sup.law_state
     t = sup.ticket("train", law.channel.train_command(), client, expected=n)
     t.future.add_done_callback(law.training_ended)
@@ -144,4 +176,5 @@ HANDLERS = {
     "map.import": map_import,
     "map.train": map_train,
     "map.reset": map_reset,
+    "law.train": law_train,
 }
