@@ -51,8 +51,11 @@ def pulse_ns_of(p_us: float) -> int:
     return round(abs(p_us) * 1000.0)
 
 
-def check_plan(plan: object) -> str | None:
-    """Why ``plan`` cannot be armed (naming the field and what was expected), or None."""
+def check_plan(plan: object, max_gap_us: float) -> str | None:
+    """Why ``plan`` cannot be armed (naming the field and what was expected), or None.
+    ``max_gap_us``: the longest gap allowed between the move and the brake [µs] (the
+    engine passes its settle timeout: a longer gap would leave the job waiting, with
+    the brake armed, past every bound the engine keeps)."""
     if not isinstance(plan, PulsePlan):
         return f"next_plan returned {type(plan).__name__}, expected a PulsePlan"
     fields = {"move_us": plan.move_us, "brake_us": plan.brake_us, "brake_gap_us": plan.brake_gap_us}
@@ -61,6 +64,11 @@ def check_plan(plan: object) -> str | None:
             return f"plan.{name} = {v!r}: expected a finite number of µs"
     if plan.brake_gap_us < 0:
         return f"plan.brake_gap_us = {plan.brake_gap_us!r}: expected >= 0 µs"
+    if plan.brake_gap_us > max_gap_us:
+        return (
+            f"plan.brake_gap_us = {plan.brake_gap_us!r}: expected at most {max_gap_us:g} µs "
+            "(the engine's settle timeout)"
+        )
     if plan.brake_us != 0 and plan.move_us == 0:
         return f"plan.brake_us = {plan.brake_us!r}: a brake needs a move pulse (move_us = 0)"
     if plan.brake_us != 0 and (plan.brake_us > 0) == (plan.move_us > 0):

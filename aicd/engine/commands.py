@@ -289,6 +289,8 @@ class Commands(EngineState):
         except ValueError as exc:
             self._error(cmd, f"state refused by {method}: {exc}")
             return
+        if method == self._hold_method:  # the effort belonged to the state just replaced
+            self._drop_hold()
         self._ack(cmd)
         if self.laws.built("aic") is law:  # AIC's map channel and ``map`` event follow it
             self._publish_map(force=True)

@@ -57,6 +57,9 @@ class Holding(SoftLimits):
             sf[K.F_EDGE_OUT] = effort
         if int(si[K.I_MODE]) in _NO_PULSE_ON:
             sf[K.F_OUT] = effort
+        # (idle with a hold on, the kernel's runaway check is armed at once, from the
+        # position idle began at, and the soft limits apply: a hold must never carry the
+        # load away)
         self._hold_method = method if effort != 0.0 else None
 
     def _drop_hold(self) -> None:

@@ -266,8 +266,9 @@ def tick(
         if not first and mj > 0 and abs(y - y_prev) > mj:
             fault = F_JUMP
             value = y - y_prev
+        # idle with a hold on (a HoldingLaw's effort) drives the axis: limits apply
         if (
-            mode != M_IDLE
+            (mode != M_IDLE or sf[F_OUT] != 0.0)
             and mode != M_STARTING
             and mode != M_DISABLED
             and (y < si[I_SOFT_MIN] or y > si[I_SOFT_MAX])
@@ -275,7 +276,8 @@ def tick(
             fault = F_SOFT_LIMIT
             value = y
         if mode == M_IDLE and si[I_RUNAWAY] > 0:
-            if si[I_HOLD_ARMED] != 0:
+            # a hold on (sf[F_OUT] != 0) must keep the load where idle began: armed at once
+            if si[I_HOLD_ARMED] != 0 or sf[F_OUT] != 0.0:
                 if abs(y - si[I_HOLD_Y]) > si[I_RUNAWAY]:
                     fault = F_RUNAWAY
                     value = y - si[I_HOLD_Y]

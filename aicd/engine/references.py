@@ -131,10 +131,12 @@ class References(OpenLoop):
         try:
             if entry.planning is not None:
                 plan = entry.planning.next_plan(ctx)
-                if (why := check_plan(plan)) is not None:
+                max_gap_us = self.ecfg.settle_timeout_s * 1e6
+                if (why := check_plan(plan, max_gap_us)) is not None:
                     self._emit(
                         {"ev": "error", "cmd_id": job.cmd_id, "message": f"next_plan: {why}"}
                     )
+                    self._drop_hold()  # a law that failed holds nothing
                     self._finish(False, f"controller error: {why}")
                     return
                 p = float(plan.move_us)
@@ -143,10 +145,14 @@ class References(OpenLoop):
         except Exception as exc:
             name = "next_plan" if entry.planning is not None else "next_pulse"
             self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"{name}: {exc}"})
+            self._drop_hold()
             self._finish(False, f"controller error: {exc}")
             return
         if not math.isfinite(p):
-            self._finish(False, f"controller returned a non-finite pulse {p!r}")
+            message = f"controller returned a non-finite pulse {p!r}"
+            self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": message})
+            self._drop_hold()
+            self._finish(False, message)
             return
         job.pulse.y_i = ctx.y_counts
         job.pulse.e_i = ctx.e_i_counts

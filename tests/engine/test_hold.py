@@ -145,6 +145,59 @@ def test_a_fault_drops_the_hold_to_zero(fast: bool) -> None:
     link.stop()
 
 
+def _strong_hold_in_idle(fast: bool, **engine: Any) -> tuple[LocalEngineLink, int]:
+    """A met reference that needs no pulse asks the law for a hold that drives the load:
+    the engine is idle with that effort on."""
+    link, law = _held_link(fast, hold_max=0.5, **engine)
+    y = int(link.status()["position_counts"])
+    law.hold = 0.5
+    link.post({"cmd": "move", "id": "m2", "reference": y, "tolerance": 10, "method": "hold"})
+    link.run()
+    assert link.status()["hold_effort"] == 0.5
+    return link, y
+
+
+def test_a_hold_that_drives_the_load_away_trips_the_runaway_check(fast: bool) -> None:
+    # idle with a hold on drives the axis: the runaway check watches from idle's start
+    # (it used to arm only after settle_samples still samples, following the load)
+    link, y = _strong_hold_in_idle(fast)
+    link.run(seconds=2.0, until_idle=False)
+    faults = [e for e in link.poll_events(100_000) if e["ev"] == "fault"]
+    assert [f["reason"] for f in faults] == ["runaway"], faults
+    st = link.status()
+    assert st["effort"] == 0.0 and st["hold_effort"] == 0.0
+    assert abs(faults[0]["y"] - y) <= 60, (faults[0], y)  # runaway_counts 50, one sample
+    link.stop()
+
+
+def test_a_hold_that_drives_the_load_past_a_soft_limit_trips_there(fast: bool) -> None:
+    link, _y = _strong_hold_in_idle(
+        fast, runaway_counts=0, soft_limit_min_counts=-3000, soft_limit_max_counts=3000
+    )
+    link.run(seconds=3.0, until_idle=False)
+    faults = [e for e in link.poll_events(100_000) if e["ev"] == "fault"]
+    assert [f["reason"] for f in faults] == ["soft_limit"], faults
+    assert 3000 < abs(faults[0]["y"]) <= 3100 and link.status()["effort"] == 0.0
+    link.stop()
+
+
+def test_a_law_that_fails_its_decision_leaves_no_hold(fast: bool) -> None:
+    link, law = _held_link(fast)
+    assert link.status()["hold_effort"] == HOLD
+    law.pulses = [math.nan]
+    link.post({"cmd": "move", "id": "m2", "reference": 300, "tolerance": 0, "method": "hold"})
+    link.run()
+    link.run(seconds=0.01, until_idle=False)
+    evs = link.poll_events(100_000)
+    (err,) = [e for e in evs if e["ev"] == "error" and e["cmd_id"] == "m2"]
+    assert "non-finite pulse" in err["message"]
+    (done,) = [e for e in evs if e["ev"] == "done" and e["cmd_id"] == "m2"]
+    assert done["met"] is False and "non-finite" in done["reason"]
+    st = link.status()
+    assert st["hold_effort"] == 0.0 and st["effort"] == 0.0
+    link.stop()
+
+
 def test_closing_the_engine_zeroes_the_hold(fast: bool) -> None:
     link, _law = _held_link(fast)
     link.stop()

@@ -218,6 +218,8 @@ BAD_PLANS = [
     (PulsePlan(math.inf, 0.0, 0.0), "plan.move_us = inf: expected a finite"),
     (PulsePlan(MOVE_US, math.nan, 0.0), "plan.brake_us = nan: expected a finite"),
     (PulsePlan(MOVE_US, -3000.0, math.inf), "plan.brake_gap_us = inf: expected a finite"),
+    # a gap past the settle timeout would leave the job (and the queue) waiting, brake armed
+    (PulsePlan(2000.0, -500.0, 1e12), "plan.brake_gap_us = 1000000000000.0: expected at most"),
     (PulsePlan(0.0, -3000.0, 0.0), "plan.brake_us = -3000.0: a brake needs a move pulse"),
     (1500.0, "next_plan returned float, expected a PulsePlan"),
 ]
