@@ -120,6 +120,7 @@ def measure_ecp220(
         m["pid_cycle_amplitude_10"] = z["amp10"]
         m["pid_hunts"] = z["hunts"]
         m[small.PID_UNSETTLED] = z["unsettled7"]
+        m["pid_settled7_fraction"] = z["settled7_fraction"]
     if "belt" in parts:
         m["belt_peak_difference_10"] = belt_peak(plant, res)
     if "small" in parts:
@@ -202,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
         doc["volts"] = args.volts
         if "closed" in parts:
             doc["pid_hunts"] = bool(model["pid_hunts"] == 1.0)
+            doc["pid_settled7_fraction"] = model["pid_settled7_fraction"]
         if "breakaway" in parts:
             doc["breakaway_peaks_per_rev"] = int(model["breakaway_peaks"])
         if "small" in parts:
@@ -222,7 +224,10 @@ def run(args: argparse.Namespace) -> int:
         for key, value in doc.get("declared_s", {}).items():
             print(f"    {key:32s} {value:.4f} s (declared met: the settle window's end)")
         if "pid_hunts" in doc:
-            print(f"ZN PID hunts: {doc['pid_hunts']}  (volts at the {args.volts})")
+            print(
+                f"ZN PID hunts: {doc['pid_hunts']}  (volts at the {args.volts});"
+                f" settles to tol 7 in {doc['pid_settled7_fraction']:.0%} of the seeded records"
+            )
             for volts, ev in doc.get("source_gains", {}).items():
                 print(f"source gains as {volts} volts: {ev}")
     return 0

@@ -165,18 +165,33 @@ def study_zn_boundary(
 
 
 def zn_pid_metrics(
-    preset: Preset, seed: int, ku: float, pu: float, vfs: float, repeats: int = 3
+    preset: Preset,
+    seed: int,
+    ku: float,
+    pu: float,
+    vfs: float,
+    repeats: int = 3,
+    tol7_repeats: int = 6,
 ) -> dict[str, float]:
-    """ZN PID step tests, repeated on ``repeats`` seeds (days); the median of each figure."""
-    keys = ("settle", "amp2000", "period", "amp10", "hunts", "unsettled7")
+    """ZN PID step tests on ``repeats`` seeds (days): the median of each figure; whether
+    the record settles to tol 7 on ``tol7_repeats`` seeds (the first ``repeats`` shared):
+    ``settled7_fraction`` and ``unsettled7`` = 1 if at most half of them settle. The flag
+    is a threshold on a chaotic stick-slip record, so it takes more seeds than the medians.
+    """
+    keys = ("settle", "amp2000", "period", "amp10", "hunts", "unsettled7", "settled7_fraction")
     if not (math.isfinite(ku) and math.isfinite(pu)):
         return {k: math.nan for k in keys}
     pid = PID.from_ziegler_nichols(ku, pu, volts_full_scale=vfs)
     runs = [_zn_single(Ecp220Plant(preset, seed=seed + k), pid) for k in range(repeats)]
-    flags = ("hunts", "unsettled7")
+    tol7 = [r["settled7"] for r in runs]
+    for k in range(repeats, tol7_repeats):
+        y, _m = closed_loop(Ecp220Plant(preset, seed=seed + k), pid, 0.0, 2000.0, 2.0)
+        tol7.append(float(small.pid_settled(y, 2000.0, 7.0, SAMPLE_S, 1.8)))
+    flags = ("hunts", "unsettled7", "settled7_fraction")
     out = {k: float(np.nanmedian([r[k] for r in runs])) for k in keys if k not in flags}
     out["hunts"] = float(np.mean([r["hunts"] for r in runs]) > 0.5)
-    out["unsettled7"] = float(np.mean([r["settled7"] for r in runs]) <= 0.5)
+    out["settled7_fraction"] = float(np.mean(tol7))
+    out["unsettled7"] = float(out["settled7_fraction"] <= 0.5)
     return out
 
 

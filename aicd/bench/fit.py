@@ -8,7 +8,9 @@ Loss (minimised by scipy's Nelder-Mead on the unconstrained knob vector x)::
     L(x) = sum_open   hinge(|log ratio|, 0.05)^2       open-loop fingerprints (band +-0.29)
          + sum_closed w_closed * hinge(|log ratio|, 0.35)^2   closed-loop (band +-0.69)
          + w_hunt * [ZN PID does not hunt]             (Armstrong-Helouvry & Amin 1996)
+         + w_hunt * (share of the seeded ZN records that settle to tol 7: the rig's never did)
          + 25 for every fingerprint that could not be measured (NaN)
+    (over every fingerprint but ``FIT_LEAVES_OUT``)
 
 with hinge(a, m) = max(0, a - m): inside the core of its band a fingerprint costs nothing,
 so the optimiser spends its effort on the ones that are out (the closed-loop figures
@@ -32,7 +34,14 @@ ecp220 (chapter-5 brake)
     pulse decides how far a 3 ms pulse carries the load (docs/plant.md); the others
     keep the long pulses where they were. ``SHARE_KNOB`` (the motor/load inertia split)
     is available for other stages; measured, it barely moves the small steps.
-    In ``open``, ``closed`` and ``small`` the load ts is rescaled so that the mean
+    stage ``hunt`` (all fingerprints): the brake's Stribeck curve and viscous term only,
+    load tc/ts (sig 0.3..1), load ws (exp), load sigma2 (exp), load negative_scale (exp):
+    ZN PID's hunt has an amplitude of about (ts - tc)/K (Armstrong-Helouvry & Amin 1996), so
+    the brake's Stribeck drop decides whether it leaves +-7 counts every half period as the
+    rig's did (``pid_unsettled_2000_tol7``); sigma2 and the direction factor keep the long
+    pulses. No shared key (motor, amplifier, belt, inertias) moves, so ``ecp220-light``
+    stays fitted.
+    In ``open``, ``closed``, ``small`` and ``hunt`` the load ts is rescaled so that the mean
     break-away stays where stage ``breakaway`` put it.
     The count window of ``fixed_first_pulse_10`` costs
     ``w_small * hinge(|log(d/10)|, log 1.5)^2`` (free inside 6.7..15 counts, w_small 4).
@@ -65,154 +74,23 @@ from scipy.optimize import minimize
 
 from aicd.bench import calibrate as cal
 from aicd.bench import small_steps as small
+from aicd.bench.fit_knobs import SHARED_KEYS, STAGES
 from drivers.sim.presets import Preset, load_preset, preset_path
 
-Knob = tuple[str, Callable[[dict[str, Any], float], None], Callable[[dict[str, Any]], float]]
-
-
-def _sig(x: float, lo: float, hi: float) -> float:
-    return lo + (hi - lo) / (1.0 + math.exp(-x))
-
-
-def _unsig(y: float, lo: float, hi: float) -> float:
-    f = min(max((y - lo) / (hi - lo), 1e-6), 1 - 1e-6)
-    return math.log(f / (1 - f))
-
-
-def _n(d: dict[str, Any]) -> float:
-    return float(d["belt"]["rw_m"]) / float(d["belt"]["rm_m"])
-
-
-def _motor_share(d: dict[str, Any]) -> float:
-    n = _n(d)
-    jm, jw = float(d["motor"]["jm_kgm2"]), float(d["jw_kgm2"]) / (n * n)
-    return jm / (jm + jw)
-
-
-def _set_j(d: dict[str, Any], x: float) -> None:
-    """Total motor-referred inertia ``exp(x)``, the motor/load split kept."""
-    j = math.exp(x)
-    n = _n(d)
-    share = _motor_share(d)
-    d["motor"]["jm_kgm2"] = share * j
-    d["jw_kgm2"] = (1.0 - share) * j * n * n
-
-
-def _set_share(d: dict[str, Any], x: float) -> None:
-    """Motor-side share of the total motor-referred inertia (logistic 0.2..0.9), total kept."""
-    n = _n(d)
-    j = float(d["motor"]["jm_kgm2"]) + float(d["jw_kgm2"]) / (n * n)
-    share = _sig(x, 0.2, 0.9)
-    d["motor"]["jm_kgm2"] = share * j
-    d["jw_kgm2"] = (1.0 - share) * j * n * n
-
-
-def _get_share(d: dict[str, Any]) -> float:
-    return _unsig(_motor_share(d), 0.2, 0.9)
-
-
-def _get_j(d: dict[str, Any]) -> float:
-    n = _n(d)
-    return math.log(float(d["motor"]["jm_kgm2"]) + float(d["jw_kgm2"]) / (n * n))
-
-
-def _ratio_knob(section: str, lo: float, hi: float) -> Knob:
-    def set_(d: dict[str, Any], x: float) -> None:
-        d[section]["tc_nm"] = _sig(x, lo, hi) * float(d[section]["ts_nm"])
-
-    def get(d: dict[str, Any]) -> float:
-        return _unsig(float(d[section]["tc_nm"]) / float(d[section]["ts_nm"]), lo, hi)
-
-    return (f"{section}.tc/ts", set_, get)
-
-
-def _exp_knob(section: str, key: str, keep_ratio: bool = False) -> Knob:
-    def set_(d: dict[str, Any], x: float) -> None:
-        sec = d[section] if section else d
-        if keep_ratio:  # moving ts keeps tc/ts
-            r = float(sec["tc_nm"]) / float(sec["ts_nm"])
-            sec[key] = math.exp(x)
-            sec["tc_nm"] = r * math.exp(x)
-        else:
-            sec[key] = math.exp(x)
-
-    def get(d: dict[str, Any]) -> float:
-        sec = d[section] if section else d
-        return math.log(float(sec[key]))
-
-    return (f"{section}.{key}", set_, get)
-
-
-def _lin_knob(section: str, key: str) -> Knob:
-    def set_(d: dict[str, Any], x: float) -> None:
-        d[section][key] = float(x)
-
-    def get(d: dict[str, Any]) -> float:
-        return float(d[section][key])
-
-    return (f"{section}.{key}", set_, get)
-
-
-J_KNOB: Knob = ("inertia_total", _set_j, _get_j)
-SHARE_KNOB: Knob = ("inertia_motor_share", _set_share, _get_share)
-
-STAGES: dict[str, list[Knob]] = {
-    "breakaway": [
-        _exp_knob("load_friction", "ts_nm", keep_ratio=True),
-        _lin_knob("load_friction", "a1"),
-        _lin_knob("load_friction", "phi1_rad"),
-        _lin_knob("load_friction", "a2"),
-    ],
-    "open": [
-        J_KNOB,
-        _ratio_knob("load_friction", 0.3, 1.0),
-        _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
-        _exp_knob("load_friction", "negative_scale"),
-        _exp_knob("motor_friction", "ts_nm", keep_ratio=True),
-        _exp_knob("belt", "kb_n_per_m"),
-    ],
-    "closed": [
-        _exp_knob("load_friction", "ws_rad_per_s"),
-        _ratio_knob("load_friction", 0.3, 1.0),
-        _ratio_knob("motor_friction", 0.3, 1.0),
-        _exp_knob("load_friction", "sigma1_nm_s_per_rad"),
-        J_KNOB,
-    ],
-    "small": [
-        _exp_knob("amplifier", "zero_command_current_gain_v_per_a"),
-        J_KNOB,
-        _ratio_knob("load_friction", 0.3, 1.0),
-        _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
-        _exp_knob("load_friction", "negative_scale"),
-    ],
-    "light": [
-        _exp_knob("load_friction", "ts_nm", keep_ratio=True),
-        _ratio_knob("load_friction", 0.3, 1.0),
-        _exp_knob("load_friction", "ws_rad_per_s"),
-        _exp_knob("load_friction", "sigma2_nm_s_per_rad"),
-        _exp_knob("load_friction", "negative_scale"),
-        _exp_knob("motor_friction", "ts_nm", keep_ratio=True),
-    ],
-}
-#: what the two brake settings share (the same rig, motor, belt and wheel)
-SHARED_KEYS = (
-    "motor",
-    "amplifier",
-    "converters",
-    "encoders",
-    "belt",
-    "jw_kgm2",
-    "motor_friction",
-    "integrator",
-)
 STAGE_PARTS = {
     "breakaway": ("breakaway",),
     "open": ("breakaway", "pulses", "belt"),
     "closed": ("breakaway", "pulses", "closed", "belt"),
     "small": cal.PARTS,
+    "hunt": cal.PARTS,
 }
 
 
+#: fingerprints the loss leaves out. AIC's 10-count settling is a median over steps that
+#: either meet tol 7 with their first pulse (entry 6-8 ms) or need a second (30-45 ms); at
+#: the fit's reduced resolution (4 steps) it flips with that vote, not with the physics
+#: (docs/plant.md, "Small steps")
+FIT_LEAVES_OUT = ("aic_settle_10_tol7_s",)
 OPEN_MARGIN = 0.05
 CLOSED_MARGIN = 0.35
 FIRST_PULSE_MARGIN = math.log(1.5)  # free inside 6.7..15 counts (the window is 3..17)
@@ -241,10 +119,13 @@ def _loss_terms(
             if key not in model:
                 continue
             r = model[key] / float(src[key])
+            if key in FIT_LEAVES_OUT:
+                continue
             if key == small.FIRST_PULSE:  # the count window 3..17, aimed at its core
                 terms[key] = w_small * _hinge(r, FIRST_PULSE_MARGIN)
-            elif key == small.PID_UNSETTLED:
-                terms[key] = 0.0 if model[key] == 1.0 else w_hunt
+            elif key == small.PID_UNSETTLED:  # the share of seeded records that settle:
+                # a flag on the median would flip at the threshold's edge, chaotically
+                terms[key] = w_hunt * model.get("pid_settled7_fraction", 1.0 - model[key])
             elif key in cal.OPEN_LOOP:
                 terms[key] = _hinge(r, OPEN_MARGIN)
             else:
@@ -271,7 +152,7 @@ def fit_stage(
     parts = STAGE_PARTS.get(stage, ())
     x0 = np.array([get(base) for _n, _s, get in knobs])
     mean_break = None
-    if stage in ("open", "closed", "small"):
+    if stage in ("open", "closed", "small", "hunt"):
         m0 = cal.measure_ecp220(Preset.model_validate(base), seed, res, parts=("breakaway",))
         mean_break = 0.5 * (m0["breakaway_at_10"] + m0["breakaway_at_2000"])
     best: dict[str, Any] = {"loss": math.inf, "d": base, "terms": {}}
@@ -298,11 +179,9 @@ def fit_stage(
                 mb = cal.measure_ecp220(pre, seed, res, parts=("breakaway",))
                 now = 0.5 * (mb["breakaway_at_10"] + mb["breakaway_at_2000"])
                 tm = float(d["motor_friction"]["ts_nm"])
-                n = _n(d)
                 scale = max(0.05, (mean_break - tm) / max(1e-6, now - tm))
                 d["load_friction"]["ts_nm"] = float(d["load_friction"]["ts_nm"]) * scale
                 d["load_friction"]["tc_nm"] = float(d["load_friction"]["tc_nm"]) * scale
-                del n
                 try:
                     pre = Preset.model_validate(d)
                 except ValueError:

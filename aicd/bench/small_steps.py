@@ -44,7 +44,8 @@ figures 32, 35 and 37, all on the chapter-5 brake. Experiments, virtual time:
 ``pid_unsettled_2000_tol7`` [1 = never settles]
     ZN PID (the calibration's own Ku, Pu), step 0 -> 2000 over a 2.0 s record (the
     study's PID cap): settled = a final unbroken run inside ±7 that starts before 1.8 s.
-    The fingerprint is 1 if the median run does not settle (the source's Table 4 entry).
+    The fingerprint is 1 if at most half of six seeded records settle (the source's Table 4
+    entry; :func:`aicd.bench.calibrate_closed.zn_pid_metrics`).
 """
 
 from __future__ import annotations
