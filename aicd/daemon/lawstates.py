@@ -6,7 +6,9 @@ with its own store file ``<state_dir>/law-<method>.json`` (aicd.daemon.mapstore)
 :class:`~aicd.daemon.lawstate.LawStateChannel` for its key::
 
     start-up   every law-<method>.json of a registry law is read (a bad file, or one of
-               another configuration, is set aside as for AIC's map); each state found is
+               another configuration, is set aside as for AIC's map; the store key is the
+               law fingerprint of the newest file that names one, so a corrupt state
+               file still lets its backups load); each state found is
                posted as law.set_state with the file's law fingerprint (before any
                motion); the engine builds the law and checks that fingerprint: a refusal
                sets the file aside (reason logged, kept in status) and the law starts cold
@@ -39,7 +41,7 @@ from aicd.engine.api import Command, Event
 log = structlog.get_logger("aicd.supervisor")
 
 #: a law's state file or one of its numbered backups (``law-<method>.json.<n>``)
-_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63}?)\.json(\.[0-9]+)?$")
+_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63}?)\.json(\.(?P<backup>[0-9]+))?$")
 _SCHEMA_RE = re.compile(r"/state-v(?P<schema>\d+)(/|$)")
 AIC = "aic"
 
@@ -60,6 +62,12 @@ def _stored_fingerprint(path: Path) -> str:
     except (OSError, ValueError, KeyError, TypeError):
         return ""
     return fp if isinstance(fp, str) else ""
+
+
+def _backup_number(path: Path) -> int:
+    """0 for ``law-<m>.json``, n for its backup ``law-<m>.json.<n>`` (newest first)."""
+    m = _FILE_RE.fullmatch(path.name)
+    return int(m["backup"]) if m is not None and m["backup"] else 0
 
 
 class LawStates:
@@ -105,8 +113,11 @@ class LawStates:
             if method == AIC or method not in known:
                 log.warning("law state file of a law not installed: left alone", path=str(paths[0]))
                 continue
-            # the key of the newest file (the state file sorts before its backups)
-            state = self._make(key_for(method, _stored_fingerprint(paths[0])))
+            # the key of the newest readable file: a corrupt state file must not make its
+            # good backups unusable (the store then sets it aside and loads the backup)
+            paths.sort(key=_backup_number)
+            fingerprint = next((fp for p in paths if (fp := _stored_fingerprint(p))), "")
+            state = self._make(key_for(method, fingerprint))
             state.load()
             if state.loaded.status != "loaded":
                 del self.by_method[method]  # nothing usable: the engine's first event keys it

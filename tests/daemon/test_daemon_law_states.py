@@ -172,6 +172,25 @@ def test_a_law_whose_file_is_gone_is_restored_from_its_backup(
     assert not any(LAW in w for w in warnings), warnings
 
 
+def test_a_corrupt_law_file_falls_back_to_its_good_backup(
+    stateful_law: str, harness: Harness
+) -> None:
+    """The store key comes from the newest file that names a fingerprint: a corrupt
+    state file is set aside and its backup restored, not both lost."""
+    _learn_once(harness)
+    backup = harness.state_dir / f"law-{LAW}.json.1"
+    backup.write_bytes(_file(harness).read_bytes())
+    _file(harness).write_text("{ not json")
+    harness.link = _engine()
+    harness.start()
+    assert harness.link.law_states[LAW] == {"pulses": 2}  # from the backup
+    got = harness.call("law.get", {"method": LAW})
+    assert got["source"] == "disk" and got["state"] == {"pulses": 2}
+    assert got["fingerprint"] == FINGERPRINT
+    assert len(list(harness.state_dir.glob(f"law-{LAW}.json.bad-*"))) == 1
+    assert backup.exists()
+
+
 def test_a_restored_state_is_reported_before_the_engine_answers(tmp_path: Path) -> None:
     """law.get right after start-up, before the engine's law_state event came: the
     state being given to the engine (its law.set_state is first in the engine's queue),
