@@ -10,8 +10,11 @@ with its own store file ``<state_dir>/law-<method>.json`` (aicd.daemon.mapstore)
                law fingerprint of the newest file that names one, so a corrupt state
                file still lets its backups load); each state found is
                posted as law.set_state with the file's law fingerprint (before any
-               motion); the engine builds the law and checks that fingerprint: a refusal
-               sets the file aside (reason logged, kept in status) and the law starts cold
+               motion); the engine builds the law and checks that fingerprint: its
+               refusal (an ``error`` answer: ENGINE_REFUSED) sets the file aside (reason
+               logged, kept in status) and the law starts cold; a post that ends without
+               the engine's verdict (cancelled, the daemon stopping, the engine gone)
+               keeps the file
     running    the first law_state event of a method makes its LawState, keyed by the
                event's fingerprint; later events mark it dirty; the pump saves each at
                most every map_save_interval_s
@@ -34,6 +37,7 @@ from typing import Any
 import structlog
 
 from aicd.control.registry import law_names
+from aicd.daemon import rpc
 from aicd.daemon.lawstate import LawState, LawStateChannel
 from aicd.daemon.mapstore import LawKey, MapStore
 from aicd.engine.api import Command, Event
@@ -68,6 +72,13 @@ def _backup_number(path: Path) -> int:
     """0 for ``law-<m>.json``, n for its backup ``law-<m>.json.<n>`` (newest first)."""
     m = _FILE_RE.fullmatch(path.name)
     return int(m["backup"]) if m is not None and m["backup"] else 0
+
+
+def _refused(exc: BaseException) -> bool:
+    """The engine's own ``error`` answer (aicd.daemon.events: ENGINE_REFUSED): it read
+    the state and said no (another fingerprint, or the law's load_state refused it).
+    Any other failure (STOPPED, ENGINE_FAULT, ...) is no verdict on the state."""
+    return isinstance(exc, rpc.RpcError) and exc.code == rpc.ENGINE_REFUSED
 
 
 class LawStates:
@@ -135,10 +146,22 @@ class LawStates:
             log.info("law state loaded", method=method, path=res.path)
 
     def _answer(self, method: str, fut: asyncio.Future[dict[str, Any]]) -> None:
-        exc = None if fut.cancelled() else fut.exception()
         state = self.by_method.get(method)
-        if exc is None or state is None:
+        if state is None:
             return
+        exc = None if fut.cancelled() else fut.exception()
+        if fut.cancelled() or (exc is not None and not _refused(exc)):
+            # no verdict on the state (the daemon shutting down, the engine gone): the
+            # user's learned file is kept as it is, for the next start
+            why = "cancelled" if exc is None else str(exc)
+            self.problems.append(
+                f"the {method} state from {state.loaded.path} was not confirmed by the "
+                f"engine ({why}); the file is kept"
+            )
+            log.warning("law state not confirmed: file kept", method=method, why=why)
+            return
+        if exc is None:
+            return  # acked: the engine runs with it
         aside = state.store.set_aside("refused")
         problem = f"the engine refused the {method} state from {state.loaded.path}: {exc}"
         self.problems.append(f"{problem} (set aside as {aside}; the law starts cold)")

@@ -9,10 +9,13 @@ checked); tests/laws run a plug-in law in the real engine."""
 
 from __future__ import annotations
 
+import asyncio
 import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pytest
 from daemon_harness import Harness, plugin_law, wait_for
@@ -191,36 +194,76 @@ def test_a_corrupt_law_file_falls_back_to_its_good_backup(
     assert backup.exists()
 
 
+class _Restored:
+    """A LawStates that read one stored state (``{"pulses": 7}``) and posted it: each
+    post's future in ``answers``, for the test to answer as the engine would."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        from aicd.daemon.lawstates import LawStates, key_for
+        from aicd.daemon.mapstore import MapStore
+
+        belongs = {"driver.name": "fake"}
+        self.file = tmp_path / f"law-{LAW}.json"
+        MapStore(tmp_path, belongs, key=key_for(LAW, FINGERPRINT)).save({"pulses": 7})
+        self.states = LawStates(tmp_path, belongs, backups=1, backup_interval_s=0.0)
+        with plugin_law(tmp_path / "site", LAW, "a stateful test law"):
+            self.states.load()
+        self.loop = asyncio.new_event_loop()
+        self.answers: list[asyncio.Future[dict[str, object]]] = []
+        self.states.restore(lambda cmd, kind: self._posted())
+
+    def _posted(self) -> Any:
+        fut: asyncio.Future[dict[str, object]] = self.loop.create_future()
+        self.answers.append(fut)
+        return SimpleNamespace(future=fut)
+
+    def settle(self) -> None:
+        self.loop.run_until_complete(asyncio.sleep(0))  # the done callbacks run
+        self.loop.close()
+
+
 def test_a_restored_state_is_reported_before_the_engine_answers(tmp_path: Path) -> None:
     """law.get right after start-up, before the engine's law_state event came: the
     state being given to the engine (its law.set_state is first in the engine's queue),
     not None; the engine's event then takes over, and a refusal forgets it."""
-    import asyncio
-
-    from aicd.daemon.lawstates import LawStates, key_for
-    from aicd.daemon.mapstore import MapStore
-
-    belongs = {"driver.name": "fake"}
-    MapStore(tmp_path, belongs, key=key_for(LAW, FINGERPRINT)).save({"pulses": 7})
-    states = LawStates(tmp_path, belongs, backups=1, backup_interval_s=0.0)
-    with plugin_law(tmp_path / "site", LAW, "a stateful test law"):
-        states.load()
-    loop = asyncio.new_event_loop()
-    answers: list[asyncio.Future[dict[str, object]]] = []
-
-    class Posted:
-        def __init__(self) -> None:
-            self.future: asyncio.Future[dict[str, object]] = loop.create_future()
-            answers.append(self.future)
-
-    states.restore(lambda cmd, kind: Posted())
+    r = _Restored(tmp_path)
+    states = r.states
     law = states.get(LAW)
     assert law is not None and law.current(None) == {"pulses": 7} and law.source == "disk"
     states.on_event(
         {"ev": "law_state", "method": LAW, "fingerprint": FINGERPRINT, "state": {"pulses": 8}}
     )
     assert law.current(None) == {"pulses": 8}
-    answers[0].set_exception(RuntimeError("engine refused: fingerprint"))
-    loop.run_until_complete(asyncio.sleep(0))  # the done callback runs
+    r.answers[0].set_exception(rpc.RpcError(rpc.ENGINE_REFUSED, "engine refused: fingerprint"))
+    r.settle()
     assert states.get(LAW) is None and any("refused" in p for p in states.problems)
-    loop.close()
+    assert not r.file.exists() and list(tmp_path.glob(f"law-{LAW}.json.refused-*"))
+
+
+@pytest.mark.parametrize(
+    "outcome",
+    [
+        "cancelled",
+        rpc.RpcError(rpc.STOPPED, "the daemon is shutting down"),
+        rpc.RpcError(rpc.ENGINE_FAULT, "the engine died (exit -9)"),
+    ],
+    ids=["cancelled", "shutting-down", "engine-gone"],
+)
+def test_a_post_that_ends_without_the_engines_verdict_keeps_the_file(
+    tmp_path: Path, outcome: object
+) -> None:
+    """Only the engine's refusal (ENGINE_REFUSED) sets a restored state aside: a post
+    cancelled, or failed by the daemon's shutdown or the engine's loss, says nothing
+    about the state, and the user's learned file stays where it is."""
+    r = _Restored(tmp_path)
+    before = r.file.read_bytes()
+    if isinstance(outcome, Exception):
+        r.answers[0].set_exception(outcome)
+    else:
+        r.answers[0].cancel()
+    r.settle()
+    assert r.file.read_bytes() == before
+    assert not list(tmp_path.glob(f"law-{LAW}.json.refused-*"))
+    law = r.states.get(LAW)
+    assert law is not None and law.store.path == r.file  # still keyed by the file's state
+    assert any("the file is kept" in p for p in r.states.problems), r.states.problems
