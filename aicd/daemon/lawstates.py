@@ -12,7 +12,8 @@ with its own store file ``<state_dir>/law-<method>.json`` (aicd.daemon.mapstore)
                posted as law.set_state with the file's law fingerprint (before any
                motion); the engine builds the law and checks that fingerprint: its
                refusal (an ``error`` answer: ENGINE_REFUSED) sets the file aside (reason
-               logged, kept in status) and the law starts cold; a post that ends without
+               logged, kept in status) and the law starts cold (the configured method, if
+               trainable, gets the cold-start training); a post that ends without
                the engine's verdict (cancelled, the daemon stopping, the engine gone)
                keeps the file
     running    the first law_state event of a method makes its LawState, keyed by the
@@ -98,6 +99,7 @@ class LawStates:
         self.by_method: dict[str, LawState] = {}
         #: what went wrong with a law's state (refused by the engine, ...), newest last
         self.problems: list[str] = []
+        self._on_refused: Callable[[str], None] | None = None
 
     def _make(self, key: LawKey) -> LawState:
         store = MapStore(
@@ -133,8 +135,15 @@ class LawStates:
             if state.loaded.status != "loaded":
                 del self.by_method[method]  # nothing usable: the engine's first event keys it
 
-    def restore(self, post: Callable[[Command, str], Any]) -> None:
-        """Give the engine each state read from disk (law.set_state)."""
+    def restore(
+        self,
+        post: Callable[[Command, str], Any],
+        on_refused: Callable[[str], None] | None = None,
+    ) -> None:
+        """Give the engine each state read from disk (law.set_state); ``on_refused(method)``
+        is called once the engine refused one (the law then runs cold: the caller decides
+        whether it trains)."""
+        self._on_refused = on_refused
         for method, state in self.by_method.items():
             res = state.loaded
             if res.status != "loaded" or res.map is None:
@@ -168,6 +177,8 @@ class LawStates:
         log.error("law state refused by the engine", method=method, problem=problem, aside=aside)
         # the engine's own fingerprint keys the next state it publishes
         del self.by_method[method]
+        if self._on_refused is not None:
+            self._on_refused(method)
 
     # --- running ---------------------------------------------------------------------------
 

@@ -292,7 +292,8 @@ class Supervisor:
             # posted before "ready": no request runs before them (a move queues behind
             # the cold-start training)
             self._restore_position_offset()
-            self.law_states.restore(self.ops.post)  # before any motion (the engine is idle)
+            # before any motion (the engine is idle)
+            self.law_states.restore(self.ops.post, self._cold_start_after_refusal)
             self.law_state.apply_initial(
                 self.ops.post,
                 self._cold_start_training,
@@ -329,12 +330,20 @@ class Supervisor:
         """The configured method, if it is a trainable law other than AIC with no state on
         disk, trains as AIC does at a cold start (train_on_cold_start)."""
         method = self.loaded.config.controller.method
+        if self.law_states.get(method) is None:  # else restored from disk
+            self._train_cold(method, "cold start")
+
+    def _cold_start_after_refusal(self, method: str) -> None:
+        """The engine refused the configured method's state from disk: it runs cold, so
+        it gets the cold-start training it would have had with no file."""
+        if method == self.loaded.config.controller.method and not self._shutdown.is_set():
+            self._train_cold(method, "cold start (state refused)")
+
+    def _train_cold(self, method: str, why: str) -> None:
         if method == "aic" or method not in trainable_law_names():
             return
-        if self.law_states.get(method) is not None:
-            return  # restored from disk
         if self.dcfg.train_on_cold_start:
-            queue_training(self, None, "cold start", method)
+            queue_training(self, None, why, method)
         else:
             log.warning("no state: aicctl law train to train", method=method)
 

@@ -18,13 +18,15 @@ from types import SimpleNamespace
 from typing import Any
 
 import pytest
-from daemon_harness import Harness, plugin_law, wait_for
+from daemon_harness import Harness, make_loaded, plugin_law, wait_for
 from fake_engine import FakeEngineLink
 
 from aicd.client import RemoteError
 from aicd.client.cli import main
 from aicd.control import registry
 from aicd.daemon import rpc
+from aicd.daemon.lawstates import key_for
+from aicd.daemon.mapstore import MapStore, belongs_to
 
 LAW = "test-stateful-law"
 FINGERPRINT = f"{LAW}/state-v2/bins=4"
@@ -194,13 +196,40 @@ def test_a_corrupt_law_file_falls_back_to_its_good_backup(
     assert backup.exists()
 
 
+def _refused_at_start(harness: Harness, configured: str) -> FakeEngineLink:
+    """A daemon of method ``configured`` whose stored aic-pos state (a trainable law)
+    the engine refuses (the law's shape changed); returns once the refusal was taken."""
+    loaded = make_loaded(harness.daemon, {"controller": {"method": configured}})
+    old = key_for("aic-pos", "aic-pos/state-v1/bins=4")
+    MapStore(harness.state_dir, belongs_to(loaded), key=old).save({"pulses": 1})
+    harness.link = FakeEngineLink()
+    harness.link.stateful_laws = {"aic-pos": "aic-pos/state-v1/bins=8"}
+    harness.start(loaded=loaded)
+    wait_for(lambda: list(harness.state_dir.glob("law-aic-pos.json.refused-*")))
+    harness.call("status")  # answered after the refusal's callback ran (one loop)
+    return harness.link
+
+
+def test_a_refused_state_of_the_configured_trainable_law_gets_its_cold_start_training(
+    harness: Harness,
+) -> None:
+    link = _refused_at_start(harness, "aic-pos")
+    cmds = [(c["cmd"], c.get("method")) for c in link.posted]
+    assert cmds == [("law.set_state", "aic-pos"), ("law.train", "aic-pos")], cmds
+    assert link.trainings == 1
+
+
+def test_a_refused_state_of_another_law_trains_nothing(harness: Harness) -> None:
+    link = _refused_at_start(harness, "pid")
+    assert [c["cmd"] for c in link.posted] == ["law.set_state"]
+
+
 class _Restored:
     """A LawStates that read one stored state (``{"pulses": 7}``) and posted it: each
     post's future in ``answers``, for the test to answer as the engine would."""
 
     def __init__(self, tmp_path: Path) -> None:
-        from aicd.daemon.lawstates import LawStates, key_for
-        from aicd.daemon.mapstore import MapStore
+        from aicd.daemon.lawstates import LawStates
 
         belongs = {"driver.name": "fake"}
         self.file = tmp_path / f"law-{LAW}.json"
