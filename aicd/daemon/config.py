@@ -99,8 +99,11 @@ class DaemonConfig(BaseModel):
     )
     on_bad_map: Literal["train", "refuse"] = Field(
         "train",
-        description="a corrupt or mismatched map file: set aside, then train from cold "
-        "(train) or refuse motion until a map is imported or trained (refuse)",
+        description="a corrupt or mismatched AIC map file (map.json): set aside, then "
+        "train from cold (train) or refuse the motions that run on AIC's map (aic; fixed "
+        "with b null) until a map is imported or trained (refuse); another law's bad "
+        "state file is set aside and that law starts cold (trained at start-up when it "
+        "is the configured method and trainable)",
     )
     train_on_cold_start: bool = Field(
         True, description="no map on disk: run the training pulses at start-up"

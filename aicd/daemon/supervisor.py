@@ -187,20 +187,29 @@ class Supervisor:
                 rpc.DISABLED, "the actuator is disabled (aicctl enable to enable it)"
             )
 
-    def check_can_move_now(self, kind: str = "move") -> None:
-        """What a motion needs when it is requested, and again at its queue turn."""
+    def check_can_move_now(self, kind: str = "move", method: str | None = None) -> None:
+        """What a motion of ``method`` (None: the engine's) needs when it is requested,
+        and again at its queue turn. A refused AIC map (on_bad_map: refuse) refuses only
+        the motions that run on that map: another law has its own state, or none."""
         self.check_can_command()
         self.check_enabled()
         refused = self.law_state.refused
-        if refused is not None and kind != "train":
+        if refused is not None and kind != "train" and self.uses_aic_map(method):
             raise rpc.RpcError(
                 rpc.NO_MAP, f"no usable map: {refused} (map.import or map.train first)"
             )
 
+    def uses_aic_map(self, method: str | None) -> bool:
+        """Whether ``method`` (None: the engine's) runs on AIC's map: AIC, and the fixed
+        law when its b is derived from the map (controller.fixed.b null: lawbook)."""
+        name = method or self.view.method()
+        fixed_from_map = self.loaded.config.controller.fixed.b is None
+        return name == "aic" or (name == "fixed" and fixed_from_map)
+
     def _check_ticket(self, t: Ticket) -> None:
         if t.client is None and self.state == "starting":  # the daemon's own cold start
             return
-        self.check_can_move_now(t.kind)
+        self.check_can_move_now(t.kind, t.command.get("method"))
 
     def _send_to(self, client_id: int, message: dict[str, Any]) -> bool:
         client = self.server.clients.get(client_id)

@@ -283,6 +283,28 @@ def test_bad_map_on_start(harness: Harness, policy: str) -> None:
         assert _store_for(harness).load().map == a_map()
 
 
+def test_a_refused_aic_map_refuses_only_the_motions_that_run_on_it(harness: Harness) -> None:
+    """on_bad_map: refuse after a bad map.json: a move with AIC (named, or the engine's
+    method), or with the fixed law whose b comes from the map, is refused (NO_MAP); a
+    move with a law that does not use AIC's map (pid, yt-mrac) is accepted."""
+    from aicd.client import RemoteError
+
+    harness.daemon["on_bad_map"] = "refuse"
+    harness.state_dir.mkdir(parents=True)
+    (harness.state_dir / "map.json").write_text("{corrupt")
+    harness.start()
+    assert harness.link.trainings == 0
+    for params in ({"method": "aic"}, {}, {"method": "fixed"}):
+        with pytest.raises(RemoteError) as exc:
+            harness.call("move", {"reference": 10, **params})
+        assert exc.value.code == -32007 and "on_bad_map: refuse" in exc.value.message
+    assert not [c for c in harness.link.posted if c["cmd"] == "move"]
+    for method in ("pid", "yt-mrac"):
+        done = harness.call("move", {"reference": 10, "method": method})
+        assert done["met"], (method, done)
+    assert [c["method"] for c in harness.link.posted if c["cmd"] == "move"] == ["pid", "yt-mrac"]
+
+
 def test_export_import_roundtrip_and_mismatch(daemon: Harness) -> None:
     from aicd.client import RemoteError
 

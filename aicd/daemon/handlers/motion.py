@@ -75,7 +75,7 @@ async def start_motion(
     method = p.get_str("method", None, choices=law_names(), nullable=True)
     queue, detach = queue_params(p)
     p.finish()
-    sup.check_can_move_now()
+    sup.check_can_move_now(kind, method)
     law = sup.law_state
     if (method or sup.view.method()) == "aic" and law.current(sup.engine()) is None:
         why = law.info.get("problems") or [f"map source: {law.source}"]
