@@ -41,6 +41,10 @@ Cold start: both maps from AIC's open-loop training; beta = beta0, gamma = gamma
 cell. State: ``{"law": "aic-brake", "version": 2, "map": ..., "brake_map": ..., "beta":
 [[...]*DECADES]*2, "gamma": [...], "events": [...], "reversals": [...]}`` (row 0 for
 e_i < 0, row 1 for e_i > 0); fingerprint ``aic-brake/state-v2/d_grid=.../decades=6``.
+The clamps (beta_min, beta_max, gamma_max) are not part of the fingerprint (they may
+change between runs): a stored beta or gamma outside this run's clamps is clamped into
+them on load; what is malformed (a non-finite value, beta outside [0, 1], a negative
+gamma, a count that is not an integer >= 0, a wrong shape) refuses the state.
 Memory: two AIC maps plus 4·2·DECADES numbers (48 floats). ``status()``: the settings,
 the tables, the counters, the last plan and outcome.
 """
@@ -215,7 +219,15 @@ class AICBrake:
             return
         p = self.params
 
-        def table(rule: lawstate.Rule, lo: float = -math.inf, hi: float = math.inf) -> Any:
+        def table(
+            rule: lawstate.Rule,
+            valid: tuple[float, float] = (-math.inf, math.inf),
+            clamp: tuple[float, float] = (-math.inf, math.inf),
+        ) -> Any:
+            """2 rows of DECADES values by ``rule``, each within ``valid`` (else the state
+            is malformed), then clamped into ``clamp`` (this run's params' bounds)."""
+            lo, hi = valid
+
             def check(name: str, v: Any) -> list[list[Any]]:
                 if not isinstance(v, list) or len(v) != 2:
                     raise ValueError(f"state field {name!r}: expected 2 rows of {DECADES}")
@@ -229,7 +241,7 @@ class AICBrake:
                             raise ValueError(
                                 f"state field '{name}[{i}][{j}]': {x!r} outside [{lo}, {hi}]"
                             )
-                    out.append(vals)
+                    out.append([min(max(x, clamp[0]), clamp[1]) for x in vals])
                 return out
 
             return check
@@ -237,8 +249,10 @@ class AICBrake:
         rules = {
             "map": map_field,
             "brake_map": map_field,
-            "beta": table(lawstate.finite, p.beta_min, p.beta_max),
-            "gamma": table(lawstate.finite, 0.0, p.gamma_max),
+            # the clamps are params, not in the fingerprint: a state of a run with other
+            # clamps is brought into this run's, not refused
+            "beta": table(lawstate.finite, (0.0, 1.0), (p.beta_min, p.beta_max)),
+            "gamma": table(lawstate.finite, (0.0, math.inf), (0.0, p.gamma_max)),
             "events": table(lawstate.count),
             "reversals": table(lawstate.count),
         }

@@ -34,8 +34,12 @@ clamps it to its own ``engine.hold_max`` (0 there = holding off: then this law i
 Cold start: AIC's open-loop training (the hold is 0 while it runs), every knot 0. State:
 ``{"law": "aic-mixed", "version": 1, "map": AICMap.to_dict(), "holds": [[k, H[k]], ...]
 (learned knots, by k), "hold_updates": n}``; fingerprint
-``aic-mixed/state-v1/d_grid=.../hold_bin_counts=B``. Memory: AIC's map and one number per
-learned knot (17 over ±8000 counts at B = 1000); cost: AIC's plus a few operations.
+``aic-mixed/state-v1/d_grid=.../hold_bin_counts=B``. ``hold_limit`` is not part of the
+fingerprint (it may change between runs): a stored knot beyond this run's limit is
+clamped to it on load; what is malformed (a non-finite hold, one outside [-1, 1], a knot
+twice or not an integer, a knot other than 0 with B = 0) refuses the state. Memory:
+AIC's map and one number per learned knot (17 over ±8000 counts at B = 1000); cost:
+AIC's plus a few operations.
 ``status()``: the settings, the knots, the updates, the last lesson and AIC's status.
 """
 
@@ -170,9 +174,11 @@ class AICMixed:
                 if self.params.hold_bin_counts <= 0.0 and k != 0:
                     raise ValueError(f"state field {where!r}: one hold (bin 0 = off) has knot 0")
                 h = lawstate.finite(where, pair[1])
-                if self._clamp(h) != h:
-                    raise ValueError(f"state field {where!r}: {h!r} is beyond the hold limit")
-                out[k] = h
+                if abs(h) > 1.0:
+                    raise ValueError(f"state field {where!r}: {h!r} is not an effort in [-1, 1]")
+                # hold_limit is not in the fingerprint: a lower one this run clamps the
+                # stored knot, as the next lesson would, rather than losing the state
+                out[k] = self._clamp(h)
             return out
 
         rules = {"map": map_field, "holds": a_table, "hold_updates": lawstate.count}

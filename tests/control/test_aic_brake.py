@@ -136,11 +136,19 @@ def test_state_round_trip_and_refusals() -> None:
     assert law.state_fingerprint().endswith("/decades=6")
     assert law.state_fingerprint().startswith("aic-brake/state-v2/d_grid=-100000,")
     before = law.state_dict()
-    beta_high = json.loads(json.dumps(state))
-    beta_high["beta"][1][3] = 0.9
+
+    def changed(name: str, value: object) -> dict[str, object]:
+        out = json.loads(json.dumps(state))
+        out[name][1][3] = value
+        return out
+
     for bad, field in [
         ({**state, "beta": state["beta"][:1]}, "beta"),
-        (beta_high, "beta[1][3]"),
+        (changed("beta", 1.5), "beta[1][3]"),  # a brake longer than its move
+        (changed("beta", -0.1), "beta[1][3]"),
+        (changed("gamma", -0.2), "gamma[1][3]"),
+        (changed("gamma", math.nan), "gamma[1][3]"),
+        (changed("events", 1.5), "events[1][3]"),
         ({**state, "events": [[0] * 6, [0] * 5]}, "events[1]"),
         ({**state, "map": {"format": "x"}}, "map"),
         ({**state, "brake_map": None}, "brake_map"),
@@ -151,6 +159,22 @@ def test_state_round_trip_and_refusals() -> None:
         assert law.state_dict() == before
     fresh.load_state(None)
     assert fresh.needs_training() and fresh.beta[1][3] == 0.1
+
+
+def test_stored_tables_beyond_this_runs_clamps_are_clamped_on_load() -> None:
+    """The clamps are params, not in the fingerprint: a state of a run with wider clamps
+    loads with each beta in [beta_min, beta_max] and each gamma in [0, gamma_max]."""
+    wide = _trained(beta_max=0.9, gamma_max=5.0)
+    state = json.loads(json.dumps(wide.state_dict()))
+    state["beta"][1][3], state["beta"][0][2], state["beta"][0][4] = 0.9, 0.01, 0.3
+    state["gamma"][1][3], state["gamma"][0][1] = 4.0, 0.5
+    narrow = _trained(beta0=0.1, beta_min=0.05, beta_max=0.5, gamma_max=2.0)
+    assert narrow.state_fingerprint() == wide.state_fingerprint()
+    narrow.load_state(state)
+    assert narrow.beta[1][3] == 0.5 and narrow.beta[0][2] == 0.05  # clamped both ways
+    assert narrow.beta[0][4] == 0.3 and narrow.beta[1][0] == 0.1  # within: as stored
+    assert narrow.gamma[1][3] == 2.0 and narrow.gamma[0][1] == 0.5
+    assert narrow.events == state["events"] and narrow.braked.map is not None
 
 
 def test_registry_protocols_and_params() -> None:

@@ -100,7 +100,8 @@ def test_state_round_trip_and_refusals() -> None:
     assert fp.endswith("/hold_bin_counts=1000")
     before = law.state_dict()
     for bad, field in [
-        ({**state, "holds": [[1, 0.9]]}, "holds[0]"),  # beyond the 0.6 limit
+        ({**state, "holds": [[1, 1.5]]}, "holds[0]"),  # not an effort: beyond full scale
+        ({**state, "holds": [[1, -math.inf]]}, "holds[0]"),
         ({**state, "holds": [[1, 0.1], [1, 0.2]]}, "holds[1]"),  # a knot twice
         ({**state, "holds": [[1.5, 0.1]]}, "holds[0]"),
         ({**state, "holds": [[1, "x"]]}, "holds[0]"),
@@ -117,6 +118,21 @@ def test_state_round_trip_and_refusals() -> None:
         one.load_state({**json.loads(json.dumps(one.state_dict())), "holds": [[2, 0.1]]})
     law.load_state(None)
     assert law.needs_training() and law.holds == {}
+
+
+def test_a_stored_hold_beyond_this_runs_limit_is_clamped_on_load() -> None:
+    """hold_limit is not in the fingerprint: a state learned with a higher limit loads,
+    each knot clamped to this run's limit (its sign kept), the others as stored."""
+    wide = _trained(hold_limit=0.9)
+    state = json.loads(json.dumps(wide.state_dict()))
+    state["holds"] = [[1, 0.8], [2, -0.7], [3, 0.1]]
+    narrow = _trained(hold_limit=0.5)
+    assert narrow.state_fingerprint() == wide.state_fingerprint()
+    narrow.load_state(state)
+    assert narrow.holds == {1: 0.5, 2: -0.5, 3: 0.1}
+    unlimited = _trained(hold_limit=0)  # 0 = off: only full scale bounds it
+    unlimited.load_state({**state, "holds": [[1, 1.0], [2, -0.95]]})
+    assert unlimited.holds == {1: 1.0, 2: -0.95}
 
 
 def test_registry_protocols_and_params() -> None:
