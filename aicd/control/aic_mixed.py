@@ -19,7 +19,8 @@ efforts signed fractions of full scale, ``B`` = ``hold_bin_counts``::
                        c = clamp(e_f, ±error_clamp)     (0 = off: c = e_f) [counts]
                        H[k]   += k_i·(1-f)·c            (k, f of r; k_i: effort/count)
                        H[k+1] += k_i·f·c
-                       if hold_limit > 0: each H clamped to ±hold_limit  (0 = off: ±1)
+                       if hold_limit > 0: each H clamped to ±hold_limit  (0 = off: the
+                                          clamp is off, only full scale bounds it: ±1)
 
 A steady load shows as resting errors of one sign near one place; that place's knots
 grow until they cancel the part the static friction does not, and AIC's two-signed
@@ -29,7 +30,13 @@ lesson moves a knot by at most k_i·20 = 0.04. One hold for every position (B = 
 where the load is strong and then pushes the load off a target where it is weak (measured:
 docs/laws.md). The table is kept across references and in the state; the engine drops its
 output to 0 on stop, disable, fault, watchdog, a change of method and every exit, and
-clamps it to its own ``engine.hold_max`` (0 there = holding off: then this law is AIC).
+clamps it to its own ``engine.hold_max``. Two "0 = off" rules, two meanings: this law's
+``hold_limit`` is a clamp, and 0 turns the clamp off (as LinuxCNC's pid does); the
+engine's ``hold_max`` 0 turns holding off (its safe default: a law's hold is not output).
+The law does not see ``hold_max``: at 0 it still integrates its table and asks for its
+hold (kept in the state, shown in status), but none is output, so its pulses, rests and
+map are AIC's (tests/laws/test_mixed_spring.py); a later ``hold_max`` > 0 applies the
+table learned so far.
 
 Cold start: AIC's open-loop training (the hold is 0 while it runs), every knot 0. State:
 ``{"law": "aic-mixed", "version": 1, "map": AICMap.to_dict(), "holds": [[k, H[k]], ...]

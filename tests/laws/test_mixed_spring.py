@@ -31,6 +31,11 @@ def _link(preset: str, method: str, hold_max: float) -> LocalEngineLink:
 
 
 def _trajectory(method: str, hold_max: float) -> list[dict[str, Any]]:
+    return _run(method, hold_max)[0]
+
+
+def _run(method: str, hold_max: float) -> tuple[list[dict[str, Any]], Any]:
+    """The trajectory's ``done`` results and the law's state at its end."""
     rig = _link("ecp220", method, 0.0)
     try:
         rig.post({"cmd": "law.train", "id": "t", "method": method})
@@ -45,11 +50,12 @@ def _trajectory(method: str, hold_max: float) -> list[dict[str, Any]]:
                      "fingerprint": learned["fingerprint"], "state": learned["state"]})  # fmt: skip
         sprung.run()
         assert not [e for e in sprung.poll_events(1_000_000) if e.get("ev") == "error"]
-        done = []
+        done, states = [], []
         for r in TRAJECTORY:
             done.append(sprung.move(r, 1, method))
-            sprung.poll_events(1_000_000)
-        return done
+            evs = sprung.poll_events(1_000_000)
+            states += [e["state"] for e in evs if e.get("ev") == "law_state"]
+        return done, states[-1]
     finally:
         sprung.stop()
 
@@ -68,3 +74,16 @@ def test_aic_mixed_stays_on_targets_the_spring_pulls_plain_aic_off() -> None:
     missed = [r for d, r in zip(aic, TRAJECTORY, strict=True) if not d["met"]]
     assert 6000 in missed and -6000 in missed  # beyond the brake: it slides back
     assert sum(d["pulses"] for d in mixed) < sum(d["pulses"] for d in aic) / 2
+
+
+def test_with_engine_hold_max_0_aic_mixed_moves_as_aic_while_its_table_integrates() -> None:
+    """engine.hold_max 0 is the engine's "holding off" (not an unlimited clamp): the
+    hold aic-mixed asks for is not output, so its pulses, rests and map are AIC's; the
+    law does not see the engine's setting, so its table still integrates the resting
+    errors (the header's rule)."""
+    aic = _trajectory("aic", 0.0)
+    mixed, state = _run("aic-mixed", 0.0)
+    assert [(d["met"], d["pulses"], d["y"]) for d in mixed] == [
+        (d["met"], d["pulses"], d["y"]) for d in aic
+    ]
+    assert state["hold_updates"] > 0 and any(h != 0.0 for _, h in state["holds"]), state
