@@ -19,6 +19,7 @@ Per positioning event (errors in counts, pulses in signed µs)::
         if reversal_counts > reversal_tol_counts:    too strong
             if beta[c] > beta_min: beta[c] = max(beta_min, beta[c]·(1 - k_down))
             else:                  gamma[c] = min(gamma_max, gamma[c]·(1 + k_gap) + 0.01)
+                                   (reached only when beta_min > 0: see below)
         else:                                        no reversal: brake a little harder
             if beta[c] < beta_max: beta[c] = min(beta_max, beta[c]·(1 + k_up))
             else:                  gamma[c] = gamma[c]·(1 - k_gap)
@@ -30,12 +31,17 @@ the braked moves' longer pulses and the unbraked moves just below it overshot (a
 cycle of ±70-85 counts at tol 5, 240 of 1000 references unmet in the study).
 
 So (beta, gamma) move along one axis of braking strength: a longer brake first, and
-only once it is at its clamp an earlier one (or, at beta_min, a later one). In log terms
+only once it is at its clamp an earlier one (or, at beta_min > 0, a later one). With
+beta_min = 0 (the default) the later gap is unreachable: an event with a brake has
+beta[c] > 0 = beta_min, and beta·(1 - k_down) (k_down < 1) never reaches 0 (in floats it
+stops at the smallest one, 5e-324), so a cell that keeps reversing brakes ever shorter
+while its gap only ever shrinks (at beta_max); a cell whose beta is 0 (beta0 = 0) plans
+no brake and its tables never change. In log terms
 beta is a random walk that goes up by ln(1+k_up) without a reversal and down by
 -ln(1-k_down) with one; it settles where reversals happen in a fraction of about
 k_up/(k_up + k_down) of the events (defaults 0.05 and 0.3: 1 in 7), i.e. at the edge of
 reversal, where the coast is shortest. Clamps: beta in [beta_min, beta_max] (beta_min
-may be 0: a cell that always reverses stops braking), gamma in [0, gamma_max].
+may be 0: see above), gamma in [0, gamma_max].
 
 Cold start: both maps from AIC's open-loop training; beta = beta0, gamma = gamma0 in every
 cell. State: ``{"law": "aic-brake", "version": 2, "map": ..., "brake_map": ..., "beta":

@@ -84,6 +84,27 @@ def test_at_its_clamps_the_gap_moves_instead() -> None:
     assert (low.beta[0][3], low.gamma[0][3]) == (0.05, pytest.approx(0.23))  # later
 
 
+def test_with_beta_min_0_a_reversing_cell_brakes_shorter_and_its_gap_never_grows() -> None:
+    """beta_min = 0: the gap-later branch is unreachable (the header's rule): every
+    reversal shortens the brake, which stays > 0, and the gap is never touched."""
+    ctx = LawContext.at_error(-3000)
+    law = _trained(beta0=0.1, beta_min=0.0, k_down=0.3)
+    betas = []
+    for _ in range(3000):  # far past any float underflow of 0.1 * 0.7**n
+        plan = law.next_plan(ctx)
+        assert plan.brake_us != 0.0  # still braking
+        law.observe_plan(ctx, plan, _outcome(plan, reversal=3.0))
+        betas.append(law.beta[0][3])
+        assert law.gamma[0][3] == 0.2
+    assert betas[:2] == [pytest.approx(0.07), pytest.approx(0.049)]
+    assert all(b > 0.0 for b in betas) and betas[-1] == 5e-324  # the smallest float
+    off = _trained(beta0=0.0, beta_min=0.0)  # beta 0: no brake, so nothing to learn from
+    plan = off.next_plan(ctx)
+    assert plan.brake_us == 0.0 and plan.brake_gap_us == 0.0
+    off.observe_plan(ctx, plan, _outcome(plan, reversal=3.0))
+    assert (off.beta[0][3], off.gamma[0][3], off.events[0][3]) == (0.0, 0.2, 0)
+
+
 def test_each_kind_of_event_teaches_its_own_map_like_aic() -> None:
     law, ref = _trained(), _trained()
     ctx = LawContext.at_error(1000)
