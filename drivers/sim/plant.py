@@ -19,15 +19,17 @@ Continuous model (SI; motor frame m, load/wheel frame w; n = rw/rm = 4)::
     motor    Jm dw_m/dt = tau_a - tau_mf + rm T              (eq. 10)
     load     Jw dw_w/dt = -tau_wf - rw T - k_s (th_w - th_s)  (eq. 11, plus a return spring)
              k_s = load_spring.k_nm_per_rad (0 = no spring, the source's rig), relaxed at
-             th_s = load_spring.rest_counts * 2pi / 16000: a steady load (issue 14)
+             th_s = load_spring.rest_counts * 2pi / cpr_w: a steady load (issue 14)
     friction tau_mf, tau_wf: LuGre (eq. 14-16, drivers.sim.lugre) with
              g_w(v, th_w) = f(th_w) (1 + n(t)) s(v) [x negative_scale if v < 0]
              f: position factor over one load revolution (two peaks + seeded texture),
              tabulated in ``params`` and linearly interpolated;
              n(t): seeded AR(1) friction noise, piecewise constant over noise_dt.
-    sensors  load count = floor(th_w * 16000 / 2pi), motor count = floor(th_m * 4000/2pi),
-             both as 24-bit counter values (count mod 2^24); ADC code =
-             clamp(round(i R_sense / LSB_adc) + 2048, 0, 4095).
+    sensors  load count = floor(th_w * cpr_w / 2pi), motor count = floor(th_m * cpr_m / 2pi)
+             (cpr_w, cpr_m: the preset's counts per revolution, encoder.load_counts_per_rev
+             and motor_counts_per_rev: 16000 and 4000 on the ECP 220), both as
+             counter_bits-bit counter values (count mod 2^bits, 24 on the ECP 220);
+             ADC code = clamp(round(i R_sense / LSB_adc) + 2048, 0, 4095) (the 12-bit ADC).
 
 
 The integration, the four compiled integrators and the DAC mapping are in
