@@ -19,6 +19,7 @@ Per positioning event (errors in counts, pulses in signed µs)::
         if reversal_counts > reversal_tol_counts:    too strong
             if beta[c] > beta_min: beta[c] = max(beta_min, beta[c]·(1 - k_down))
             else:                  gamma[c] = min(gamma_max, gamma[c]·(1 + k_gap) + 0.01)
+                                   (reached only when beta_min > 0: see below)
         else:                                        no reversal: brake a little harder
             if beta[c] < beta_max: beta[c] = min(beta_max, beta[c]·(1 + k_up))
             else:                  gamma[c] = gamma[c]·(1 - k_gap)
@@ -30,17 +31,26 @@ the braked moves' longer pulses and the unbraked moves just below it overshot (a
 cycle of ±70-85 counts at tol 5, 240 of 1000 references unmet in the study).
 
 So (beta, gamma) move along one axis of braking strength: a longer brake first, and
-only once it is at its clamp an earlier one (or, at beta_min, a later one). In log terms
+only once it is at its clamp an earlier one (or, at beta_min > 0, a later one). With
+beta_min = 0 (the default) the later gap is unreachable: an event with a brake has
+beta[c] > 0 = beta_min, and beta·(1 - k_down) (k_down < 1) never reaches 0 (in floats it
+stops at the smallest one, 5e-324), so a cell that keeps reversing brakes ever shorter
+while its gap only ever shrinks (at beta_max); a cell whose beta is 0 (beta0 = 0) plans
+no brake and its tables never change. In log terms
 beta is a random walk that goes up by ln(1+k_up) without a reversal and down by
 -ln(1-k_down) with one; it settles where reversals happen in a fraction of about
 k_up/(k_up + k_down) of the events (defaults 0.05 and 0.3: 1 in 7), i.e. at the edge of
 reversal, where the coast is shortest. Clamps: beta in [beta_min, beta_max] (beta_min
-may be 0: a cell that always reverses stops braking), gamma in [0, gamma_max].
+may be 0: see above), gamma in [0, gamma_max].
 
 Cold start: both maps from AIC's open-loop training; beta = beta0, gamma = gamma0 in every
 cell. State: ``{"law": "aic-brake", "version": 2, "map": ..., "brake_map": ..., "beta":
 [[...]*DECADES]*2, "gamma": [...], "events": [...], "reversals": [...]}`` (row 0 for
 e_i < 0, row 1 for e_i > 0); fingerprint ``aic-brake/state-v2/d_grid=.../decades=6``.
+The clamps (beta_min, beta_max, gamma_max) are not part of the fingerprint (they may
+change between runs): a stored beta or gamma outside this run's clamps is clamped into
+them on load; what is malformed (a non-finite value, beta outside [0, 1], a negative
+gamma, a count that is not an integer >= 0, a wrong shape) refuses the state.
 Memory: two AIC maps plus 4·2·DECADES numbers (48 floats). ``status()``: the settings,
 the tables, the counters, the last plan and outcome.
 """
@@ -215,7 +225,15 @@ class AICBrake:
             return
         p = self.params
 
-        def table(rule: lawstate.Rule, lo: float = -math.inf, hi: float = math.inf) -> Any:
+        def table(
+            rule: lawstate.Rule,
+            valid: tuple[float, float] = (-math.inf, math.inf),
+            clamp: tuple[float, float] = (-math.inf, math.inf),
+        ) -> Any:
+            """2 rows of DECADES values by ``rule``, each within ``valid`` (else the state
+            is malformed), then clamped into ``clamp`` (this run's params' bounds)."""
+            lo, hi = valid
+
             def check(name: str, v: Any) -> list[list[Any]]:
                 if not isinstance(v, list) or len(v) != 2:
                     raise ValueError(f"state field {name!r}: expected 2 rows of {DECADES}")
@@ -229,7 +247,7 @@ class AICBrake:
                             raise ValueError(
                                 f"state field '{name}[{i}][{j}]': {x!r} outside [{lo}, {hi}]"
                             )
-                    out.append(vals)
+                    out.append([min(max(x, clamp[0]), clamp[1]) for x in vals])
                 return out
 
             return check
@@ -237,8 +255,10 @@ class AICBrake:
         rules = {
             "map": map_field,
             "brake_map": map_field,
-            "beta": table(lawstate.finite, p.beta_min, p.beta_max),
-            "gamma": table(lawstate.finite, 0.0, p.gamma_max),
+            # the clamps are params, not in the fingerprint: a state of a run with other
+            # clamps is brought into this run's, not refused
+            "beta": table(lawstate.finite, (0.0, 1.0), (p.beta_min, p.beta_max)),
+            "gamma": table(lawstate.finite, (0.0, math.inf), (0.0, p.gamma_max)),
             "events": table(lawstate.count),
             "reversals": table(lawstate.count),
         }

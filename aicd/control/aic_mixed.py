@@ -19,7 +19,8 @@ efforts signed fractions of full scale, ``B`` = ``hold_bin_counts``::
                        c = clamp(e_f, ±error_clamp)     (0 = off: c = e_f) [counts]
                        H[k]   += k_i·(1-f)·c            (k, f of r; k_i: effort/count)
                        H[k+1] += k_i·f·c
-                       if hold_limit > 0: each H clamped to ±hold_limit  (0 = off: ±1)
+                       if hold_limit > 0: each H clamped to ±hold_limit  (0 = off: the
+                                          clamp is off, only full scale bounds it: ±1)
 
 A steady load shows as resting errors of one sign near one place; that place's knots
 grow until they cancel the part the static friction does not, and AIC's two-signed
@@ -29,13 +30,23 @@ lesson moves a knot by at most k_i·20 = 0.04. One hold for every position (B = 
 where the load is strong and then pushes the load off a target where it is weak (measured:
 docs/laws.md). The table is kept across references and in the state; the engine drops its
 output to 0 on stop, disable, fault, watchdog, a change of method and every exit, and
-clamps it to its own ``engine.hold_max`` (0 there = holding off: then this law is AIC).
+clamps it to its own ``engine.hold_max``. Two "0 = off" rules, two meanings: this law's
+``hold_limit`` is a clamp, and 0 turns the clamp off (as LinuxCNC's pid does); the
+engine's ``hold_max`` 0 turns holding off (its safe default: a law's hold is not output).
+The law does not see ``hold_max``: at 0 it still integrates its table and asks for its
+hold (kept in the state, shown in status), but none is output, so its pulses, rests and
+map are AIC's (tests/laws/test_mixed_spring.py); a later ``hold_max`` > 0 applies the
+table learned so far.
 
 Cold start: AIC's open-loop training (the hold is 0 while it runs), every knot 0. State:
 ``{"law": "aic-mixed", "version": 1, "map": AICMap.to_dict(), "holds": [[k, H[k]], ...]
 (learned knots, by k), "hold_updates": n}``; fingerprint
-``aic-mixed/state-v1/d_grid=.../hold_bin_counts=B``. Memory: AIC's map and one number per
-learned knot (17 over ±8000 counts at B = 1000); cost: AIC's plus a few operations.
+``aic-mixed/state-v1/d_grid=.../hold_bin_counts=B``. ``hold_limit`` is not part of the
+fingerprint (it may change between runs): a stored knot beyond this run's limit is
+clamped to it on load; what is malformed (a non-finite hold, one outside [-1, 1], a knot
+twice or not an integer, a knot other than 0 with B = 0) refuses the state. Memory:
+AIC's map and one number per learned knot (17 over ±8000 counts at B = 1000); cost:
+AIC's plus a few operations.
 ``status()``: the settings, the knots, the updates, the last lesson and AIC's status.
 """
 
@@ -170,9 +181,11 @@ class AICMixed:
                 if self.params.hold_bin_counts <= 0.0 and k != 0:
                     raise ValueError(f"state field {where!r}: one hold (bin 0 = off) has knot 0")
                 h = lawstate.finite(where, pair[1])
-                if self._clamp(h) != h:
-                    raise ValueError(f"state field {where!r}: {h!r} is beyond the hold limit")
-                out[k] = h
+                if abs(h) > 1.0:
+                    raise ValueError(f"state field {where!r}: {h!r} is not an effort in [-1, 1]")
+                # hold_limit is not in the fingerprint: a lower one this run clamps the
+                # stored knot, as the next lesson would, rather than losing the state
+                out[k] = self._clamp(h)
             return out
 
         rules = {"map": map_field, "holds": a_table, "hold_updates": lawstate.count}

@@ -6,10 +6,16 @@ with its own store file ``<state_dir>/law-<method>.json`` (aicd.daemon.mapstore)
 :class:`~aicd.daemon.lawstate.LawStateChannel` for its key::
 
     start-up   every law-<method>.json of a registry law is read (a bad file, or one of
-               another configuration, is set aside as for AIC's map); each state found is
+               another configuration, is set aside as for AIC's map; the store key is the
+               law fingerprint of the newest file that names one, so a corrupt state
+               file still lets its backups load); each state found is
                posted as law.set_state with the file's law fingerprint (before any
-               motion); the engine builds the law and checks that fingerprint: a refusal
-               sets the file aside (reason logged, kept in status) and the law starts cold
+               motion); the engine builds the law and checks that fingerprint: its
+               refusal (an ``error`` answer: ENGINE_REFUSED) sets the file aside (reason
+               logged, kept in status) and the law starts cold (the configured method, if
+               trainable, gets the cold-start training); a post that ends without
+               the engine's verdict (cancelled, the daemon stopping, the engine gone)
+               keeps the file
     running    the first law_state event of a method makes its LawState, keyed by the
                event's fingerprint; later events mark it dirty; the pump saves each at
                most every map_save_interval_s
@@ -32,6 +38,7 @@ from typing import Any
 import structlog
 
 from aicd.control.registry import law_names
+from aicd.daemon import rpc
 from aicd.daemon.lawstate import LawState, LawStateChannel
 from aicd.daemon.mapstore import LawKey, MapStore
 from aicd.engine.api import Command, Event
@@ -39,7 +46,7 @@ from aicd.engine.api import Command, Event
 log = structlog.get_logger("aicd.supervisor")
 
 #: a law's state file or one of its numbered backups (``law-<method>.json.<n>``)
-_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63}?)\.json(\.[0-9]+)?$")
+_FILE_RE = re.compile(r"^law-(?P<method>[a-z0-9][a-z0-9_.-]{0,63}?)\.json(\.(?P<backup>[0-9]+))?$")
 _SCHEMA_RE = re.compile(r"/state-v(?P<schema>\d+)(/|$)")
 AIC = "aic"
 
@@ -62,6 +69,19 @@ def _stored_fingerprint(path: Path) -> str:
     return fp if isinstance(fp, str) else ""
 
 
+def _backup_number(path: Path) -> int:
+    """0 for ``law-<m>.json``, n for its backup ``law-<m>.json.<n>`` (newest first)."""
+    m = _FILE_RE.fullmatch(path.name)
+    return int(m["backup"]) if m is not None and m["backup"] else 0
+
+
+def _refused(exc: BaseException) -> bool:
+    """The engine's own ``error`` answer (aicd.daemon.events: ENGINE_REFUSED): it read
+    the state and said no (another fingerprint, or the law's load_state refused it).
+    Any other failure (STOPPED, ENGINE_FAULT, ...) is no verdict on the state."""
+    return isinstance(exc, rpc.RpcError) and exc.code == rpc.ENGINE_REFUSED
+
+
 class LawStates:
     """The LawState of each non-AIC law that published or stored a state, by method."""
 
@@ -79,6 +99,7 @@ class LawStates:
         self.by_method: dict[str, LawState] = {}
         #: what went wrong with a law's state (refused by the engine, ...), newest last
         self.problems: list[str] = []
+        self._on_refused: Callable[[str], None] | None = None
 
     def _make(self, key: LawKey) -> LawState:
         store = MapStore(
@@ -105,14 +126,24 @@ class LawStates:
             if method == AIC or method not in known:
                 log.warning("law state file of a law not installed: left alone", path=str(paths[0]))
                 continue
-            # the key of the newest file (the state file sorts before its backups)
-            state = self._make(key_for(method, _stored_fingerprint(paths[0])))
+            # the key of the newest readable file: a corrupt state file must not make its
+            # good backups unusable (the store then sets it aside and loads the backup)
+            paths.sort(key=_backup_number)
+            fingerprint = next((fp for p in paths if (fp := _stored_fingerprint(p))), "")
+            state = self._make(key_for(method, fingerprint))
             state.load()
             if state.loaded.status != "loaded":
                 del self.by_method[method]  # nothing usable: the engine's first event keys it
 
-    def restore(self, post: Callable[[Command, str], Any]) -> None:
-        """Give the engine each state read from disk (law.set_state)."""
+    def restore(
+        self,
+        post: Callable[[Command, str], Any],
+        on_refused: Callable[[str], None] | None = None,
+    ) -> None:
+        """Give the engine each state read from disk (law.set_state); ``on_refused(method)``
+        is called once the engine refused one (the law then runs cold: the caller decides
+        whether it trains)."""
+        self._on_refused = on_refused
         for method, state in self.by_method.items():
             res = state.loaded
             if res.status != "loaded" or res.map is None:
@@ -124,16 +155,30 @@ class LawStates:
             log.info("law state loaded", method=method, path=res.path)
 
     def _answer(self, method: str, fut: asyncio.Future[dict[str, Any]]) -> None:
-        exc = None if fut.cancelled() else fut.exception()
         state = self.by_method.get(method)
-        if exc is None or state is None:
+        if state is None:
             return
+        exc = None if fut.cancelled() else fut.exception()
+        if fut.cancelled() or (exc is not None and not _refused(exc)):
+            # no verdict on the state (the daemon shutting down, the engine gone): the
+            # user's learned file is kept as it is, for the next start
+            why = "cancelled" if exc is None else str(exc)
+            self.problems.append(
+                f"the {method} state from {state.loaded.path} was not confirmed by the "
+                f"engine ({why}); the file is kept"
+            )
+            log.warning("law state not confirmed: file kept", method=method, why=why)
+            return
+        if exc is None:
+            return  # acked: the engine runs with it
         aside = state.store.set_aside("refused")
         problem = f"the engine refused the {method} state from {state.loaded.path}: {exc}"
         self.problems.append(f"{problem} (set aside as {aside}; the law starts cold)")
         log.error("law state refused by the engine", method=method, problem=problem, aside=aside)
         # the engine's own fingerprint keys the next state it publishes
         del self.by_method[method]
+        if self._on_refused is not None:
+            self._on_refused(method)
 
     # --- running ---------------------------------------------------------------------------
 
