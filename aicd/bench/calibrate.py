@@ -207,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         if "breakaway" in parts:
             doc["breakaway_peaks_per_rev"] = int(model["breakaway_peaks"])
         if "small" in parts:
+            doc["entered_s"] = {k: model[k] for k in small.ENTERED_NAMES}
             doc["declared_s"] = {k: model[k] for k in small.DECLARED_NAMES}
         if args.units_evidence:
             doc["source_gains"] = source_gains_evidence(preset, args.seed)
@@ -221,6 +222,8 @@ def run(args: argparse.Namespace) -> int:
                 f"{flag} {r['name']:28s} model {r['model']:<12.5g} source {r['source']:<12.5g}"
                 f" ratio {r['ratio']:.3f}  band {r.get('band', '0.75-1.33')}"
             )
+        for key, value in doc.get("entered_s", {}).items():
+            print(f"    {key:32s} {value:.4f} s (entered the band for good)")
         for key, value in doc.get("declared_s", {}).items():
             print(f"    {key:32s} {value:.4f} s (declared met: the settle window's end)")
         if "pid_hunts" in doc:

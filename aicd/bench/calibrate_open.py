@@ -156,7 +156,7 @@ class Resolution:
     bisect_iters: int = 22
     ku_iters: int = 14
     str_iters: int = 1000
-    law_repeats: int = 3  # plant seeds per closed-loop law figure (median)
+    law_repeats: int = 5  # plant seeds per closed-loop law figure (median: each is a draw)
 
     @classmethod
     def reduced(cls) -> Resolution:

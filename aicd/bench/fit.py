@@ -10,7 +10,6 @@ Loss (minimised by scipy's Nelder-Mead on the unconstrained knob vector x)::
          + w_hunt * [ZN PID does not hunt]             (Armstrong-Helouvry & Amin 1996)
          + w_hunt * (share of the seeded ZN records that settle to tol 7: the rig's never did)
          + 25 for every fingerprint that could not be measured (NaN)
-    (over every fingerprint but ``FIT_LEAVES_OUT``)
 
 with hinge(a, m) = max(0, a - m): inside the core of its band a fingerprint costs nothing,
 so the optimiser spends its effort on the ones that are out (the closed-loop figures
@@ -86,11 +85,6 @@ STAGE_PARTS = {
 }
 
 
-#: fingerprints the loss leaves out. AIC's 10-count settling is a median over steps that
-#: either meet tol 7 with their first pulse (entry 6-8 ms) or need a second (30-45 ms); at
-#: the fit's reduced resolution (4 steps) it flips with that vote, not with the physics
-#: (docs/plant.md, "Small steps")
-FIT_LEAVES_OUT = ("aic_settle_10_tol7_s",)
 OPEN_MARGIN = 0.05
 CLOSED_MARGIN = 0.35
 FIRST_PULSE_MARGIN = math.log(1.5)  # free inside 6.7..15 counts (the window is 3..17)
@@ -119,8 +113,6 @@ def _loss_terms(
             if key not in model:
                 continue
             r = model[key] / float(src[key])
-            if key in FIT_LEAVES_OUT:
-                continue
             if key == small.FIRST_PULSE:  # the count window 3..17, aimed at its core
                 terms[key] = w_small * _hinge(r, FIRST_PULSE_MARGIN)
             elif key == small.PID_UNSETTLED:  # the share of seeded records that settle:

@@ -11,9 +11,15 @@ figures 32, 35 and 37, all on the chapter-5 brake. Experiments, virtual time:
     displacement. On the rig the step met tolerance 7 with this one pulse.
 ``<law>_settle_<step>_tol<tol>_s`` [s], closed loop, band 0.5-2.0
     ``law`` in ``aic``, ``yt_output``, ``fixed``; each runs through the daemon's engine
-    (:class:`aicd.engine.link.LocalEngineLink`) on the preset, settling time as the
-    engine measures it (from the sample the reference is applied to the first sample of
-    the final unbroken run inside ``|r - y| <= tol``), ``n_max`` 200.
+    (:class:`aicd.engine.link.LocalEngineLink`) on the preset, ``n_max`` 200. The figure is
+    the instant the move ends: from the sample the reference is applied to the first sample
+    of the final rest, the run of ``settle_samples`` identical positions after the last
+    pulse that the engine declares the move met on (so ``declared - (settle_samples - 1)``
+    sample periods). Why the source's Table 4 times are read this way and not as the entry
+    into the band: docs/plant.md, "Small steps" (a single 3 ms pulse's motion is over about
+    20 ms after the reference, the source's three 10-count figures are 24, 25 and 24 ms for
+    three different pulses, and every step the model meets with its first pulse, as each of
+    the source's did, enters the band at 6-8 ms).
     How the laws have learned before they are measured:
 
     * ``aic``: the study's cold start (the source's training pulses, default 13-point
@@ -35,12 +41,12 @@ figures 32, 35 and 37, all on the chapter-5 brake. Experiments, virtual time:
     position dependence, as the source's one response was); a step that does not settle
     within ``n_max`` counts as NaN, and the median of a figure with a NaN half is NaN
     (out of band).
-``<law>_declared_<step>_tol<tol>_s`` [s], diagnostics beside the settle figures
-    The same moves, timed from the reference to the sample at which the engine declares
-    the move met: the end of the settle window (200 identical samples, 20 ms) after the
-    last pulse. That is when the source's main loop (fig. 17) reads y_f and finds
-    |e| <= tol; its per-pulse record ``[r, y_i, e_i, p, δ, e_f, t_f]`` (ch. 4, "report
-    data") holds no other time. docs/plant.md compares both with Table 4.
+``<law>_entered_<step>_tol<tol>_s`` and ``<law>_declared_<step>_tol<tol>_s`` [s], diagnostics
+    The same moves timed to the entry into the band for good (the engine's settling time,
+    the study's definition: the first sample of the final unbroken run inside
+    ``|r - y| <= tol``) and to the sample at which the engine declares the move met (the end
+    of the settle window, when the source's main loop, fig. 17, reads y_f and finds
+    |e| <= tol).
 ``pid_unsettled_2000_tol7`` [1 = never settles]
     ZN PID (the calibration's own Ku, Pu), step 0 -> 2000 over a 2.0 s record (the
     study's PID cap): settled = a final unbroken run inside ±7 that starts before 1.8 s.
@@ -76,9 +82,9 @@ STEPS = ((2000, 7), (2000, 0), (10, 7))
 SMALL_STARTS = (0, 4000, 8000, 12000)
 #: the source's Table 4 / figures 32, 35, 37 (s); PID never settles at tol 7
 SETTLE_NAMES = tuple(f"{law}_settle_{step}_tol{tol}_s" for law in LAWS for step, tol in STEPS)
-#: the same moves timed to the sample at which the engine declares them met, i.e. after
-#: the settle window (200 identical samples, 20 ms) that ends the last pulse: the instant
-#: the source's main loop reads y_f and finds |e| <= tol (not fingerprints: diagnostics)
+#: the same moves timed to the entry into the band for good and to the sample at which the
+#: engine declares them met (diagnostics, not fingerprints)
+ENTERED_NAMES = tuple(n.replace("_settle_", "_entered_") for n in SETTLE_NAMES)
 DECLARED_NAMES = tuple(n.replace("_settle_", "_declared_") for n in SETTLE_NAMES)
 PID_UNSETTLED = "pid_unsettled_2000_tol7"
 FIRST_PULSE = "fixed_first_pulse_10"
@@ -117,13 +123,21 @@ def _settling(done: dict[str, Any]) -> float:
     return float(s) if bool(done["met"]) and isinstance(s, int | float) else math.nan
 
 
+def rest_s(declared_s: float, settle_samples: int, sample_s: float) -> float:
+    """The first sample of the final rest, from the instant the move was declared met: the
+    engine declares it on the last of ``settle_samples`` identical samples [s]."""
+    return declared_s - (settle_samples - 1) * sample_s
+
+
 def law_run(preset_path: str, law: str, seed: int) -> dict[str, list[float]]:
     """One learned run of ``law`` (see the module header); settling times [s], NaN = unmet."""
     method = law.replace("_", "-")
     laws: dict[str, Any] = {}
     if law == "fixed":
         laws = {"fixed": make_controller("fixed", b=SOURCE_FIXED_B)}
-    link = LocalEngineLink(_config(preset_path, method, seed), laws=laws, samples=False)
+    cfg = _config(preset_path, method, seed)
+    settle_samples, sample_s = cfg.engine.settle_samples, 1.0 / cfg.engine.sample_rate_hz
+    link = LocalEngineLink(cfg, laws=laws, samples=False)
     link.start()
     out: dict[str, list[float]] = {}
     try:
@@ -133,15 +147,18 @@ def law_run(preset_path: str, law: str, seed: int) -> dict[str, list[float]]:
             link.move(r, 1, method)
         for step, tol in STEPS:  # a 2000-count step is 0 -> 2000 (the trajectory's)
             starts = SMALL_STARTS if step == 10 else (0,)
-            times = out.setdefault(f"{law}_settle_{step}_tol{tol}_s", [])
-            declared = out.setdefault(f"{law}_declared_{step}_tol{tol}_s", [])
+            name = f"{law}_settle_{step}_tol{tol}_s"
+            rests = out.setdefault(name, [])
+            entered = out.setdefault(name.replace("_settle_", "_entered_"), [])
+            declared = out.setdefault(name.replace("_settle_", "_declared_"), [])
             for s0 in starts:
                 y = int(link.move(s0, 1, method)["y"])  # at rest (met or given up)
                 t_ref = link.now_s
                 done = link.move(y + step, tol, method)
-                times.append(_settling(done))
-                met = math.isfinite(times[-1])
+                entered.append(_settling(done))
+                met = math.isfinite(entered[-1])
                 declared.append(float(done["t"]) - t_ref if met else math.nan)
+                rests.append(rest_s(declared[-1], settle_samples, sample_s))
             link.move(0, 1, method)
             link.poll_events(1_000_000)
     finally:
@@ -161,7 +178,7 @@ def law_settle_times(preset: Preset, seed: int, repeats: int) -> dict[str, float
         path = Path(tmp) / f"{preset.name}.yaml"
         path.write_text(yaml.safe_dump(preset.model_dump(mode="json"), sort_keys=False))
         runs = [law_run(str(path), law, seed + k) for law in LAWS for k in range(repeats)]
-    names = (*SETTLE_NAMES, *DECLARED_NAMES)
+    names = (*SETTLE_NAMES, *ENTERED_NAMES, *DECLARED_NAMES)
     return {name: _median([v for r in runs for v in r.get(name, [])]) for name in names}
 
 

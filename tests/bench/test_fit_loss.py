@@ -49,16 +49,3 @@ def test_a_closed_loop_figure_inside_its_core_is_free_and_outside_is_not() -> No
     model["pid_cycle_period_s"] *= 1.5 / 1.4
     loss, _ = fit._loss_terms("ecp220", model, 1.0, 2.0)
     assert loss == pytest.approx((math.log(1.5) - fit.CLOSED_MARGIN) ** 2)
-
-
-def test_aic_10_count_settling_is_left_out_of_the_loss() -> None:
-    model = _source_model()
-    model["aic_settle_10_tol7_s"] *= 0.27  # out of its band (0.5-2.0)
-    loss, terms = fit._loss_terms("ecp220", model, 1.0, 2.0)
-    assert loss == 0.0 and "aic_settle_10_tol7_s" not in terms
-    (row,) = [
-        r
-        for r in cal.fingerprint_table("ecp220", model)
-        if r["name"] in terms.keys() ^ {*cal.ECP220_NAMES, "hunting"}
-    ]
-    assert row["name"] == "aic_settle_10_tol7_s" and not cal.in_band(row)

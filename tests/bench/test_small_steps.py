@@ -49,3 +49,10 @@ def test_bands_of_the_new_fingerprints() -> None:
     settle = {"name": "aic_settle_10_tol7_s", "model": 0.012, "source": 0.024, "ratio": 0.5}
     assert cal.in_band(settle) and not cal.in_band({**settle, "ratio": 0.49})
     assert set(small.NAMES) <= set(cal.load_fingerprints()["ecp220"])
+
+
+def test_the_rest_begins_199_sample_periods_before_the_move_is_declared_met() -> None:
+    # 200 identical samples end the move: the first of them is the rest's first sample
+    assert small.rest_s(0.0367, 200, 1e-4) == pytest.approx(0.0168)
+    assert small.rest_s(0.5, 2, 1e-4) == pytest.approx(0.4999)
+    assert math.isnan(small.rest_s(math.nan, 200, 1e-4))  # an unmet move stays unmet

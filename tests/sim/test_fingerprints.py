@@ -3,7 +3,8 @@
 The same experiments as ``aicbench calibrate`` with fewer positions, start points and
 bisection steps; the bands are the issue's: open-loop 0.75-1.33, closed-loop 0.5-2.0,
 the first pulse of the fixed law inside 3..17 counts, ZN PID must hunt and never settle
-to tol 7. Virtual time only.
+to tol 7; the Table 4 times are the instants the moves come to rest (docs/plant.md,
+"Small steps"). Virtual time only.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import pytest
 
 from aicd.bench import calibrate as cal
+from aicd.bench import small_steps as small
 from drivers.sim.presets import load_preset
 
 
@@ -18,31 +20,19 @@ def _out_of_band(rows: list[dict[str, object]]) -> list[str]:
     return [f"{r['name']}: ratio {r['ratio']:.3f}" for r in rows if not cal.in_band(r)]
 
 
-#: out of band, measured and documented (docs/plant.md, "Small steps"): the model's AIC
-#: enters tol 7 of a 10-count step 6-7 ms after the reference, the source reports 24 ms;
-#: the source's figure matches the instant the move is declared met (the 20 ms settle
-#: window after the pulse), which calibrate reports beside it (``declared_s``)
-KNOWN_BELOW_BAND = ("aic_settle_10_tol7_s",)
-#: out of band, measured and documented (docs/plant.md): the model's ZN PID hunts at 8.5
-#: counts, so a stick phase inside +-7 can outlast the record (the rig's 10-count hunt
-#: never did)
-KNOWN_OUT = ("pid_unsettled_2000_tol7",)
-
-
 @pytest.mark.slow
 def test_ecp220_fingerprints_in_band() -> None:
     model = cal.measure_ecp220(load_preset("ecp220"), seed=1, res=cal.Resolution.reduced())
     rows = cal.fingerprint_table("ecp220", model)
     assert [r["name"] for r in rows] == list(cal.ECP220_NAMES)
-    known = [r for r in rows if r["name"] in KNOWN_BELOW_BAND]
-    skip = (*KNOWN_BELOW_BAND, *KNOWN_OUT)
-    assert _out_of_band([r for r in rows if r["name"] not in skip]) == []
-    # the known ones are measured (each 10-count step settled) and short, as documented
-    assert all(0.1 < r["ratio"] < 0.5 for r in known), [(r["name"], r["ratio"]) for r in known]
-    # declared met = entered the band + the rest of the motion + the 20 ms settle window
-    for law in ("aic", "yt_output", "fixed"):
-        entered, declared = model[f"{law}_settle_10_tol7_s"], model[f"{law}_declared_10_tol7_s"]
-        assert declared >= entered + 0.02
+    assert _out_of_band(rows) == []
+    # the three instants of each Table 4 move, in order: it enters the band, it comes to
+    # rest (the fingerprint), the engine declares it met 199 sample periods later
+    for name in small.SETTLE_NAMES:
+        rest = model[name]
+        entered = model[name.replace("_settle_", "_entered_")]
+        declared = model[name.replace("_settle_", "_declared_")]
+        assert entered <= rest + 1e-9 and declared == pytest.approx(rest + 0.0199), name
     assert model["pid_hunts"] == 1.0, "ZN PID settled: the model does not hunt"
 
 

@@ -42,13 +42,13 @@ motor_friction:
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.395277
+  tc_nm: 0.376143
   ts_nm: 0.538311
-  ws_rad_per_s: 0.0631134
+  ws_rad_per_s: 0.0779346
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.45375
-  sigma2_nm_s_per_rad: 0.00527298
-  negative_scale: 0.96405
+  sigma2_nm_s_per_rad: 0.00651126
+  negative_scale: 0.949104
   a1: 0.275594
   phi1_rad: 1.77533
   a2: -0.200687

@@ -7,6 +7,10 @@
 # amplifier.hold_after_cut (the drive holds 0 V once the pulse's current is cut: dynamic
 # braking, as the source describes it) was switched on after that fit, with no value
 # refitted: every fingerprint but the two it never met stayed in band. See docs/plant.md.
+# Then (issue 13, 2026-12-24) `aicbench fit --preset ecp220 --stages hunt --maxfev 100`: the
+# brake's Stribeck curve and viscous term only (load tc/ts, ws, sigma2, negative_scale), so
+# that ZN PID hunts as the rig's did and never settles to tol 7; the shared keys (motor,
+# amplifier, belt, inertias) did not move, so ecp220-light stays fitted. See docs/plant.md.
 name: ecp220
 description: ECP 220 with the chapter-5 brake, fitted to the source's fingerprints
 motor:
@@ -47,13 +51,13 @@ motor_friction:
   sigma2_nm_s_per_rad: 2.0e-05
   negative_scale: 1.0
 load_friction:
-  tc_nm: 0.395277
+  tc_nm: 0.376143
   ts_nm: 0.538311
-  ws_rad_per_s: 0.0631134
+  ws_rad_per_s: 0.0779346
   sigma0_nm_per_rad: 3000.0
   sigma1_nm_s_per_rad: 1.45375
-  sigma2_nm_s_per_rad: 0.00527298
-  negative_scale: 0.96405
+  sigma2_nm_s_per_rad: 0.00651126
+  negative_scale: 0.949104
   a1: 0.275594
   phi1_rad: 1.77533
   a2: -0.200687
