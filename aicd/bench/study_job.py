@@ -64,9 +64,9 @@ STUDY_N_MAX = 200  # the source: n_max "between 20 and 200"; its study's upper e
 #: lowest booked mean over the λ1 sweep x Kc grid; docs/study/tune-yt.json and
 #: docs/study/yt-lambda1-sweep.md). The library defaults stay the source-neutral ones.
 YT_TUNED: dict[str, dict[str, float]] = {
-    "yt-output": {"lambda1": 0.05, "kc": 0.85},
+    "yt-output": {"lambda1": 0.01, "kc": 1.0},
     "yt-input": {"lambda1": 0.02, "kc": 0.85},
-    "yt-mrac": {"mrac_f_gain": 1e5, "mrac_k_gain": 0.1, "kc": 0.85},
+    "yt-mrac": {"mrac_f_gain": 1e5, "mrac_k_gain": 0.1, "kc": 0.7},
 }
 
 
