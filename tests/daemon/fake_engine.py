@@ -67,6 +67,9 @@ class FakeEngineLink:
         #: set: the active move's first pulse stays on (effort +-1) until stop, disable,
         #: a fault or a dead engine, so a safety test can see the output go to zero
         self.hold_pulse = False
+        #: set: the active move makes no progress (no pulse, no done) until cleared, so a
+        #: test can act while a motion is certainly in progress, however slow the host
+        self.paused = False
         #: AIC's law fingerprint (that of the default config's grid): every ``map``
         #: event is followed by a ``law_state`` event of AIC, as the engine does
         self.law_fingerprint: str = aic_key(
@@ -247,7 +250,7 @@ class FakeEngineLink:
             cid, r, tol = self.queue.popleft()
             self.active = [cid, r, tol, 0]
             self.events.append({"ev": "state", "state": "moving"})
-        if self.active is None:
+        if self.active is None or self.paused:
             return
         cid, r, tol, n = self.active
         e_i = r - self.position

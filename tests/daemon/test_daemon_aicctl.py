@@ -57,6 +57,7 @@ def test_default_requests_work_with_the_daemon_in_this_tree(daemon: Harness) -> 
 
 def test_detach_and_no_wait(harness: Harness) -> None:
     harness.link.pulses_per_move = 500
+    harness.link.paused = True  # the detached move is still running at the second command
     harness.start()
     rc, out, _ = ctl(harness, "--json", "move", "-10", "--detach")
     assert rc == 0 and json.loads(out)["accepted"] is True

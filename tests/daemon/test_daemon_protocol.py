@@ -85,6 +85,7 @@ def read_answer(c: Any) -> dict[str, Any]:
 
 def test_move_detached_then_busy_without_queue_then_done(harness: Harness) -> None:
     harness.link.pulses_per_move = 100
+    harness.link.paused = True  # the first move is still running when the second comes
     harness.start()
     r = harness.call("move", {"reference": 500, "detach": True})
     assert r["accepted"] is True and r["queued"] is False
@@ -93,6 +94,7 @@ def test_move_detached_then_busy_without_queue_then_done(harness: Harness) -> No
         harness.call("move", {"reference": 600, "queue": False})
     assert exc.value.code == -32001 and "busy" in exc.value.message
     assert len(harness.link.posted) == posted  # refused: nothing posted
+    harness.link.paused = False
     wait_for(lambda: harness.call("status")["motion"] is None)
     assert harness.call("status")["last_done"]["reference"] == 500
 
@@ -114,6 +116,7 @@ def test_run_returns_every_result(daemon: Harness) -> None:
 
 def test_stop_aborts_a_run_and_zeroes(harness: Harness) -> None:
     harness.link.pulses_per_move = 50
+    harness.link.paused = True  # the run is certainly in progress when stop comes
     harness.start()
     c = harness.client()
     rid = c.send("run", {"references": [1000, 2000, 3000]})
