@@ -29,11 +29,12 @@ from numba import njit
 
 from aicd.bench import small_steps as small
 from aicd.bench.calibrate_open import SAMPLE_S, Array, Resolution, _load_counts, _motor_counts
+from aicd.control.config import DAC_VOLTS_FULL_SCALE
 from aicd.control.pid import PID, pid_step
 from drivers.sim.plant import Advance, Ecp220Plant, advance_kernel_for
 from drivers.sim.presets import Preset, load_preset
 
-VOLTS_FULL_SCALE = {"dac": 10.0 / 5.08, "motor": 10.0}
+VOLTS_FULL_SCALE = {"dac": DAC_VOLTS_FULL_SCALE, "motor": 10.0}
 
 
 @njit(cache=False)  # callers of the plant kernels: numba would not see their changes

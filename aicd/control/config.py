@@ -92,12 +92,20 @@ class FixedConfig(BaseModel):
         return self
 
 
+#: effort 1 in the volts the source's gains are written in: DAC volts, the ECP 220's amplifier
+#: input (10 V at the motor / 5.08 V/V; docs/plant.md, "Volts at the DAC"). Read as motor
+#: volts, the source's gains are 5.08x too small and its PID hunts at hundreds of counts.
+DAC_VOLTS_FULL_SCALE = 10.0 / 5.08
+
+
 class PIDConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     k_v_per_count: float = Field(0.024, ge=0.0, description="K [V/count]")
     ti_s: float = Field(0.014, ge=0.0, description="Ti [s]; 0 = no integral action")
     td_s: float = Field(0.0038, ge=0.0, description="Td [s]; 0 = no derivative action")
-    volts_full_scale: float = Field(10.0, gt=0.0, description="volts meaning effort 1")
+    volts_full_scale: float = Field(
+        DAC_VOLTS_FULL_SCALE, gt=0.0, description="volts meaning effort 1 (DAC volts)"
+    )
     integrator_deadband_counts: float = Field(0.0, ge=0.0, description="0 = off")
     derivative_filter_s: float = Field(0.0, ge=0.0, description="0 = off")
     integrator_limit_v: float = Field(0.0, ge=0.0, description="0 = off")
