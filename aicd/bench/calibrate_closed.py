@@ -191,8 +191,7 @@ def zn_pid_metrics(
     flags = ("hunts", "unsettled7", "settled7_fraction")
     out = {k: float(np.nanmedian([r[k] for r in runs])) for k in keys if k not in flags}
     out["hunts"] = float(np.mean([r["hunts"] for r in runs]) > 0.5)
-    out["settled7_fraction"] = float(np.mean(tol7))
-    out["unsettled7"] = float(out["settled7_fraction"] <= 0.5)
+    out["settled7_fraction"], out["unsettled7"] = small.tol7_verdict(tol7)
     return out
 
 

@@ -8,7 +8,9 @@ Loss (minimised by scipy's Nelder-Mead on the unconstrained knob vector x)::
     L(x) = sum_open   hinge(|log ratio|, 0.05)^2       open-loop fingerprints (band +-0.29)
          + sum_closed w_closed * hinge(|log ratio|, 0.35)^2   closed-loop (band +-0.69)
          + w_hunt * [ZN PID does not hunt]             (Armstrong-Helouvry & Amin 1996)
-         + w_hunt * (share of the seeded ZN records that settle to tol 7: the rig's never did)
+         + w_hunt * (share of the seeded ZN records that settle to tol 7: the rig's never did;
+                     the one term that costs inside its band, so the fit moves away from
+                     the flag's edge rather than stopping on it)
          + 25 for every fingerprint that could not be measured (NaN)
 
 with hinge(a, m) = max(0, a - m): inside the core of its band a fingerprint costs nothing,

@@ -153,12 +153,18 @@ def law_run(preset_path: str, law: str, seed: int) -> dict[str, list[float]]:
             declared = out.setdefault(name.replace("_settle_", "_declared_"), [])
             for s0 in starts:
                 y = int(link.move(s0, 1, method)["y"])  # at rest (met or given up)
-                t_ref = link.now_s
+                link.poll_events(1_000_000)
+                # an idle engine applies a reference at its next sample (engine/references.py)
+                t_ref = link.now_s + sample_s
                 done = link.move(y + step, tol, method)
+                pulses = [e for e in link.poll_events(1_000_000) if e.get("ev") == "pulse"]
                 entered.append(_settling(done))
                 met = math.isfinite(entered[-1])
                 declared.append(float(done["t"]) - t_ref if met else math.nan)
-                rests.append(rest_s(declared[-1], settle_samples, sample_s))
+                # a last settle that timed out never saw the load at rest: no rest instant
+                timed_out = bool(pulses) and bool(pulses[-1].get("settle_timeout"))
+                rest = math.nan if timed_out else rest_s(declared[-1], settle_samples, sample_s)
+                rests.append(rest)
             link.move(0, 1, method)
             link.poll_events(1_000_000)
     finally:
@@ -167,7 +173,8 @@ def law_run(preset_path: str, law: str, seed: int) -> dict[str, list[float]]:
 
 
 def _median(values: list[float]) -> float:
-    """Median with NaN sorted last (a majority of unmet runs gives NaN)."""
+    """The upper median (the middle value, or the upper of the two middle ones), NaN
+    sorted last: a majority of unmet runs gives NaN."""
     key = sorted(values, key=lambda v: (not math.isfinite(v), v))
     return float(key[len(key) // 2]) if key else math.nan
 
@@ -192,10 +199,13 @@ def pid_settled(y: np.ndarray, r: float, tol: float, sample_s: float, last_start
     return start * sample_s < last_start_s
 
 
-def pid_unsettled(runs: list[np.ndarray], sample_s: float) -> float:
-    """1.0 if most ZN PID records (0 -> 2000, 2.0 s) never settle to tol 7, else 0.0."""
-    settled = [pid_settled(y, 2000.0, 7.0, sample_s, 1.8) for y in runs]
-    return 0.0 if statistics.mean(settled) > 0.5 else 1.0
+def tol7_verdict(settled: list[float]) -> tuple[float, float]:
+    """(share of the records that settle, the fingerprint): 1.0 when at most half of the
+    seeded ZN PID records settle to tol 7 (:func:`pid_settled`; the rig's never did)."""
+    if not settled:
+        return math.nan, math.nan
+    share = float(statistics.mean(settled))
+    return share, float(share <= 0.5)
 
 
 #: ``aicbench calibrate --small-step-sensitivity``: one physical parameter changed at a time

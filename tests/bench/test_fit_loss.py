@@ -28,7 +28,7 @@ def test_the_source_itself_costs_nothing() -> None:
 def test_pid_at_tol_7_costs_the_share_of_records_that_settle(fraction: float) -> None:
     model = _source_model()
     model["pid_settled7_fraction"] = fraction
-    model[small.PID_UNSETTLED] = float(fraction <= 0.5)  # the fingerprint: the median record
+    model[small.PID_UNSETTLED] = float(fraction <= 0.5)  # the flag: at most half settle
     loss, terms = fit._loss_terms("ecp220", model, w_closed=1.0, w_hunt=2.0)
     assert terms[small.PID_UNSETTLED] == pytest.approx(2.0 * fraction)
     assert loss == pytest.approx(2.0 * fraction)

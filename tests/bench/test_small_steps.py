@@ -37,7 +37,28 @@ def test_pid_settles_only_with_a_final_stay_inside_that_starts_in_time() -> None
     y[-1] = 2008.0  # outside at the end of the record
     assert not small.pid_settled(y, 2000.0, 7.0, dt, 1.8)
     hunting = 2000.0 + 9.0 * np.sin(np.arange(20000) * dt * 2 * math.pi / 0.4)
-    assert small.pid_unsettled([hunting, hunting, y], dt) == 1.0
+    assert not small.pid_settled(hunting, 2000.0, 7.0, dt, 1.8)
+
+
+@pytest.mark.parametrize(
+    ("settled", "share", "flag"),
+    [
+        ([0, 0, 0, 0, 0, 0], 0.0, 1.0),
+        ([1, 1, 0, 0, 0, 0], 1 / 3, 1.0),
+        ([1, 1, 1, 0, 0, 0], 0.5, 1.0),  # half settle: the median record does not
+        ([1, 1, 1, 1, 0, 0], 2 / 3, 0.0),
+        ([1, 1, 1, 1, 1, 1], 1.0, 0.0),
+    ],
+)
+def test_zn_pid_never_settles_when_at_most_half_of_the_records_do(
+    settled: list[float], share: float, flag: float
+) -> None:
+    got_share, got_flag = small.tol7_verdict([float(x) for x in settled])
+    assert got_share == pytest.approx(share) and got_flag == flag
+
+
+def test_no_records_give_no_verdict() -> None:
+    assert all(math.isnan(v) for v in small.tol7_verdict([]))
 
 
 def test_bands_of_the_new_fingerprints() -> None:

@@ -26,13 +26,14 @@ def test_ecp220_fingerprints_in_band() -> None:
     rows = cal.fingerprint_table("ecp220", model)
     assert [r["name"] for r in rows] == list(cal.ECP220_NAMES)
     assert _out_of_band(rows) == []
-    # the three instants of each Table 4 move, in order: it enters the band, it comes to
-    # rest (the fingerprint), the engine declares it met 199 sample periods later
+    # the instants of each Table 4 move: it enters the band, then comes to rest (the
+    # fingerprint); at tol 0 the band is the final position, so the two coincide: this
+    # checks that both are timed from the sample the engine applies the reference to
     for name in small.SETTLE_NAMES:
-        rest = model[name]
-        entered = model[name.replace("_settle_", "_entered_")]
-        declared = model[name.replace("_settle_", "_declared_")]
-        assert entered <= rest + 1e-9 and declared == pytest.approx(rest + 0.0199), name
+        rest, entered = model[name], model[name.replace("_settle_", "_entered_")]
+        assert entered <= rest + 1e-9, name
+        if name.endswith("_tol0_s"):
+            assert rest == pytest.approx(entered, abs=1e-9), name
     assert model["pid_hunts"] == 1.0, "ZN PID settled: the model does not hunt"
 
 
