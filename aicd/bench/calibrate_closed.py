@@ -135,16 +135,27 @@ def settling_time(y: Array, r: float, tol: float, dwell_s: float = 0.05) -> floa
     return math.nan
 
 
+def _step_2000(plant: Ecp220Plant, pid: PID) -> Array:
+    """The load's record [counts] of a 0 -> 2000 step over 2.0 s (the study's PID cap)."""
+    y, _m = closed_loop(plant, pid, 0.0, 2000.0, 2.0)
+    return y
+
+
+def _settles_to_tol7(y: Array) -> float:
+    """1.0 if the 0 -> 2000 record ``y`` settles to tol 7 (:func:`small.pid_settled`)."""
+    return float(small.pid_settled(y, 2000.0, 7.0, SAMPLE_S, 1.8))
+
+
 def _zn_single(plant: Ecp220Plant, pid: PID) -> dict[str, float]:
     out: dict[str, float] = {}
-    y, _m = closed_loop(plant, pid, 0.0, 2000.0, 2.0)
+    y = _step_2000(plant, pid)
     out["settle"] = settling_time(y, 2000.0, 10.0)
     tail = y[int(0.5 / SAMPLE_S) :]
     amp, period, _n = _oscillation(tail)
     out["amp2000"] = amp
     out["period"] = period * SAMPLE_S
     out["hunts"] = float(np.max(np.abs(2000.0 - tail)) > 2.0)
-    out["settled7"] = float(small.pid_settled(y, 2000.0, 7.0, SAMPLE_S, 1.8))
+    out["settled7"] = _settles_to_tol7(y)
     y10, _m10 = closed_loop(plant, pid, 2000.0, 10.0, 2.0)
     amp10, _p10, _n10 = _oscillation(y10[int(0.5 / SAMPLE_S) :])
     out["amp10"] = amp10
@@ -186,8 +197,7 @@ def zn_pid_metrics(
     runs = [_zn_single(Ecp220Plant(preset, seed=seed + k), pid) for k in range(repeats)]
     tol7 = [r["settled7"] for r in runs]
     for k in range(repeats, tol7_repeats):
-        y, _m = closed_loop(Ecp220Plant(preset, seed=seed + k), pid, 0.0, 2000.0, 2.0)
-        tol7.append(float(small.pid_settled(y, 2000.0, 7.0, SAMPLE_S, 1.8)))
+        tol7.append(_settles_to_tol7(_step_2000(Ecp220Plant(preset, seed=seed + k), pid)))
     flags = ("hunts", "unsettled7", "settled7_fraction")
     out = {k: float(np.nanmedian([r[k] for r in runs])) for k in keys if k not in flags}
     out["hunts"] = float(np.mean([r["hunts"] for r in runs]) > 0.5)

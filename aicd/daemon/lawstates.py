@@ -69,12 +69,6 @@ def _stored_fingerprint(path: Path) -> str:
     return fp if isinstance(fp, str) else ""
 
 
-def _backup_number(path: Path) -> int:
-    """0 for ``law-<m>.json``, n for its backup ``law-<m>.json.<n>`` (newest first)."""
-    m = _FILE_RE.fullmatch(path.name)
-    return int(m["backup"]) if m is not None and m["backup"] else 0
-
-
 def _refused(exc: BaseException) -> bool:
     """The engine's own ``error`` answer (aicd.daemon.events: ENGINE_REFUSED): it read
     the state and said no (another fingerprint, or the law's load_state refused it).
@@ -117,18 +111,19 @@ class LawStates:
         if not self.dir.is_dir():
             return
         known = set(law_names())
-        files: dict[str, list[Path]] = {}
-        for path in sorted(self.dir.iterdir()):
+        # method -> (backup number: 0 for the state file, n for law-<m>.json.<n>; path)
+        found: dict[str, list[tuple[int, Path]]] = {}
+        for path in self.dir.iterdir():
             m = _FILE_RE.fullmatch(path.name)
             if m is not None:
-                files.setdefault(m["method"], []).append(path)
-        for method, paths in files.items():
+                found.setdefault(m["method"], []).append((int(m["backup"] or 0), path))
+        for method, numbered in sorted(found.items()):
+            paths = [path for _n, path in sorted(numbered)]  # newest first
             if method == AIC or method not in known:
                 log.warning("law state file of a law not installed: left alone", path=str(paths[0]))
                 continue
             # the key of the newest readable file: a corrupt state file must not make its
             # good backups unusable (the store then sets it aside and loads the backup)
-            paths.sort(key=_backup_number)
             fingerprint = next((fp for p in paths if (fp := _stored_fingerprint(p))), "")
             state = self._make(key_for(method, fingerprint))
             state.load()

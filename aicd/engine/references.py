@@ -133,30 +133,29 @@ class References(OpenLoop):
                 plan = entry.planning.next_plan(ctx)
                 max_gap_us = self.ecfg.settle_timeout_s * 1e6
                 if (why := check_plan(plan, max_gap_us)) is not None:
-                    self._emit(
-                        {"ev": "error", "cmd_id": job.cmd_id, "message": f"next_plan: {why}"}
-                    )
-                    self._drop_hold()  # a law that failed holds nothing
-                    self._finish(False, f"controller error: {why}")
+                    self._decision_failed(job, f"next_plan: {why}", f"controller error: {why}")
                     return
                 p = float(plan.move_us)
             else:
                 p = float(law.next_pulse(ctx))
         except Exception as exc:
             name = "next_plan" if entry.planning is not None else "next_pulse"
-            self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": f"{name}: {exc}"})
-            self._drop_hold()
-            self._finish(False, f"controller error: {exc}")
+            self._decision_failed(job, f"{name}: {exc}", f"controller error: {exc}")
             return
         if not math.isfinite(p):
             message = f"controller returned a non-finite pulse {p!r}"
-            self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": message})
-            self._drop_hold()
-            self._finish(False, message)
+            self._decision_failed(job, message, message)
             return
         job.pulse.y_i = ctx.y_counts
         job.pulse.e_i = ctx.e_i_counts
         self._arm(job, p, plan)
+
+    def _decision_failed(self, job: MoveJob, message: str, reason: str) -> None:
+        """The law could not decide: an ``error`` event, no hold (a law that failed holds
+        nothing), and the move ends unmet with ``reason``."""
+        self._emit({"ev": "error", "cmd_id": job.cmd_id, "message": message})
+        self._drop_hold()
+        self._finish(False, reason)
 
     def _finish(self, met: bool, reason: str) -> None:
         job = self._job
