@@ -81,6 +81,10 @@ def test_reset_leaves_the_fault_once_the_adc_answers_again(vclock):
     with pytest.raises(DriverFault, match="stuck ADC"):
         drv.read()
     assert drv.state is DriverState.FAULT and das08.dac_codes[0] == 2048
+    # the axis coasts to rest (output zero) before the resets: a stuck ADC is polled for a
+    # wall-clock bound, so how much emulated bus time the polls take varies with the host,
+    # and a still-moving load would cross a count between the counter's reset and its read
+    vclock.advance_us(200_000)
     with pytest.raises(DriverError, match=r"reset \(configure\) failed: .*stuck ADC"):
         drv.reset()  # configure reads the ADC: still stuck, still FAULT
     assert drv.state is DriverState.FAULT and das08.dac_codes[0] == 2048
